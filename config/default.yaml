@@ -1,0 +1,61 @@
+# graphmap defaults. Override with `--config FILE` (same layout, any subset) and
+# `--set section.key=value`. Units: metres, radians, seconds.
+
+topics:                       # input contract (ROS 2 names)
+  scan: /scan                 # sensor_msgs/msg/LaserScan
+  odom: /odom                 # nav_msgs/msg/Odometry (T265 VIO, odom -> base_link)
+  tf: /tf                     # tf2_msgs/msg/TFMessage
+  tf_static: /tf_static       # tf2_msgs/msg/TFMessage
+  color_image: /camera/color/image_raw                      # sensor_msgs/msg/Image rgb8/bgr8
+  camera_info: /camera/color/camera_info                    # sensor_msgs/msg/CameraInfo
+  depth_image: /camera/aligned_depth_to_color/image_raw     # 16UC1 mm or 32FC1 m
+  detections: /detections     # vision_msgs/msg/Detection2DArray (optional)
+
+frames:                       # REP-105
+  map: map
+  odom: odom
+  base_link: base_link
+  laser: laser
+  camera_link: camera_link
+  camera_optical: camera_color_optical_frame
+
+# Static extrinsics used when the source has no /tf_static (pose of child in parent).
+extrinsics:
+  - {parent: base_link, child: laser, xyz: [0.20, 0.0, 0.30], rpy: [0.0, 0.0, 0.0]}
+  - {parent: base_link, child: camera_link, xyz: [0.30, 0.0, 0.25], rpy: [0.0, 0.0, 0.0]}
+  # REP-103 optical frame: z forward, x right, y down
+  - {parent: camera_link, child: camera_color_optical_frame, xyz: [0.0, 0.0, 0.0], rpy: [-1.5707963267948966, 0.0, -1.5707963267948966]}
+
+semantic:                     # paper, Table I
+  confidence_cutoff: 0.65     # per-class confidence cutoff (all classes)
+  class_cutoffs: {}           # per-class overrides, e.g. {person: 0.5}
+  classes: []                 # classes to map; empty = every class
+  merge_radius_m: 0.20        # same-frame merge radius
+  reuse_radius_m: 0.80        # reuse radius in map
+  promotion:                  # promotion gate (hits / s / mean)
+    min_hits: 10
+    window_s: 2.0
+    min_mean_score: 0.50
+  depth:                      # depth gate and robust-depth patch
+    min_m: 0.3
+    max_m: 5.0
+    patch_px: 5
+
+slam:                         # SLAM Toolbox-like defaults
+  map_resolution_m: 0.05
+  max_laser_range_m: 20.0
+  keyframes:
+    min_travel_m: 0.5
+    min_heading_rad: 0.5
+    max_interval_s: 10.0
+  odometry_noise:             # used when /odom covariance is all zero
+    sigma_xy_per_m: 0.03
+    sigma_yaw_per_rad: 0.05
+    sigma_xy_min_m: 0.005
+    sigma_yaw_min_rad: 0.002
+  loop_search_radius_m: 3.0
+
+run:
+  progress: true              # progress bar when stderr is a terminal
+  reorder_window_s: 0.5       # bag records are re-sorted by header stamp within this window
+  gap_factor: 3.0             # a gap is a period longer than gap_factor x the median period

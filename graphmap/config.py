@@ -1,0 +1,217 @@
+"""Typed, validated configuration.
+
+`config/default.yaml` holds every default (the paper's Table I values for the
+semantic layer). A user file given with `--config` and repeatable `--set
+section.key=value` overrides are merged on top. Unknown keys and wrong types are
+errors that name the key.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from graphmap.errors import ConfigError
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "config" / "default.yaml"
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+class Topics(_Section):
+    """Input topic names (ROS 2 names of the input contract)."""
+
+    scan: str
+    odom: str
+    tf: str
+    tf_static: str
+    color_image: str
+    camera_info: str
+    depth_image: str
+    detections: str
+
+
+class Frames(_Section):
+    """REP-105 frame names."""
+
+    map: str
+    odom: str
+    base_link: str
+    laser: str
+    camera_link: str
+    camera_optical: str
+
+
+class StaticTransform(_Section):
+    """Pose of `child` in `parent`: translation [m] and roll/pitch/yaw [rad]."""
+
+    parent: str
+    child: str
+    xyz: list[float] = Field(min_length=3, max_length=3)
+    rpy: list[float] = Field(min_length=3, max_length=3)
+
+
+class Promotion(_Section):
+    """Promotion gate of a short-term candidate to a confirmed object (Table I)."""
+
+    min_hits: int = Field(ge=1)
+    window_s: float = Field(gt=0)
+    min_mean_score: float = Field(ge=0, le=1)
+
+
+class DepthGate(_Section):
+    """Valid depth interval and the patch the robust depth is taken from."""
+
+    min_m: float = Field(gt=0)
+    max_m: float = Field(gt=0)
+    patch_px: int = Field(ge=1)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> DepthGate:
+        if self.min_m >= self.max_m:
+            raise ValueError(f"min_m ({self.min_m}) must be below max_m ({self.max_m})")
+        return self
+
+
+class Semantic(_Section):
+    """Association and memory settings; defaults are the paper's Table I."""
+
+    confidence_cutoff: float = Field(ge=0, le=1)
+    class_cutoffs: dict[str, float]
+    classes: list[str]
+    merge_radius_m: float = Field(gt=0)
+    reuse_radius_m: float = Field(gt=0)
+    promotion: Promotion
+    depth: DepthGate
+
+    def cutoff(self, class_id: str) -> float:
+        """Confidence cutoff of one class (its override, else the global cutoff)."""
+        return self.class_cutoffs.get(class_id, self.confidence_cutoff)
+
+    @model_validator(mode="after")
+    def _cutoffs_in_range(self) -> Semantic:
+        for name, value in self.class_cutoffs.items():
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"class_cutoffs.{name} = {value} is outside [0, 1]")
+        return self
+
+
+class Keyframes(_Section):
+    """Keyframe policy: a new keyframe after this much travel, turn or time."""
+
+    min_travel_m: float = Field(ge=0)
+    min_heading_rad: float = Field(ge=0)
+    max_interval_s: float = Field(gt=0)
+
+
+class OdometryNoise(_Section):
+    """Odometry sigmas used when a message has no meaningful covariance."""
+
+    sigma_xy_per_m: float = Field(gt=0)
+    sigma_yaw_per_rad: float = Field(gt=0)
+    sigma_xy_min_m: float = Field(gt=0)
+    sigma_yaw_min_rad: float = Field(gt=0)
+
+
+class Slam(_Section):
+    """SLAM parameters (SLAM Toolbox-like defaults)."""
+
+    map_resolution_m: float = Field(gt=0)
+    max_laser_range_m: float = Field(gt=0)
+    keyframes: Keyframes
+    odometry_noise: OdometryNoise
+    loop_search_radius_m: float = Field(gt=0)
+
+
+class Run(_Section):
+    """Behaviour of `graphmap run`."""
+
+    progress: bool
+    reorder_window_s: float = Field(ge=0)
+    gap_factor: float = Field(gt=1)
+
+
+class Config(_Section):
+    """The whole configuration."""
+
+    topics: Topics
+    frames: Frames
+    extrinsics: list[StaticTransform]
+    semantic: Semantic
+    slam: Slam
+    run: Run
+
+
+def _read_yaml(path: Path) -> dict[str, Any]:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config ({exc.strerror})") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({exc})".replace("\n", " ")) from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping of sections")
+    return data
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """Deep-merge `over` into a copy of `base`; unknown keys are kept so validation names them."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict) and key != "class_cutoffs":
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def parse_override(text: str) -> dict[str, Any]:
+    """Turn `section.key=value` into a nested dict; the value is parsed as YAML (numbers, lists, ...)."""
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected section.key=value")
+    dotted, raw = text.split("=", 1)
+    keys = dotted.strip().split(".")
+    if not all(keys):
+        raise ConfigError(f"--set {text!r}: empty key in {dotted!r}")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    node: dict[str, Any] = {keys[-1]: value}
+    for key in reversed(keys[:-1]):
+        node = {key: node}
+    return node
+
+
+def _describe(exc: ValidationError) -> str:
+    lines = []
+    for err in exc.errors():
+        key = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif err["type"] == "missing":
+            msg = "required key is missing"
+        lines.append(f"{key}: {msg}")
+    return "; ".join(lines)
+
+
+def load_config(path: Path | None = None, overrides: list[str] | None = None) -> Config:
+    """Defaults, then the user file, then `--set` overrides; validated."""
+    data = _read_yaml(DEFAULT_CONFIG)
+    if path is not None:
+        data = _merge(data, _read_yaml(Path(path)))
+    for text in overrides or []:
+        data = _merge(data, parse_override(text))
+    source = f"{path}" if path is not None else "config"
+    try:
+        return Config.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(f"{source}: {_describe(exc)}") from None

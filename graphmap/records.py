@@ -1,0 +1,127 @@
+"""Typed internal records every source yields and every later stage consumes.
+
+Stamps are int nanoseconds (sensor time: the message header stamp). Poses are
+(x, y, yaw) in metres and radians; 3D rotations are unit quaternions (x, y, z, w).
+Each record names the topic it came from so a stream can be routed and counted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class Scan:
+    """A planar laser scan (sensor_msgs/LaserScan). Invalid beams are NaN or inf."""
+
+    topic: str
+    stamp_ns: int
+    frame_id: str
+    angle_min: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+    ranges: np.ndarray  # float32, shape (n,)
+
+    @property
+    def angles(self) -> np.ndarray:
+        """Beam angles [rad] in the scan frame."""
+        return self.angle_min + self.angle_increment * np.arange(len(self.ranges))
+
+
+@dataclass(frozen=True, slots=True)
+class Odometry:
+    """Planar odometry of `child_frame_id` in `frame_id` (nav_msgs/Odometry, flattened)."""
+
+    topic: str
+    stamp_ns: int
+    frame_id: str
+    child_frame_id: str
+    x: float
+    y: float
+    yaw: float
+    covariance: np.ndarray | None = None  # 3x3 over (x, y, yaw); None when the message has none
+
+
+@dataclass(frozen=True, slots=True)
+class Image:
+    """A colour image, always stored as RGB uint8 (H, W, 3)."""
+
+    topic: str
+    stamp_ns: int
+    frame_id: str
+    rgb: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class Depth:
+    """A depth image in metres, float32 (H, W); 0 marks no return."""
+
+    topic: str
+    stamp_ns: int
+    frame_id: str
+    depth_m: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class CameraInfo:
+    """Pinhole intrinsics (sensor_msgs/CameraInfo)."""
+
+    topic: str
+    stamp_ns: int
+    frame_id: str
+    width: int
+    height: int
+    k: np.ndarray  # 3x3
+    d: np.ndarray  # distortion coefficients
+    distortion_model: str = "plumb_bob"
+
+
+@dataclass(frozen=True, slots=True)
+class Detection:
+    """One 2D detection: box centre and size in pixels, class name, score in [0, 1]."""
+
+    class_id: str
+    score: float
+    cx: float
+    cy: float
+    w: float
+    h: float
+
+
+@dataclass(frozen=True, slots=True)
+class Detections:
+    """All detections of one colour frame (vision_msgs/Detection2DArray)."""
+
+    topic: str
+    stamp_ns: int
+    frame_id: str
+    detections: tuple[Detection, ...] = field(default_factory=tuple)
+
+
+@dataclass(frozen=True, slots=True)
+class Transform:
+    """A rigid transform: pose of `child` in `parent` (one entry of tf2_msgs/TFMessage)."""
+
+    topic: str
+    stamp_ns: int
+    parent: str
+    child: str
+    translation: np.ndarray  # (3,)
+    rotation: np.ndarray  # quaternion (x, y, z, w)
+    static: bool = False
+
+
+Record = Scan | Odometry | Image | Depth | CameraInfo | Detections | Transform
+
+RECORD_KINDS: dict[type, str] = {
+    Scan: "scan",
+    Odometry: "odometry",
+    Image: "image",
+    Depth: "depth",
+    CameraInfo: "camera_info",
+    Detections: "detections",
+    Transform: "transform",
+}
