@@ -1,0 +1,226 @@
+"""`BagSource`: records from a ROS 1 `.bag`, a ROS 2 bag directory, or a bare `.mcap` / `.db3` file.
+
+Only the contract topics (configured names) are converted. Records leave a reorder heap in header-stamp
+order once the bag's log time has moved `reorder_window_s` past their stamp; a record older than the
+last one emitted is skipped as "out-of-order stamp" (a late static transform is re-stamped to the last
+emitted stamp instead, since it holds at any time). Bad messages are counted skips; an unreadable or
+truncated bag is one InputError naming the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from rosbags.highlevel import AnyReader
+
+from graphmap.config import Topics
+from graphmap.errors import InputError
+from graphmap.io import ros_convert as rc
+from graphmap.io.ros_types import ros1_typestore, ros2_typestore
+from graphmap.io.source import SkipCounter, TopicSummary, scan_detail
+from graphmap.records import Record, Transform
+
+Converter = Callable[[Any, str], list[Record]]
+
+_CONVERTERS: dict[str, Converter] = {
+    "scan": lambda m, t: [rc.scan_from_msg(m, t)],
+    "odom": lambda m, t: [rc.odometry_from_msg(m, t)],
+    "tf": lambda m, t: list(rc.transforms_from_msg(m, t, static=False)),
+    "tf_static": lambda m, t: list(rc.transforms_from_msg(m, t, static=True)),
+    "image": lambda m, t: [rc.image_from_msg(m, t)],
+    "camera_info": lambda m, t: [rc.camera_info_from_msg(m, t)],
+    "depth": lambda m, t: [rc.depth_from_msg(m, t)],
+    "detections": lambda m, t: [rc.detections_from_msg(m, t)],
+}
+
+
+def contract_types(topics: Topics) -> dict[str, tuple[str, str]]:
+    """Contract topic name -> (expected message type, converter kind)."""
+    return {
+        topics.scan: ("sensor_msgs/msg/LaserScan", "scan"),
+        topics.odom: ("nav_msgs/msg/Odometry", "odom"),
+        topics.tf: ("tf2_msgs/msg/TFMessage", "tf"),
+        topics.tf_static: ("tf2_msgs/msg/TFMessage", "tf_static"),
+        topics.color_image: ("sensor_msgs/msg/Image", "image"),
+        topics.camera_info: ("sensor_msgs/msg/CameraInfo", "camera_info"),
+        topics.depth_image: ("sensor_msgs/msg/Image", "depth"),
+        topics.detections: ("vision_msgs/msg/Detection2DArray", "detections"),
+    }
+
+
+ALSO_ACCEPTED: dict[str, frozenset[str]] = {
+    "tf2_msgs/msg/TFMessage": frozenset({"tf/msg/tfMessage"}),  # old ROS 1 bags; same layout
+}
+
+
+def _detail(kind: str, msg: Any) -> str:
+    """Short description of one message of a contract topic."""
+    if kind == "scan":
+        return scan_detail(len(msg.ranges), float(msg.angle_min), float(msg.angle_increment))
+    if kind in ("image", "depth"):
+        return f"{msg.width}x{msg.height} {msg.encoding}"
+    if kind == "camera_info":
+        return f"{msg.width}x{msg.height} {msg.distortion_model}"
+    if kind == "odom":
+        return f"{msg.header.frame_id} -> {msg.child_frame_id}"
+    if kind in ("tf", "tf_static"):
+        pairs = [f"{t.header.frame_id}->{t.child_frame_id}" for t in msg.transforms]
+        return f"{len(pairs)} transforms: " + ", ".join(pairs[:4]) + (", ..." if len(pairs) > 4 else "")
+    if kind == "detections":
+        return f"{len(msg.detections)} detections in the first message"
+    return ""
+
+
+class BagSource:
+    """A rosbag read through rosbags' AnyReader (see module docstring)."""
+
+    def __init__(self, path: Path, topics: Topics, reorder_window_s: float = 0.5) -> None:
+        self.path = Path(path)
+        self.topics = topics
+        self.window_ns = int(round(reorder_window_s * 1e9))
+        self.skips = SkipCounter()
+        self._contract = contract_types(topics)
+        with self._open():
+            pass  # fail early on a missing or unreadable bag
+
+    @contextmanager
+    def _open(self) -> Iterator[AnyReader]:
+        if not self.path.exists():
+            raise InputError(f"{self.path}: no such file or directory")
+        ts = ros1_typestore() if self.path.suffix == ".bag" else ros2_typestore()
+        try:
+            reader = AnyReader([self.path], default_typestore=ts)
+            reader.open()
+        except Exception as exc:  # rosbags raises several kinds on corrupt input
+            raise InputError(f"{self.path}: cannot read bag ({_oneline(exc)})") from None
+        try:
+            yield reader
+        finally:
+            try:
+                reader.close()
+            except Exception:
+                pass
+
+    def _wrong_type(self, conn: Any) -> str | None:
+        expected = self._contract[conn.topic][0]
+        if conn.msgtype != expected and conn.msgtype not in ALSO_ACCEPTED.get(expected, ()):
+            return f"unsupported message type {conn.msgtype} (expected {expected})"
+        return None
+
+    def summary(self) -> list[TopicSummary]:
+        """Every topic: type, count, first/last *log* time (from the index), detail from its first message."""
+        out = []
+        with self._open() as reader:
+            try:
+                for topic, info in sorted(reader.topics.items()):
+                    conns = info.connections
+                    msgtype = info.msgtype or ",".join(sorted({c.msgtype for c in conns}))
+                    first = last = None
+                    detail = ""
+                    if info.msgcount:
+                        first_msg = next(reader.messages(connections=conns), None)
+                        if first_msg is not None:
+                            first = first_msg[1]
+                            last = _last_log_time(reader, conns)
+                            detail = self._topic_detail(reader, topic, first_msg)
+                    out.append(TopicSummary(topic, msgtype, info.msgcount, first, last, detail))
+            except InputError:
+                raise
+            except Exception as exc:
+                raise InputError(f"{self.path}: cannot read bag ({_oneline(exc)})") from None
+        return out
+
+    def _topic_detail(self, reader: AnyReader, topic: str, first: tuple[Any, int, bytes]) -> str:
+        if topic not in self._contract:
+            return ""
+        conn, _, raw = first
+        if (why := self._wrong_type(conn)) is not None:
+            return why
+        try:
+            return _detail(self._contract[topic][1], reader.deserialize(raw, conn.msgtype))
+        except Exception as exc:
+            return f"first message unreadable ({_oneline(exc)})"
+
+    def records(self) -> Iterator[Record]:
+        """Contract records in nondecreasing header-stamp order (see module docstring).
+
+        Each pass recounts `skips` from zero.
+        """
+        self.skips = SkipCounter()
+        heap: list[tuple[int, int, Record]] = []
+        seq = 0
+        last: int | None = None
+
+        def emit(rec: Record) -> Iterator[Record]:
+            nonlocal last
+            if last is not None and rec.stamp_ns < last:
+                if isinstance(rec, Transform) and rec.static:
+                    rec = dataclasses.replace(rec, stamp_ns=last)
+                else:
+                    self.skips.add(rec.topic, "out-of-order stamp")
+                    return
+            last = rec.stamp_ns
+            yield rec
+
+        with self._open() as reader:
+            conns = [c for c in reader.connections if c.topic in self._contract]
+            if not conns:
+                return
+            messages = reader.messages(connections=conns)
+            while True:
+                try:
+                    item = next(messages)
+                except StopIteration:
+                    break
+                except Exception as exc:
+                    raise InputError(f"{self.path}: bag is truncated or corrupt ({_oneline(exc)})") from None
+                conn, log_ns, raw = item
+                for rec in self._convert(reader, conn, raw):
+                    heapq.heappush(heap, (rec.stamp_ns, seq, rec))
+                    seq += 1
+                while heap and heap[0][0] < log_ns - self.window_ns:
+                    yield from emit(heapq.heappop(heap)[2])
+            while heap:
+                yield from emit(heapq.heappop(heap)[2])
+
+    def _convert(self, reader: AnyReader, conn: Any, raw: bytes) -> list[Record]:
+        topic = conn.topic
+        if (why := self._wrong_type(conn)) is not None:
+            self.skips.add(topic, why)
+            return []
+        try:
+            msg = reader.deserialize(raw, conn.msgtype)
+        except Exception:
+            self.skips.add(topic, "deserialisation failed")
+            return []
+        try:
+            return _CONVERTERS[self._contract[topic][1]](msg, topic)
+        except rc.ConvertError as exc:
+            self.skips.add(topic, str(exc))
+        except Exception as exc:  # wrong sizes/fields in a foreign definition
+            self.skips.add(topic, f"bad message ({type(exc).__name__})")
+        return []
+
+
+def _last_log_time(reader: AnyReader, conns: list[Any]) -> int | None:
+    """Log time of the last message on `conns`, scanning back from the bag's end in growing windows."""
+    end, start = reader.end_time, reader.start_time
+    span = 1_000_000_000
+    while True:
+        lo = max(start, end - span)
+        last = None
+        for _, t, _ in reader.messages(connections=conns, start=lo):
+            last = t
+        if last is not None or lo <= start:
+            return last
+        span *= 4
+
+
+def _oneline(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 200 else text[:197] + "..."

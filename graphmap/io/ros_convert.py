@@ -1,0 +1,358 @@
+"""ROS message <-> record conversion, for ROS 2 and ROS 1 messages alike.
+
+Messages are read by field name (AnyReader builds its own classes from a bag's definitions, so
+`isinstance` is meaningless). A message that cannot become a record raises `ConvertError`, whose text
+is the skip reason a source counts. Writing takes a typestore (ROS 2 or ROS 1, see `ros_types`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from graphmap.geometry import quat_from_yaw, yaw_from_quat
+from graphmap.records import (
+    CameraInfo,
+    Depth,
+    Detection,
+    Detections,
+    Image,
+    Odometry,
+    Record,
+    Scan,
+    Transform,
+)
+
+NS = 1_000_000_000
+POSE_XY_YAW = (0, 1, 5)  # (x, y, yaw) rows/cols of a 6x6 ROS pose covariance
+
+MSGTYPES: dict[type, str] = {
+    Scan: "sensor_msgs/msg/LaserScan",
+    Odometry: "nav_msgs/msg/Odometry",
+    Image: "sensor_msgs/msg/Image",
+    Depth: "sensor_msgs/msg/Image",
+    CameraInfo: "sensor_msgs/msg/CameraInfo",
+    Detections: "vision_msgs/msg/Detection2DArray",
+    Transform: "tf2_msgs/msg/TFMessage",
+}
+"""Message type each record kind is written as."""
+
+
+class ConvertError(ValueError):
+    """A message that cannot be converted; the text is the skip reason."""
+
+
+# ---------------------------------------------------------------- message -> record
+
+
+def stamp_ns(header: Any) -> int:
+    """Header stamp as int nanoseconds (ROS 1 and ROS 2 Time both have sec/nanosec in rosbags)."""
+    return int(header.stamp.sec) * NS + int(header.stamp.nanosec)
+
+
+def _field(msg: Any, *names: str) -> Any:
+    for name in names:
+        if hasattr(msg, name):
+            return getattr(msg, name)
+    raise ConvertError(f"message has no field {'/'.join(names)}")
+
+
+def scan_from_msg(msg: Any, topic: str) -> Scan:
+    """sensor_msgs/LaserScan -> Scan (ranges as float32, NaN/inf kept)."""
+    return Scan(
+        topic=topic,
+        stamp_ns=stamp_ns(msg.header),
+        frame_id=msg.header.frame_id,
+        angle_min=float(msg.angle_min),
+        angle_increment=float(msg.angle_increment),
+        range_min=float(msg.range_min),
+        range_max=float(msg.range_max),
+        ranges=np.array(msg.ranges, dtype=np.float32),
+    )
+
+
+def covariance_xy_yaw(cov36: Any) -> np.ndarray | None:
+    """3x3 (x, y, yaw) block of a row-major 6x6 pose covariance; None when it is all zero."""
+    cov = np.asarray(cov36, dtype=float)
+    if cov.size != 36:
+        raise ConvertError(f"pose covariance has {cov.size} values, expected 36")
+    if not np.any(cov):
+        return None
+    return cov.reshape(6, 6)[np.ix_(POSE_XY_YAW, POSE_XY_YAW)].copy()
+
+
+def odometry_from_msg(msg: Any, topic: str) -> Odometry:
+    """nav_msgs/Odometry -> planar Odometry (x, y, yaw and the (x, y, yaw) covariance block)."""
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    return Odometry(
+        topic=topic,
+        stamp_ns=stamp_ns(msg.header),
+        frame_id=msg.header.frame_id,
+        child_frame_id=msg.child_frame_id,
+        x=float(p.x),
+        y=float(p.y),
+        yaw=yaw_from_quat(np.array([q.x, q.y, q.z, q.w], dtype=float)),
+        covariance=covariance_xy_yaw(msg.pose.covariance),
+    )
+
+
+def transforms_from_msg(msg: Any, topic: str, static: bool) -> list[Transform]:
+    """tf2_msgs/TFMessage -> one Transform per entry."""
+    out = []
+    for ts in msg.transforms:
+        t, r = ts.transform.translation, ts.transform.rotation
+        out.append(
+            Transform(
+                topic=topic,
+                stamp_ns=stamp_ns(ts.header),
+                parent=ts.header.frame_id,
+                child=ts.child_frame_id,
+                translation=np.array([t.x, t.y, t.z], dtype=float),
+                rotation=np.array([r.x, r.y, r.z, r.w], dtype=float),
+                static=static,
+            )
+        )
+    return out
+
+
+def _pixels(msg: Any, dtype: np.dtype, channels: int) -> np.ndarray:
+    """(H, W[, C]) view of an Image's data honouring `step` padding; ConvertError on short data."""
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)
+    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
+    row = w * channels * dtype.itemsize
+    if step < row:
+        raise ConvertError(f"image step {step} is less than width*bytes per pixel {row}")
+    if data.size < h * step:
+        raise ConvertError(f"image data has {data.size} bytes, expected height*step = {h * step}")
+    rows = data[: h * step].reshape(h, step)[:, :row]
+    arr = np.ascontiguousarray(rows).view(dtype)
+    return arr.reshape(h, w, channels) if channels > 1 else arr.reshape(h, w)
+
+
+def image_from_msg(msg: Any, topic: str) -> Image:
+    """sensor_msgs/Image rgb8 or bgr8 -> Image (RGB uint8)."""
+    enc = str(msg.encoding).lower()
+    if enc not in ("rgb8", "bgr8"):
+        raise ConvertError(f"unsupported encoding {msg.encoding}")
+    rgb = _pixels(msg, np.dtype(np.uint8), 3)
+    rgb = np.ascontiguousarray(rgb[..., ::-1]) if enc == "bgr8" else rgb.copy()
+    return Image(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=msg.header.frame_id, rgb=rgb)
+
+
+def depth_from_msg(msg: Any, topic: str) -> Depth:
+    """sensor_msgs/Image 16UC1 (mm) or 32FC1 (m) -> Depth in metres (0 = no return)."""
+    enc = str(msg.encoding).upper()
+    order = ">" if msg.is_bigendian else "<"
+    if enc in ("16UC1", "MONO16"):
+        depth = _pixels(msg, np.dtype(order + "u2"), 1).astype(np.float32) / np.float32(1000.0)
+    elif enc == "32FC1":
+        depth = _pixels(msg, np.dtype(order + "f4"), 1).astype(np.float32)
+        depth[~np.isfinite(depth) | (depth < 0)] = 0.0
+    else:
+        raise ConvertError(f"unsupported encoding {msg.encoding}")
+    return Depth(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=msg.header.frame_id, depth_m=depth)
+
+
+def camera_info_from_msg(msg: Any, topic: str) -> CameraInfo:
+    """sensor_msgs/CameraInfo -> CameraInfo (ROS 1 `K`/`D` or ROS 2 `k`/`d`)."""
+    k = np.asarray(_field(msg, "k", "K"), dtype=float)
+    if k.size != 9:
+        raise ConvertError(f"camera matrix has {k.size} values, expected 9")
+    return CameraInfo(
+        topic=topic,
+        stamp_ns=stamp_ns(msg.header),
+        frame_id=msg.header.frame_id,
+        width=int(msg.width),
+        height=int(msg.height),
+        k=k.reshape(3, 3).copy(),
+        d=np.array(_field(msg, "d", "D"), dtype=float),
+        distortion_model=str(msg.distortion_model),
+    )
+
+
+def _hypothesis(result: Any) -> tuple[str, float]:
+    """(class, score) of one ObjectHypothesisWithPose: 4.x `hypothesis.class_id` or 1.x/2.x `id`."""
+    hyp = getattr(result, "hypothesis", result)
+    cls = getattr(hyp, "class_id", None)
+    if cls is None:
+        cls = getattr(hyp, "id", None)
+    if cls is None:
+        raise ConvertError("detection hypothesis has no class_id")
+    return str(cls), float(hyp.score)
+
+
+def detections_from_msg(msg: Any, topic: str) -> Detections:
+    """vision_msgs/Detection2DArray -> Detections (best-scoring hypothesis per detection).
+
+    Detections without hypotheses are dropped. The box centre is `center.position.x/y` (4.x) or
+    `center.x/y` (geometry_msgs/Pose2D of vision_msgs 1.x-3.x).
+    """
+    out = []
+    for det in msg.detections:
+        if not len(det.results):
+            continue
+        cls, score = max((_hypothesis(r) for r in det.results), key=lambda cs: cs[1])
+        center = det.bbox.center
+        pos = getattr(center, "position", center)
+        size_x, size_y = float(det.bbox.size_x), float(det.bbox.size_y)
+        out.append(Detection(cls, score, float(pos.x), float(pos.y), size_x, size_y))
+    hdr = msg.header
+    return Detections(topic=topic, stamp_ns=stamp_ns(hdr), frame_id=hdr.frame_id, detections=tuple(out))
+
+
+# ---------------------------------------------------------------- record -> message
+
+
+def _t(ts: Any, name: str) -> Any:
+    return ts.types[name]
+
+
+def header(ts: Any, stamp: int, frame_id: str) -> Any:
+    """std_msgs/Header for either store (ROS 1 adds seq = 0)."""
+    sec, nsec = divmod(int(stamp), NS)
+    time = _t(ts, "builtin_interfaces/msg/Time")(sec=sec, nanosec=nsec)
+    cls = _t(ts, "std_msgs/msg/Header")
+    if "seq" in cls.__dataclass_fields__:
+        return cls(seq=0, stamp=time, frame_id=frame_id)
+    return cls(stamp=time, frame_id=frame_id)
+
+
+def _pose(ts: Any, xyz: Any, quat: Any) -> Any:
+    point = _t(ts, "geometry_msgs/msg/Point")(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
+    x, y, z, w = (float(v) for v in quat)
+    q = _t(ts, "geometry_msgs/msg/Quaternion")(x=x, y=y, z=z, w=w)
+    return _t(ts, "geometry_msgs/msg/Pose")(position=point, orientation=q)
+
+
+def _kw(ts: Any, msgtype: str, **fields: Any) -> Any:
+    """Build a message, renaming lower-case ROS 2 field names to ROS 1 upper-case ones where needed."""
+    cls = _t(ts, msgtype)
+    names = cls.__dataclass_fields__
+    return cls(**{(k if k in names else k.upper()): v for k, v in fields.items()})
+
+
+def scan_to_msg(ts: Any, r: Scan) -> Any:
+    n = len(r.ranges)
+    return _t(ts, "sensor_msgs/msg/LaserScan")(
+        header=header(ts, r.stamp_ns, r.frame_id),
+        angle_min=float(r.angle_min),
+        angle_max=float(r.angle_min + r.angle_increment * max(n - 1, 0)),
+        angle_increment=float(r.angle_increment),
+        time_increment=0.0,
+        scan_time=0.0,
+        range_min=float(r.range_min),
+        range_max=float(r.range_max),
+        ranges=np.asarray(r.ranges, dtype=np.float32),
+        intensities=np.zeros(0, dtype=np.float32),
+    )
+
+
+def odometry_to_msg(ts: Any, r: Odometry) -> Any:
+    cov = np.zeros((6, 6))
+    if r.covariance is not None:
+        cov[np.ix_(POSE_XY_YAW, POSE_XY_YAW)] = np.asarray(r.covariance, dtype=float).reshape(3, 3)
+    pwc = _t(ts, "geometry_msgs/msg/PoseWithCovariance")(
+        pose=_pose(ts, (r.x, r.y, 0.0), quat_from_yaw(r.yaw)), covariance=cov.reshape(36)
+    )
+    v3 = _t(ts, "geometry_msgs/msg/Vector3")
+    twist = _t(ts, "geometry_msgs/msg/Twist")(linear=v3(x=0.0, y=0.0, z=0.0), angular=v3(x=0.0, y=0.0, z=0.0))
+    twc = _t(ts, "geometry_msgs/msg/TwistWithCovariance")(twist=twist, covariance=np.zeros(36))
+    return _t(ts, "nav_msgs/msg/Odometry")(
+        header=header(ts, r.stamp_ns, r.frame_id), child_frame_id=r.child_frame_id, pose=pwc, twist=twc
+    )
+
+
+def image_to_msg(ts: Any, r: Image) -> Any:
+    rgb = np.ascontiguousarray(r.rgb, dtype=np.uint8)
+    h, w = rgb.shape[:2]
+    return _t(ts, "sensor_msgs/msg/Image")(
+        header=header(ts, r.stamp_ns, r.frame_id), height=h, width=w, encoding="rgb8",
+        is_bigendian=0, step=w * 3, data=rgb.reshape(-1),
+    )
+
+
+def depth_to_msg(ts: Any, r: Depth, encoding: str = "32FC1") -> Any:
+    """Depth -> Image as 32FC1 metres or 16UC1 millimetres (rounded, clipped to uint16)."""
+    d = np.asarray(r.depth_m, dtype=np.float32)
+    h, w = d.shape
+    if encoding == "32FC1":
+        data, step = np.ascontiguousarray(d, dtype="<f4").view(np.uint8).reshape(-1), w * 4
+    elif encoding == "16UC1":
+        mm = np.clip(np.rint(np.nan_to_num(d, nan=0.0, posinf=0.0, neginf=0.0) * 1000.0), 0, 65535)
+        data, step = np.ascontiguousarray(mm, dtype="<u2").view(np.uint8).reshape(-1), w * 2
+    else:
+        raise ValueError(f"depth encoding {encoding!r}: expected 32FC1 or 16UC1")
+    return _t(ts, "sensor_msgs/msg/Image")(
+        header=header(ts, r.stamp_ns, r.frame_id), height=h, width=w, encoding=encoding,
+        is_bigendian=0, step=step, data=data,
+    )
+
+
+def camera_info_to_msg(ts: Any, r: CameraInfo) -> Any:
+    k = np.asarray(r.k, dtype=float).reshape(9)
+    p = np.zeros((3, 4))
+    p[:, :3] = k.reshape(3, 3)
+    roi = _t(ts, "sensor_msgs/msg/RegionOfInterest")(
+        x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+    )
+    return _kw(
+        ts, "sensor_msgs/msg/CameraInfo",
+        header=header(ts, r.stamp_ns, r.frame_id), height=int(r.height), width=int(r.width),
+        distortion_model=r.distortion_model, d=np.asarray(r.d, dtype=float).reshape(-1), k=k,
+        r=np.eye(3).reshape(9), p=p.reshape(12), binning_x=0, binning_y=0, roi=roi,
+    )
+
+
+def detections_to_msg(ts: Any, r: Detections) -> Any:
+    hdr = header(ts, r.stamp_ns, r.frame_id)
+    cov = _t(ts, "geometry_msgs/msg/PoseWithCovariance")
+    dets = []
+    for d in r.detections:
+        hyp = _t(ts, "vision_msgs/msg/ObjectHypothesis")(class_id=d.class_id, score=float(d.score))
+        result = _t(ts, "vision_msgs/msg/ObjectHypothesisWithPose")(
+            hypothesis=hyp, pose=cov(pose=_pose(ts, (0, 0, 0), (0, 0, 0, 1)), covariance=np.zeros(36))
+        )
+        center = _t(ts, "vision_msgs/msg/Pose2D")(
+            position=_t(ts, "vision_msgs/msg/Point2D")(x=float(d.cx), y=float(d.cy)), theta=0.0
+        )
+        bbox = _t(ts, "vision_msgs/msg/BoundingBox2D")(center=center, size_x=float(d.w), size_y=float(d.h))
+        dets.append(_t(ts, "vision_msgs/msg/Detection2D")(header=hdr, results=[result], bbox=bbox, id=""))
+    return _t(ts, "vision_msgs/msg/Detection2DArray")(header=hdr, detections=dets)
+
+
+def tf_to_msg(ts: Any, transforms: list[Transform]) -> Any:
+    """Several Transforms -> one tf2_msgs/TFMessage."""
+    v3, q4 = _t(ts, "geometry_msgs/msg/Vector3"), _t(ts, "geometry_msgs/msg/Quaternion")
+    out = []
+    for r in transforms:
+        t, q = np.asarray(r.translation, dtype=float), np.asarray(r.rotation, dtype=float)
+        tf = _t(ts, "geometry_msgs/msg/Transform")(
+            translation=v3(x=t[0], y=t[1], z=t[2]), rotation=q4(x=q[0], y=q[1], z=q[2], w=q[3])
+        )
+        out.append(
+            _t(ts, "geometry_msgs/msg/TransformStamped")(
+                header=header(ts, r.stamp_ns, r.parent), child_frame_id=r.child, transform=tf
+            )
+        )
+    return _t(ts, "tf2_msgs/msg/TFMessage")(transforms=out)
+
+
+def record_to_msg(ts: Any, record: Record, depth_encoding: str = "32FC1") -> tuple[str, Any]:
+    """Any record -> (msgtype, message) built from typestore `ts`."""
+    match record:
+        case Scan():
+            return MSGTYPES[Scan], scan_to_msg(ts, record)
+        case Odometry():
+            return MSGTYPES[Odometry], odometry_to_msg(ts, record)
+        case Image():
+            return MSGTYPES[Image], image_to_msg(ts, record)
+        case Depth():
+            return MSGTYPES[Depth], depth_to_msg(ts, record, depth_encoding)
+        case CameraInfo():
+            return MSGTYPES[CameraInfo], camera_info_to_msg(ts, record)
+        case Detections():
+            return MSGTYPES[Detections], detections_to_msg(ts, record)
+        case Transform():
+            return MSGTYPES[Transform], tf_to_msg(ts, [record])
+    raise TypeError(f"not a record: {type(record).__name__}")
