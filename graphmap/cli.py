@@ -1,0 +1,225 @@
+"""Thin command-line interface: `graphmap run | info | sim`."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from graphmap import __version__
+from graphmap.config import Config, load_config
+from graphmap.errors import GraphmapError
+
+
+def _config(args: argparse.Namespace) -> Config:
+    return load_config(args.config, args.set)
+
+
+def _add_config_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", type=Path, help="YAML file overriding config/default.yaml")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+        help="override one setting (repeatable), e.g. --set semantic.reuse_radius_m=1.0",
+    )
+
+
+def _default_run_dir() -> Path:
+    runs = Path("runs")
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    out, n = runs / stamp, 1
+    while out.exists():
+        out, n = runs / f"{stamp}-{n}", n + 1
+    return out
+
+
+def _link_latest(out_dir: Path) -> None:
+    """Point runs/latest at this run (atomically replacing the old link)."""
+    link = out_dir.parent / "latest"
+    tmp = out_dir.parent / f".latest-{os.getpid()}"
+    tmp.unlink(missing_ok=True)
+    tmp.symlink_to(out_dir.name)
+    os.replace(tmp, link)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from graphmap.io.source import open_source
+    from graphmap.pipeline import Pipeline
+    from graphmap.progress import Progress
+
+    config = _config(args)
+    if args.source is None:
+        from graphmap.sample import ensure_sample
+
+        source_path = ensure_sample(config, log=lambda m: print(m, file=sys.stderr))
+    else:
+        source_path = args.source
+    source = open_source(source_path, config.topics, config.run.reorder_window_s)
+    out_dir = args.out if args.out is not None else _default_run_dir()
+    total = sum(s.count for s in source.summary())
+    show = config.run.progress and not args.no_progress and sys.stderr.isatty()
+    with Progress(total=total, enabled=show, desc=source_path.name) as progress:
+        result = Pipeline(config).run(source, out_dir, on_record=progress.update)
+    if args.out is None:
+        _link_latest(out_dir)
+    rep = result.report
+    rtf = rep["real_time_factor"]
+    print(
+        f"{source_path}: {rep['records_read']} records read, {rep['records_skipped']} skipped; "
+        f"{rep['data_duration_s']:.1f} s of data in {rep['wall_time_s']:.2f} s"
+        + (f" ({rtf:.0f}x real time)" if rtf else "")
+    )
+    print(f"odometry: {len(result.odometry)} poses, {rep['odometry']['path_length_m']:.1f} m")
+    print(f"wrote {out_dir}/: " + ", ".join(rep["outputs"]))
+    return 0
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    from graphmap.io.source import open_source
+
+    config = _config(args)
+    source = open_source(args.source, config.topics, config.run.reorder_window_s)
+    summaries = source.summary()
+    stamps = [(s.first_ns, s.last_ns) for s in summaries if s.first_ns is not None]
+    print(f"source:   {source.path}")
+    if stamps:
+        first, last = min(a for a, _ in stamps), max(b for _, b in stamps)
+        print(f"duration: {(last - first) / 1e9:.3f} s  ({first / 1e9:.6f} .. {last / 1e9:.6f})")
+    print(f"messages: {sum(s.count for s in summaries)}")
+    width = max([len(s.topic) for s in summaries] + [5])
+    twidth = max([len(s.msgtype) for s in summaries] + [4])
+    print(f"{'topic':<{width}}  {'type':<{twidth}}  {'count':>7}  {'rate Hz':>8}  detail")
+    for s in summaries:
+        rate = ""
+        if s.count > 1 and s.first_ns is not None and s.last_ns > s.first_ns:
+            rate = f"{(s.count - 1) / ((s.last_ns - s.first_ns) / 1e9):.3f}"
+        print(f"{s.topic:<{width}}  {s.msgtype:<{twidth}}  {s.count:>7}  {rate:>8}  {s.detail}")
+    return 0
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    from graphmap.sim.simulate import simulate
+
+    config = _config(args)
+    start = time.perf_counter()
+    result = simulate(args.out, seed=args.seed, duration_s=args.duration, config=config, world=args.world)
+    print(f"simulated {args.duration:g} s (seed {args.seed}, world {args.world}) in {time.perf_counter() - start:.1f} s")
+    print(f"bag: {result.bag_path}")
+    for topic, count in sorted(result.message_counts.items()):
+        print(f"  {topic}: {count}")
+    print(f"ground truth: {result.ground_truth_tum}, {result.ground_truth_json}")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    import json
+
+    from graphmap.errors import InputError
+    from graphmap.evaluation.bench import BenchOptions, format_table, score_estimate
+    from graphmap.evaluation.load import load_series
+    from graphmap.evaluation.relations import read_relations
+    from graphmap.io.atomic import atomic_write_json
+
+    if args.gt is None and args.relations is None:
+        raise InputError("nothing to score against: give --gt GROUND_TRUTH and/or --relations FILE")
+    topics = _config(args).topics
+    opts = BenchOptions(
+        align=args.align,
+        scale=args.scale,
+        max_diff_ns=round(args.max_diff * 1e9),
+        delta=args.delta,
+        delta_unit=args.delta_unit,
+        segments_m=tuple(args.segments),
+        relation_max_diff_ns=round(args.relation_max_diff * 1e9),
+    )
+    gt = load_series(args.gt, topics) if args.gt is not None else None
+    relations = read_relations(args.relations) if args.relations is not None else None
+    results = [score_estimate(load_series(spec, topics), gt, relations, opts) for spec in args.estimates]
+    print(format_table(results))
+    if args.json is not None:
+        atomic_write_json(args.json, {
+            "ground_truth": args.gt, "relations": str(args.relations) if args.relations else None,
+            "options": {**opts.__dict__, "segments_m": list(opts.segments_m)},
+            "results": [r.summary for r in results],
+        })
+        print(f"wrote {args.json}")
+    if args.plot is not None:
+        from graphmap.evaluation.plots import plot_result
+
+        for r in results:
+            for path in plot_result(r, args.plot):
+                print(f"wrote {path}")
+    return 0
+
+
+def _floats_list(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated lengths in metres, got {text!r}") from None
+    if not values or any(v <= 0 for v in values):
+        raise argparse.ArgumentTypeError(f"segment lengths must be positive, got {text!r}")
+    return values
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="graphmap", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"graphmap {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="map a log or bag (default: the built-in sample)")
+    run.add_argument("source", nargs="?", type=Path, help="ROS 1/2 bag, .mcap, .db3 or CARMEN log")
+    run.add_argument("--out", type=Path, help="run directory (default runs/<timestamp>, linked as runs/latest)")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_config_options(run)
+    run.set_defaults(func=cmd_run)
+
+    info = sub.add_parser("info", help="topics, types, counts, duration and rates of a source")
+    info.add_argument("source", type=Path)
+    _add_config_options(info)
+    info.set_defaults(func=cmd_info)
+
+    sim = sub.add_parser("sim", help="simulate a run: ROS 2 bag (mcap) plus ground truth")
+    sim.add_argument("--out", type=Path, required=True, help="output directory (must not exist or be empty)")
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--duration", type=float, default=120.0, help="seconds of simulated time")
+    sim.add_argument("--world", default="default", help="world to simulate (default, twin_rooms)")
+    _add_config_options(sim)
+    sim.set_defaults(func=cmd_sim)
+
+    bench = sub.add_parser("bench", help="drift of estimated trajectories against ground truth or relations")
+    bench.add_argument("estimates", nargs="+", metavar="ESTIMATE",
+                       help="TUM, KITTI, CARMEN log, run directory or bag:/topic (several: one comparison table)")
+    bench.add_argument("--gt", help="ground truth trajectory (same formats)")
+    bench.add_argument("--relations", type=Path, help="Kümmerle et al. relations file (t1 t2 x y z roll pitch yaw)")
+    bench.add_argument("--align", choices=["se2", "se3", "none"], default="se3", help="alignment before ATE")
+    bench.add_argument("--scale", action="store_true", help="also estimate a scale in the alignment (Sim(3))")
+    bench.add_argument("--max-diff", type=float, default=0.01, help="timestamp association tolerance [s]")
+    bench.add_argument("--delta", type=float, default=1.0, help="RPE pose-pair spacing")
+    bench.add_argument("--delta-unit", choices=["m", "f"], default="m", help="RPE spacing in metres or frames")
+    bench.add_argument("--segments", type=_floats_list, default=[1.0, 2.0, 5.0, 10.0, 20.0, 50.0],
+                       help="drift segment lengths [m], comma-separated")
+    bench.add_argument("--relation-max-diff", type=float, default=0.001,
+                       help="tolerance matching relation stamps to poses [s]")
+    bench.add_argument("--plot", type=Path, metavar="DIR", help="write PNG plots into DIR")
+    bench.add_argument("--json", type=Path, metavar="FILE", help="write all results as JSON")
+    _add_config_options(bench)
+    bench.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except GraphmapError as exc:
+        print(f"graphmap {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("graphmap: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
