@@ -1,11 +1,13 @@
 """The CLI end to end on real files: info and run on the Intel log, clear one-line errors."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from graphmap.cli import main
 from graphmap.io.tum import parse_stamp, read_tum
@@ -67,3 +69,45 @@ def test_run_without_odometry_names_the_topic(tmp_path: Path):
     assert result.returncode == 2
     assert "/odom" in result.stderr and "scans_only.clf" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_sim_then_info_and_run(tmp_path: Path, capsys):
+    sim_dir = tmp_path / "sim"
+    assert main(["sim", "--out", str(sim_dir), "--seed", "4", "--duration", "8"]) == 0
+    assert (sim_dir / "ground_truth.tum").exists() and (sim_dir / "ground_truth.json").exists()
+    assert main(["info", str(sim_dir / "sample.mcap")]) == 0
+    out = capsys.readouterr().out
+    assert "/camera/color/image_raw" in out and "sensor_msgs/msg/LaserScan" in out
+    run_dir = tmp_path / "run"
+    assert main(["run", str(sim_dir / "sample.mcap"), "--out", str(run_dir), "--no-progress"]) == 0
+    report = json.loads((run_dir / "report.json").read_text())
+    truth_stamps, _ = read_tum(sim_dir / "ground_truth.tum")
+    odom_stamps, _ = read_tum(run_dir / "odometry.tum")
+    np.testing.assert_array_equal(odom_stamps, truth_stamps)  # one pose per /odom message, exact stamps
+    assert report["topics"]["/camera/color/image_raw"]["rate_hz"] == pytest.approx(15.0, rel=0.02)
+    assert report["topics"]["/scan"]["rate_hz"] == pytest.approx(10.0, rel=0.02)
+    assert report["records_skipped"] == 0
+    traj_stamps, _ = read_tum(run_dir / "trajectory.tum")
+    assert len(traj_stamps) > len(odom_stamps)  # odometry stamps plus every scan stamp inside their span
+    assert main(["sim", "--out", str(sim_dir)]) == 2  # never overwrites a run
+    assert "sim" in capsys.readouterr().err
+
+
+def test_default_run_uses_the_built_in_sample(tmp_path: Path):
+    """The README's first command: `graphmap run` with no source, in a fresh cache and working directory."""
+    env = {**os.environ, "GRAPHMAP_CACHE": str(tmp_path / "cache")}
+    result = subprocess.run([sys.executable, "-m", "graphmap.cli", "run"], cwd=tmp_path, env=env,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    latest = tmp_path / "runs" / "latest"
+    assert latest.is_symlink()
+    report = json.loads((latest / "report.json").read_text())
+    assert report["records_skipped"] == 0 and report["data_duration_s"] > 100
+    stamps, poses = read_tum(latest / "odometry.tum")
+    assert len(stamps) == report["topics"]["/odom"]["read"] > 5000
+    assert "generating the built-in sample" in result.stderr
+    # the second run reuses the cached sample
+    again = subprocess.run([sys.executable, "-m", "graphmap.cli", "run"], cwd=tmp_path, env=env,
+                           capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "generating" not in again.stderr
+    assert len(list((tmp_path / "runs").iterdir())) == 3  # two runs and the latest link
