@@ -14,10 +14,10 @@ from graphmap.errors import GraphmapError, InputError
 from graphmap.evaluation.bench import BenchOptions, score_estimate
 from graphmap.evaluation.load import load_series
 from graphmap.evaluation.metrics import associate_and_align, ate, rpe
-from graphmap.evaluation.poses import PoseSeries, se3_from_quaternions
+from graphmap.evaluation.poses import PoseSeries, planar, se3_from_quaternions
 from graphmap.evaluation.relations import read_relations
 from graphmap.geometry import quat_from_rpy
-from graphmap.io.tum import format_stamp
+from graphmap.io.tum import format_stamp, write_tum
 
 from conftest import SHARED
 
@@ -101,10 +101,6 @@ def test_ate_agrees_with_evo_on_intel_pair(config, tmp_path: Path):
     for name in ("gmapping", "rawodom"):
         series = load_series(SLAM / f"intel_kf910_{name}.clf", config.topics)
         files[name] = tmp_path / f"{name}.tum"
-        assert main(["bench", str(SLAM / f"intel_kf910_{name}.clf"), "--gt", str(SLAM / f"intel_kf910_{name}.clf"),
-                     "--json", str(tmp_path / f"{name}_self.json")]) == 0
-        from graphmap.evaluation.poses import planar
-        from graphmap.io.tum import write_tum
         write_tum(files[name], series.stamps_ns, planar(series.poses))
     gt, est = load_series(files["gmapping"], config.topics), load_series(files["rawodom"], config.topics)
     pair = associate_and_align(est, gt, 10_000_000, "se3", False)
@@ -114,8 +110,8 @@ def test_ate_agrees_with_evo_on_intel_pair(config, tmp_path: Path):
     _assert_stats_match(ate(pair)["trans"], ape)
     se2 = associate_and_align(est, gt, 10_000_000, "se2", False)
     np.testing.assert_allclose(ate(se2)["trans"], ate(pair)["trans"], atol=1e-6)  # planar: SE(2) == SE(3)
-    self_score = json.loads((tmp_path / "gmapping_self.json").read_text())["results"][0]
-    assert self_score["ate"]["trans_m"]["max"] < 1e-6  # a trajectory against itself scores zero
+    itself = ate(associate_and_align(gt, gt, 10_000_000, "se3", False))
+    assert itself["trans"].max() < 1e-6 and itself["rot"].max() < 1e-6
 
 
 def _write_tum_lines(path: Path, lines: list[str]) -> Path:
@@ -165,3 +161,32 @@ def test_cli_bench_errors_are_one_line(tmp_path: Path, capsys):
     assert "bad.tum:2" in err and len(err.strip().splitlines()) == 1
     assert main(["bench", str(bad)]) == 2
     assert "--gt" in capsys.readouterr().err
+
+
+def test_every_trajectory_format_loads_the_same_poses(tmp_path: Path, config):
+    """TUM file, KITTI file, run directory and bag topic of one simulated run give the same poses."""
+    sim_dir, run_dir = tmp_path / "sim", tmp_path / "run"
+    assert main(["sim", "--out", str(sim_dir), "--duration", "6", "--seed", "2"]) == 0
+    assert main(["run", str(sim_dir / "sample.mcap"), "--out", str(run_dir), "--no-progress"]) == 0
+    from_bag = load_series(f"{sim_dir / 'sample.mcap'}:/odom", config.topics)
+    from_tum = load_series(run_dir / "odometry.tum", config.topics)
+    from_run = load_series(run_dir, config.topics)  # its trajectory.tum: odometry plus scan stamps
+    np.testing.assert_array_equal(from_bag.stamps_ns, from_tum.stamps_ns)
+    np.testing.assert_allclose(from_bag.poses, from_tum.poses, atol=1e-6)
+    assert set(from_tum.stamps_ns) <= set(from_run.stamps_ns)
+    kitti = tmp_path / "poses.txt"
+    kitti.write_text("".join(" ".join(f"{v:.9f}" for v in p[:3].ravel()) + "\n" for p in from_tum.poses))
+    from_kitti = load_series(kitti, config.topics)
+    assert from_kitti.indexed and len(from_kitti) == len(from_tum)
+    np.testing.assert_allclose(from_kitti.poses, from_tum.poses, atol=1e-6)
+    with pytest.raises(GraphmapError, match="KITTI"):
+        associate_and_align(from_kitti, from_tum, 10_000_000)
+    with pytest.raises(InputError, match="no topic /nope"):
+        load_series(f"{sim_dir / 'sample.mcap'}:/nope", config.topics)
+    with pytest.raises(InputError, match="needs a topic"):
+        load_series(sim_dir / "sample.mcap", config.topics)
+    # odometry against the simulator's ground truth: the drift the simulator was built with (1-3 %)
+    gt = load_series(sim_dir / "ground_truth.tum", config.topics)
+    score = score_estimate(from_run, gt, None, BenchOptions(align="none", segments_m=(2.0,)))
+    assert score.summary["ate"]["associated"] == len(gt)
+    assert 0.0 < score.summary["drift"]["trans_pct"] < 6.0
