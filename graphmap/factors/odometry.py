@@ -1,0 +1,49 @@
+"""Odometry between-factors: the T265 (or wheel) motion between two keyframes.
+
+The measurement is the odometry pose of keyframe j in the frame of keyframe i, Z = O_i⁻¹ O_j. Its covariance
+is the message covariance when that is meaningful — the pose covariance grew between the two stamps, as an
+integrating odometry reports — rotated into keyframe i's frame; otherwise (zero, constant or shrinking
+covariances, as the T265 reports) configured sigmas scaled with the distance and the turn travelled.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from graphmap.config import OdometryNoise
+from graphmap.geometry import se2_between
+
+
+def odometry_delta(odom_i: np.ndarray, odom_j: np.ndarray) -> np.ndarray:
+    """Relative motion (x, y, yaw) from pose i to pose j of the odometry frame."""
+    return se2_between(odom_i, odom_j)
+
+
+def scaled_covariance(delta: np.ndarray, noise: OdometryNoise) -> np.ndarray:
+    """Diagonal covariance growing with the distance and the turn of one motion."""
+    dist = float(np.hypot(delta[0], delta[1]))
+    sigma_xy = max(noise.sigma_xy_min_m, noise.sigma_xy_per_m * dist)
+    sigma_yaw = max(noise.sigma_yaw_min_rad, noise.sigma_yaw_per_rad * abs(float(delta[2])))
+    return np.diag([sigma_xy**2, sigma_xy**2, sigma_yaw**2])
+
+
+def message_covariance(odom_i: np.ndarray, cov_i: np.ndarray | None, cov_j: np.ndarray | None) -> np.ndarray | None:
+    """The motion's covariance from the messages' pose covariances, or None when they carry no information
+    about this motion (missing, or not grown by a positive-definite amount)."""
+    if cov_i is None or cov_j is None:
+        return None
+    grown = np.asarray(cov_j, float) - np.asarray(cov_i, float)
+    grown = (grown + grown.T) / 2
+    if np.linalg.eigvalsh(grown).min() <= 1e-12:
+        return None
+    c, s = np.cos(odom_i[2]), np.sin(odom_i[2])
+    rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # odom frame -> frame of pose i
+    return rot @ grown @ rot.T
+
+
+def odometry_covariance(
+    odom_i: np.ndarray, odom_j: np.ndarray, cov_i: np.ndarray | None, cov_j: np.ndarray | None, noise: OdometryNoise
+) -> np.ndarray:
+    """Covariance of the odometry motion i -> j (see the module doc for which source is used)."""
+    from_messages = message_covariance(odom_i, cov_i, cov_j)
+    return from_messages if from_messages is not None else scaled_covariance(odometry_delta(odom_i, odom_j), noise)
