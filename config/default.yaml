@@ -42,18 +42,46 @@ semantic:                     # paper, Table I
     patch_px: 5
 
 slam:                         # SLAM Toolbox-like defaults
-  map_resolution_m: 0.05
-  max_laser_range_m: 20.0
-  keyframes:
+  map_resolution_m: 0.05      # occupancy raster cell size
+  max_laser_range_m: 20.0     # beams beyond are not matched
+  keyframes:                  # a new keyframe after this much travel, turn or time
     min_travel_m: 0.5
     min_heading_rad: 0.5
     max_interval_s: 10.0
-  odometry_noise:             # used when /odom covariance is all zero
-    sigma_xy_per_m: 0.03
-    sigma_yaw_per_rad: 0.05
-    sigma_xy_min_m: 0.005
-    sigma_yaw_min_rad: 0.002
-  loop_search_radius_m: 3.0
+  odometry_noise:             # used when /odom covariances carry no information about the motion
+    sigma_xy_per_m: 0.05
+    sigma_yaw_per_rad: 0.1
+    sigma_xy_min_m: 0.02
+    sigma_yaw_min_rad: 0.01
+  scan_matching:              # every scan against a local map of the last keyframes
+    resolution_m: 0.05
+    voxel_m: 0.05
+    local_map_keyframes: 10
+    linear_window_m: 0.3
+    angular_window_rad: 0.26
+  loop_closure:
+    enabled: true
+    search_radius_m: 3.0      # candidates within this distance of the current estimate (plus drift)
+    min_separation_keyframes: 20
+    min_separation_m: 5.0     # path travelled between a candidate and now
+    drift_per_m: 0.03         # search window grows with the path since the last closure
+    max_window_m: 5.0
+    angular_window_rad: 0.52
+    submap_keyframes: 5       # candidate submap: the candidate and this many keyframes on each side
+    max_candidates: 2
+    cooldown_keyframes: 2     # keyframes without a search after an accepted closure
+    min_score: 0.55
+    min_inlier_fraction: 0.6
+    max_ambiguity: 0.9        # reject when a distinct second peak scores this close to the best
+    kernel: cauchy            # none | huber | cauchy | dcs
+    kernel_width: 3.0         # in standard deviations of the closure
+  occupancy:
+    log_odds_hit: 0.85
+    log_odds_miss: -0.4
+    occupied_thresh: 0.65
+    free_thresh: 0.196
+    missing_ray_m: 5.0        # no-return beams clear this far (0: not at all)
+  batch_optimize: true        # a final Levenberg-Marquardt pass over the whole graph
 
 run:
   progress: true              # progress bar when stderr is a terminal

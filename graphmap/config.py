@@ -9,7 +9,7 @@ errors that name the key.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -118,6 +118,46 @@ class OdometryNoise(_Section):
     sigma_yaw_min_rad: float = Field(gt=0)
 
 
+class ScanMatching(_Section):
+    """Scan-to-local-map matching of every scan against the recent keyframes."""
+
+    resolution_m: float = Field(gt=0)
+    voxel_m: float = Field(gt=0)
+    local_map_keyframes: int = Field(ge=1)
+    linear_window_m: float = Field(gt=0)
+    angular_window_rad: float = Field(gt=0)
+
+
+class LoopClosure(_Section):
+    """Loop-closure search against older keyframes, verification and robust kernel."""
+
+    enabled: bool
+    search_radius_m: float = Field(gt=0)
+    min_separation_keyframes: int = Field(ge=1)
+    min_separation_m: float = Field(ge=0)
+    drift_per_m: float = Field(ge=0)
+    max_window_m: float = Field(gt=0)
+    angular_window_rad: float = Field(gt=0)
+    submap_keyframes: int = Field(ge=0)
+    max_candidates: int = Field(ge=1)
+    cooldown_keyframes: int = Field(ge=0)
+    min_score: float = Field(ge=0, le=1)
+    min_inlier_fraction: float = Field(ge=0, le=1)
+    max_ambiguity: float = Field(gt=0, le=1)
+    kernel: Literal["none", "huber", "cauchy", "dcs"]
+    kernel_width: float = Field(gt=0)
+
+
+class Occupancy(_Section):
+    """Log-odds sensor model of the occupancy raster and map_server thresholds."""
+
+    log_odds_hit: float = Field(gt=0)
+    log_odds_miss: float = Field(lt=0)
+    occupied_thresh: float = Field(gt=0, lt=1)
+    free_thresh: float = Field(gt=0, lt=1)
+    missing_ray_m: float = Field(ge=0)
+
+
 class Slam(_Section):
     """SLAM parameters (SLAM Toolbox-like defaults)."""
 
@@ -125,7 +165,10 @@ class Slam(_Section):
     max_laser_range_m: float = Field(gt=0)
     keyframes: Keyframes
     odometry_noise: OdometryNoise
-    loop_search_radius_m: float = Field(gt=0)
+    scan_matching: ScanMatching
+    loop_closure: LoopClosure
+    occupancy: Occupancy
+    batch_optimize: bool
 
 
 class Run(_Section):

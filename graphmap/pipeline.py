@@ -1,15 +1,16 @@
 """The mapping pipeline: one class that composes the stages over a source's record stream.
 
-Data flows one way: source records -> stream monitor and odometry (-> pose graph, map and
-semantic layer as they land) -> outputs. The pipeline does no I/O of its own beyond writing
-the run directory at the end.
+Data flows one way: source records -> stream monitor, TF buffer, odometry -> SLAM (scan matching, pose
+graph, loop closures) -> trajectory, occupancy raster and run report. The pipeline does no I/O of its own
+beyond writing the run directory at the end.
 """
 
 from __future__ import annotations
 
+import bisect
 import time
-from collections import defaultdict
-from collections.abc import Callable, Iterable
+from collections import defaultdict, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,12 +21,17 @@ import yaml
 from graphmap import __version__
 from graphmap.config import Config
 from graphmap.errors import InputError
+from graphmap.geometry import se2_compose, se2_inverse
 from graphmap.io.atomic import atomic_write_json, atomic_write_text
+from graphmap.io.map_files import write_map_png, write_map_server
 from graphmap.io.source import Source, require_topics
 from graphmap.io.tum import write_tum
-from graphmap.records import RECORD_KINDS, Odometry, Record, Scan
+from graphmap.occupancy import OccupancyParams, render_occupancy, scan_rays
+from graphmap.records import RECORD_KINDS, Odometry, Record, Scan, Transform
+from graphmap.slam import Slam
 from graphmap.stats import rate_stats
-from graphmap.trajectory import Trajectory
+from graphmap.tf_buffer import TfBuffer, TfLookupError
+from graphmap.trajectory import Trajectory, interpolate_poses
 
 
 @dataclass
@@ -47,17 +53,64 @@ class StreamMonitor:
 
 @dataclass
 class OdometryIntegrator:
-    """Collects the odometry stream (odom -> base_link) as a trajectory."""
+    """Collects the odometry stream (odom -> base_link) as a trajectory and answers poses at any stamp."""
 
     stamps: list[int] = field(default_factory=list)
     poses: list[tuple[float, float, float]] = field(default_factory=list)
+    covariances: list[np.ndarray | None] = field(default_factory=list)
 
     def add(self, odom: Odometry) -> None:
         self.stamps.append(odom.stamp_ns)
         self.poses.append((odom.x, odom.y, odom.yaw))
+        self.covariances.append(odom.covariance)
+
+    def covers(self, stamp_ns: int) -> bool:
+        return bool(self.stamps) and self.stamps[-1] >= stamp_ns
+
+    def at(self, stamp_ns: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """Odometry pose interpolated at a stamp (clamped at the ends) and the nearest message's covariance."""
+        n = len(self.stamps)
+        hi = min(max(bisect.bisect_right(self.stamps, stamp_ns), 1), n - 1) if n > 1 else 0
+        lo = max(hi - 1, 0)
+        pose = interpolate_poses(np.array([self.stamps[lo], self.stamps[hi]]),
+                                 np.array([self.poses[lo], self.poses[hi]]), np.array([stamp_ns]))[0]
+        nearest = lo if abs(stamp_ns - self.stamps[lo]) <= abs(self.stamps[hi] - stamp_ns) else hi
+        return pose, self.covariances[nearest]
 
     def trajectory(self) -> Trajectory:
         return Trajectory(np.array(self.stamps, dtype=np.int64), np.array(self.poses, dtype=float).reshape(-1, 3))
+
+
+def planar_pose(matrix: np.ndarray) -> np.ndarray:
+    """(x, y, yaw) of a 4x4 transform (z, roll and pitch dropped)."""
+    return np.array([matrix[0, 3], matrix[1, 3], np.arctan2(matrix[1, 0], matrix[0, 0])])
+
+
+class ScanStage:
+    """Feeds scans to SLAM once odometry covers their stamp, with the laser's pose from TF."""
+
+    def __init__(self, config: Config, slam: Slam, odometry: OdometryIntegrator, tf: TfBuffer,
+                 skip: Callable[[str, str], None]) -> None:
+        self.config, self.slam, self.odometry, self.tf, self.skip = config, slam, odometry, tf, skip
+        self.waiting: deque[Scan] = deque()
+
+    def add(self, scan: Scan) -> None:
+        self.waiting.append(scan)
+        self.flush()
+
+    def flush(self, final: bool = False) -> None:
+        while self.waiting and (final or self.odometry.covers(self.waiting[0].stamp_ns)):
+            scan = self.waiting.popleft()
+            if not self.odometry.stamps or scan.stamp_ns < self.odometry.stamps[0]:
+                self.skip(scan.topic, "scan before the first odometry message")
+                continue
+            try:
+                laser = planar_pose(self.tf.lookup(self.config.frames.base_link, scan.frame_id, scan.stamp_ns))
+            except TfLookupError:
+                self.skip(scan.topic, f"no transform {self.config.frames.base_link} <- {scan.frame_id}")
+                continue
+            odom, cov = self.odometry.at(scan.stamp_ns)
+            self.slam.process_scan(scan, odom, cov, laser)
 
 
 @dataclass
@@ -67,7 +120,20 @@ class RunResult:
     out_dir: Path
     odometry: Trajectory
     trajectory: Trajectory
+    keyframes: Trajectory
     report: dict[str, Any]
+
+
+def corrected_trajectory(odom: Trajectory, scan_stamps: np.ndarray, scan_poses: np.ndarray,
+                         scan_odom: np.ndarray, query_ns: np.ndarray) -> np.ndarray:
+    """Map poses at the query stamps: the map->odom correction C = T_map ⊕ O⁻¹ known at every scan is
+    interpolated between scans and applied to the odometry there (REP-105's map -> odom -> base_link)."""
+    if len(scan_stamps) == 0:
+        return odom.at(query_ns)
+    corrections = se2_compose(scan_poses, se2_inverse(scan_odom))
+    order = np.argsort(scan_stamps, kind="stable")
+    c = interpolate_poses(scan_stamps[order], corrections[order], query_ns)
+    return se2_compose(c, odom.at(query_ns))
 
 
 class Pipeline:
@@ -76,74 +142,80 @@ class Pipeline:
     def __init__(self, config: Config) -> None:
         self.config = config
 
-    def run(
-        self,
-        source: Source,
-        out_dir: Path,
-        on_record: Callable[[Record], None] | None = None,
-    ) -> RunResult:
+    def run(self, source: Source, out_dir: Path, on_record: Callable[[Record], None] | None = None) -> RunResult:
         """Process the whole source; `on_record` is called after each record (progress display)."""
-        topics = self.config.topics
+        cfg = self.config
+        topics = cfg.topics
         require_topics(source, [topics.odom])
         wall_start = time.perf_counter()
-        monitor = StreamMonitor()
-        odometry = OdometryIntegrator()
-        scan_stamps: list[int] = []
+        monitor, odometry = StreamMonitor(), OdometryIntegrator()
+        tf = TfBuffer(cache_duration_ns=None)
+        for ext in cfg.extrinsics:  # fallback; the source's /tf_static overrides
+            tf.add_static(ext.parent, ext.child, ext.xyz, ext.rpy)
+        slam = Slam(cfg.slam)
+        scans = ScanStage(cfg, slam, odometry, tf, source.skips.add)
         timings: dict[str, float] = defaultdict(float)
 
-        records: Iterable[Record] = source.records()
         read_start = time.perf_counter()
-        for record in records:
+        for record in source.records():
             t0 = time.perf_counter()
             monitor.add(record)
             if isinstance(record, Odometry) and record.topic == topics.odom:
                 odometry.add(record)
+                scans.flush()
             elif isinstance(record, Scan) and record.topic == topics.scan:
-                scan_stamps.append(record.stamp_ns)
-            timings["stages"] += time.perf_counter() - t0
+                scans.add(record)
+            elif isinstance(record, Transform) and record.topic in (topics.tf, topics.tf_static):
+                tf.add(record)
+            timings["slam_online"] += time.perf_counter() - t0
             if on_record is not None:
                 on_record(record)
-        timings["read"] = time.perf_counter() - read_start - timings["stages"]
-
+        scans.flush(final=True)
+        timings["read"] = time.perf_counter() - read_start - timings["slam_online"]
         odom_traj = odometry.trajectory()
         if len(odom_traj) == 0:
             raise InputError(f"{source.path}: topic {topics.odom} has no readable odometry message")
+
         t0 = time.perf_counter()
-        trajectory = self._best_estimate(odom_traj, np.array(scan_stamps, dtype=np.int64))
-        timings["estimate"] = time.perf_counter() - t0
+        slam.finish()
+        timings["slam_finish"] = time.perf_counter() - t0
+        scan_stamps = np.array(slam.scan_stamps, dtype=np.int64)
+        scan_poses = slam.scan_poses()
+        stamps = np.unique(np.concatenate([odom_traj.stamps_ns, scan_stamps]))
+        trajectory = Trajectory(stamps, corrected_trajectory(odom_traj, scan_stamps, scan_poses,
+                                                             np.array(slam.scan_odom).reshape(-1, 3), stamps))
+        keyframes = Trajectory(np.array([k.stamp_ns for k in slam.keyframes], dtype=np.int64), slam.keyframe_poses())
+
+        t0 = time.perf_counter()
+        occupancy = OccupancyParams(cfg.slam.map_resolution_m, cfg.slam.occupancy.log_odds_hit,
+                                    cfg.slam.occupancy.log_odds_miss, cfg.slam.occupancy.occupied_thresh,
+                                    cfg.slam.occupancy.free_thresh)
+        rays = [scan_rays(k.scan.ranges, k.scan.angles, se2_compose(pose, k.laser_in_base), k.scan.range_min,
+                          min(k.scan.range_max, cfg.slam.max_laser_range_m), cfg.slam.occupancy.missing_ray_m)
+                for k, pose in zip(slam.keyframes, keyframes.poses)]
+        grid = render_occupancy(rays, occupancy)
+        timings["occupancy"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
         out_dir.mkdir(parents=True, exist_ok=True)
         write_tum(out_dir / "odometry.tum", odom_traj.stamps_ns, odom_traj.poses)
         write_tum(out_dir / "trajectory.tum", trajectory.stamps_ns, trajectory.poses)
-        atomic_write_text(out_dir / "config.yaml", yaml.safe_dump(self.config.model_dump(), sort_keys=False))
+        write_tum(out_dir / "keyframes.tum", keyframes.stamps_ns, keyframes.poses)
+        trinary = grid.trinary(occupancy)
+        write_map_server(out_dir / "map", trinary, grid.resolution, grid.origin, occupancy.occupied_thresh,
+                         occupancy.free_thresh)
+        write_map_png(out_dir / "map.png", trinary, grid.resolution, grid.origin, trajectory.poses[:, :2],
+                      keyframes.poses[:, :2])
+        atomic_write_text(out_dir / "config.yaml", yaml.safe_dump(cfg.model_dump(), sort_keys=False))
         timings["write"] = time.perf_counter() - t0
         wall = time.perf_counter() - wall_start
 
-        report = self._report(source, monitor, odom_traj, trajectory, dict(timings), wall)
+        report = self._report(source, monitor, odom_traj, trajectory, slam, dict(timings), wall)
         atomic_write_json(out_dir / "report.json", report)
-        return RunResult(out_dir, odom_traj, trajectory, report)
+        return RunResult(out_dir, odom_traj, trajectory, keyframes, report)
 
-    @staticmethod
-    def _best_estimate(odom: Trajectory, scan_stamps: np.ndarray) -> Trajectory:
-        """The best trajectory available: odometry, at every odometry and scan stamp within its span.
-
-        Until the pose graph lands this is the odometry itself.
-        """
-        first, last = odom.stamps_ns[0], odom.stamps_ns[-1]
-        inside = scan_stamps[(scan_stamps >= first) & (scan_stamps <= last)]
-        stamps = np.unique(np.concatenate([odom.stamps_ns, inside]))
-        return Trajectory(stamps, odom.at(stamps))
-
-    def _report(
-        self,
-        source: Source,
-        monitor: StreamMonitor,
-        odom: Trajectory,
-        trajectory: Trajectory,
-        timings: dict[str, float],
-        wall: float,
-    ) -> dict[str, Any]:
+    def _report(self, source: Source, monitor: StreamMonitor, odom: Trajectory, trajectory: Trajectory,
+                slam: Slam, timings: dict[str, float], wall: float) -> dict[str, Any]:
         summaries = {s.topic: s for s in source.summary()}
         skips = source.skips.as_dict()
         topics: dict[str, Any] = {}
@@ -160,6 +232,11 @@ class Pipeline:
             topics[topic] = entry
         span = monitor.span_ns()
         duration = (span[1] - span[0]) / 1e9 if span else 0.0
+        st = slam.stats
+        latency = np.array(st.keyframe_latency_s) if st.keyframe_latency_s else np.zeros(1)
+        edges: dict[str, int] = defaultdict(int)
+        for e in slam.graph.edges:
+            edges[e.kind] += 1
         return {
             "graphmap_version": __version__,
             "source": str(source.path),
@@ -169,8 +246,24 @@ class Pipeline:
             "data_duration_s": duration,
             "wall_time_s": wall,
             "real_time_factor": duration / wall if wall > 0 else None,
-            "timings_s": timings,
+            "timings_s": {**timings, **{f"slam.{k}": v for k, v in st.timings_s.items()}},
             "odometry": {"poses": len(odom), "path_length_m": odom.path_length()},
-            "trajectory": {"poses": len(trajectory), "estimator": "odometry"},
-            "outputs": ["odometry.tum", "trajectory.tum", "config.yaml", "report.json"],
+            "trajectory": {"poses": len(trajectory), "estimator": "pose graph" if len(slam.graph) else "odometry",
+                           "path_length_m": trajectory.path_length()},
+            "slam": {
+                "scans": st.scans,
+                "keyframes": len(slam.keyframes),
+                "matches_valid": st.matches_valid,
+                "matches_rejected": st.matches_rejected,
+                "edges": dict(edges),
+                "loop_searches": st.loop_searches,
+                "loop_candidates": st.loop_candidates,
+                "loops_accepted": st.loops_accepted,
+                "loops_rejected": st.loops_rejected,
+                "keyframe_latency_ms": {"p50": float(np.percentile(latency, 50) * 1e3),
+                                        "p95": float(np.percentile(latency, 95) * 1e3),
+                                        "max": float(latency.max() * 1e3)},
+            },
+            "outputs": ["odometry.tum", "trajectory.tum", "keyframes.tum", "map.pgm", "map.yaml", "map.png",
+                        "config.yaml", "report.json"],
         }

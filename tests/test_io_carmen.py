@@ -117,7 +117,8 @@ def test_malformed_numbers_are_counted(tmp_path: Path) -> None:
     path.write_text(f"{good}\n{bad}\nFLASER\n")
     src = open_source(path, TOPICS)
     records = list(src.records())
-    assert len(records) == 2 and src.skips.as_dict() == {TOPICS.scan: {"malformed FLASER line": 2}}
+    assert [type(r).__name__ for r in records] == ["Transform", "Odometry", "Scan"]  # extrinsic, then the good line
+    assert src.skips.as_dict() == {TOPICS.scan: {"malformed FLASER line": 2}}
     assert src.skips.examples(TOPICS.scan, "malformed FLASER line") == ["line 2", "line 3"]
 
 
@@ -144,3 +145,19 @@ def test_read_laser_poses(tmp_path: Path, robotlaser_log: str) -> None:
     stamps, poses = read_laser_poses(path)
     assert list(stamps) == [100_050_000_000, 100_150_000_000]
     np.testing.assert_allclose(poses, [[0.1, 0.2, 0.3]] * 2)
+
+
+def test_laser_extrinsic_is_identity_for_flaser_and_the_offset_for_robotlaser(tmp_path: Path) -> None:
+    flaser = tmp_path / "f.clf"
+    flaser.write_text("FLASER 3 1.0 2.0 3.0 0 0 0 0.1 0.2 0.3 5.0 host 5.0\n")
+    (tf,) = [r for r in open_source(flaser, TOPICS).records() if r.topic == TOPICS.tf_static]
+    assert (tf.parent, tf.child, tf.static) == ("base_link", "laser", True)
+    np.testing.assert_allclose(tf.translation, 0.0)
+    # ROBOTLASER1: a robot at (1.0, 2.0) facing 0.5 rad with its laser 0.1 m ahead, at (1.0877583, 2.0479426)
+    ranges = " ".join(["1.0"] * 5)
+    line = (f"ROBOTLASER1 0 -1.5708 3.1416 0.7854 30.0 0.01 0 5 {ranges} 0 1.0877583 2.0479426 0.5 1.0 2.0 0.5 "
+            "0 0 0 0 0 7.0 host 7.0\n")
+    robot = tmp_path / "r.clf"
+    robot.write_text(line)
+    (tf,) = [r for r in open_source(robot, TOPICS).records() if r.topic == TOPICS.tf_static]
+    np.testing.assert_allclose(tf.translation, [0.1, 0.0, 0.0], atol=1e-7)

@@ -31,7 +31,8 @@ from graphmap.config import Topics
 from graphmap.errors import InputError
 from graphmap.io.source import SkipCounter, TopicSummary, scan_detail
 from graphmap.io.tum import parse_stamp
-from graphmap.records import Odometry, Record, Scan
+from graphmap.geometry import quat_from_yaw, se2_between
+from graphmap.records import Odometry, Record, Scan, Transform
 
 LASER_FRAME, ODOM_FRAME, BASE_FRAME = "laser", "odom", "base_link"
 FLASER_MAX_RANGE_M = 80.0
@@ -201,14 +202,29 @@ class CarmenSource:
             out.append(TopicSummary(name, name, count, None, None, "ignored"))
         return out
 
+    def laser_extrinsic(self, stamp_ns: int) -> Transform | None:
+        """Static base_link -> laser transform: identity for FLASER (its poses are the laser's); for
+        ROBOTLASER1 the offset of the laser pose from the robot pose on the first line."""
+        p = self._parse()
+        if not p.scans:
+            return None
+        offset = np.zeros(3)
+        if p.laser_names.get("ROBOTLASER1") and p.laser_pose:
+            robot = p.laser_odom[0]
+            offset = se2_between(np.array([robot.x, robot.y, robot.yaw]), np.array(p.laser_pose[0]))
+        return Transform(self.topics.tf_static, stamp_ns, BASE_FRAME, LASER_FRAME, np.array([offset[0], offset[1], 0.0]),
+                         quat_from_yaw(float(offset[2])), static=True)
+
     def records(self) -> Iterator[Record]:
-        """Odometry and scans merged in nondecreasing stamp order (odometry first on equal stamps)."""
+        """The laser extrinsic, then odometry and scans merged in nondecreasing stamp order (odometry first
+        on equal stamps)."""
         if self._records is None:
             p = self._parse()
             odom, _ = self._odometry_records(p)
             merged: list[Record] = [*odom, *p.scans]  # odometry first on equal stamps
             merged.sort(key=lambda r: r.stamp_ns)
-            self._records = merged
+            extrinsic = self.laser_extrinsic(merged[0].stamp_ns) if merged else None
+            self._records = ([extrinsic] if extrinsic is not None else []) + merged
         return iter(self._records)
 
 

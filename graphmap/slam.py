@@ -1,0 +1,271 @@
+"""The SLAM front-end: every scan matched against a local map, keyframes into the pose graph, loop closures.
+
+Per scan: predict with odometry from the last tracked pose, match against the local map of the last
+keyframes (correlative search + ICP), and keep the pose relative to the current keyframe. When the motion
+since the last keyframe passes the keyframe policy, the scan becomes a keyframe: a node in the pose graph
+with an odometry factor and a scan-matching factor to the previous keyframe, then a loop-closure search
+against older keyframes near the current estimate (window growing with the path since the last closure),
+verified geometrically and added under a robust kernel.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from graphmap.config import Slam as SlamConfig
+from graphmap.factors.loop_closure import build_submap, global_match, verify_loop
+from graphmap.factors.odometry import odometry_covariance, odometry_delta
+from graphmap.factors.scan_matching import (
+    LocalMap,
+    MatchParams,
+    MatchResult,
+    covariance_to_local,
+    match_scan,
+    relative_measurement,
+    scan_points,
+    transform_points,
+    voxel_downsample,
+)
+from graphmap.geometry import se2_between, se2_compose
+from graphmap.graph import Edge, PoseGraph
+from graphmap.keyframes import is_keyframe
+from graphmap.records import Scan
+
+
+@dataclass
+class Keyframe:
+    """A keyframe's scan and where it was taken."""
+
+    stamp_ns: int
+    odom: np.ndarray  # odometry pose (odom frame) at the scan
+    odom_cov: np.ndarray | None
+    points: np.ndarray  # matching points in base_link (voxel-filtered)
+    scan: Scan
+    laser_in_base: np.ndarray  # (3,)
+    path_m: float  # path length travelled up to this keyframe
+
+
+@dataclass
+class SlamStats:
+    """Counters and timings of one run."""
+
+    scans: int = 0
+    matches_valid: int = 0
+    matches_rejected: dict[str, int] = field(default_factory=dict)
+    loop_searches: int = 0
+    loop_candidates: int = 0
+    loops_accepted: int = 0
+    loops_rejected: dict[str, int] = field(default_factory=dict)
+    timings_s: dict[str, float] = field(default_factory=dict)
+    keyframe_latency_s: list[float] = field(default_factory=list)
+
+    def count(self, table: dict[str, int], reason: str) -> None:
+        """Count a rejection under its reason with the numbers taken out ("low score 0.31 < 0.35" -> "low score")."""
+        key = re.sub(r"\s+", " ", re.sub(r"[-+]?\d[\d.]*|[<>=()]|\bm\b|\bdeg\b", "", reason.split(":")[0])).strip()
+        table[key] = table.get(key, 0) + 1
+
+    def time(self, stage: str, seconds: float) -> None:
+        self.timings_s[stage] = self.timings_s.get(stage, 0.0) + seconds
+
+
+def match_params(cfg: SlamConfig) -> MatchParams:
+    """Sequential matcher settings from the config (the rest keep the matcher's defaults)."""
+    sm = cfg.scan_matching
+    return MatchParams(resolution=sm.resolution_m, sigma=sm.resolution_m, linear_window_m=sm.linear_window_m,
+                       angular_window_rad=sm.angular_window_rad, max_range=cfg.max_laser_range_m)
+
+
+class Slam:
+    """Online pose-graph SLAM over one scan stream (see the module doc)."""
+
+    def __init__(self, config: SlamConfig) -> None:
+        self.config = config
+        self.graph = PoseGraph()
+        self.keyframes: list[Keyframe] = []
+        self.stats = SlamStats()
+        self._params = match_params(config)
+        self._local_map: LocalMap | None = None
+        self._submaps: dict[int, LocalMap] = {}
+        self._last_pose: np.ndarray | None = None
+        self._last_odom: np.ndarray | None = None
+        self._path_m = 0.0
+        self._path_since_closure = 0.0
+        self._cooldown = 0
+        # every processed scan: stamp, keyframe it hangs off, pose relative to that keyframe, odometry
+        self.scan_stamps: list[int] = []
+        self.scan_keyframe: list[int] = []
+        self.scan_relative: list[np.ndarray] = []
+        self.scan_odom: list[np.ndarray] = []
+
+    # ------------------------------------------------------------------ per scan
+
+    def process_scan(self, scan: Scan, odom: np.ndarray, odom_cov: np.ndarray | None,
+                     laser_in_base: np.ndarray) -> None:
+        """Track one scan, given the odometry pose at its stamp and the laser's pose in base_link."""
+        start = time.perf_counter()
+        self.stats.scans += 1
+        odom = np.asarray(odom, float)
+        points = voxel_downsample(
+            transform_points(scan_points(scan, max_range=self.config.max_laser_range_m), laser_in_base),
+            self.config.scan_matching.voxel_m,
+        )
+        if not self.keyframes:
+            self._add_keyframe(scan, odom, odom_cov, points, laser_in_base, odom.copy(), None)
+            self._record_scan(scan.stamp_ns, odom)
+            self.stats.keyframe_latency_s.append(time.perf_counter() - start)
+            return
+        predicted = se2_compose(self._last_pose, odometry_delta(self._last_odom, odom))
+        t0 = time.perf_counter()
+        match = match_scan(points, self._local_map, predicted, self._params) if self._local_map else None
+        self.stats.time("scan_matching", time.perf_counter() - t0)
+        if match is not None and match.valid:
+            self.stats.matches_valid += 1
+            pose = match.pose
+        else:
+            self.stats.count(self.stats.matches_rejected, match.reason if match else "no local map")
+            pose = predicted
+        self._path_m += float(np.hypot(*(pose[:2] - self._last_pose[:2])))
+        kf = self.keyframes[-1]
+        kf_pose = self.graph.pose(len(self.keyframes) - 1)
+        motion = se2_between(kf_pose, pose)
+        if is_keyframe(motion, (scan.stamp_ns - kf.stamp_ns) / 1e9, self.config.keyframes):
+            self._add_keyframe(scan, odom, odom_cov, points, laser_in_base, pose, match)
+            self._record_scan(scan.stamp_ns, odom)
+            self.stats.keyframe_latency_s.append(time.perf_counter() - start)
+        else:
+            self._last_pose, self._last_odom = pose, odom
+            self._record_scan(scan.stamp_ns, odom, motion)
+
+    def _record_scan(self, stamp_ns: int, odom: np.ndarray, relative: np.ndarray | None = None) -> None:
+        self.scan_stamps.append(stamp_ns)
+        self.scan_keyframe.append(len(self.keyframes) - 1)
+        self.scan_relative.append(np.zeros(3) if relative is None else relative)
+        self.scan_odom.append(odom)
+
+    # ------------------------------------------------------------------ keyframes
+
+    def _add_keyframe(self, scan: Scan, odom: np.ndarray, odom_cov: np.ndarray | None, points: np.ndarray,
+                      laser_in_base: np.ndarray, pose: np.ndarray, match: MatchResult | None) -> None:
+        t0 = time.perf_counter()
+        index = self.graph.add_keyframe(pose)
+        if index > 0:
+            prev = self.keyframes[-1]
+            self._path_since_closure += self._path_m - prev.path_m
+            delta = odometry_delta(prev.odom, odom)
+            cov = odometry_covariance(prev.odom, odom, prev.odom_cov, odom_cov, self.config.odometry_noise)
+            self.graph.add_edge(Edge(index - 1, index, delta, cov, "odometry"))
+            if match is not None and match.valid:
+                measurement, local_cov = relative_measurement(self.graph.pose(index - 1), match.pose,
+                                                              match.covariance)
+                self.graph.add_edge(Edge(index - 1, index, measurement, local_cov, "scan"))
+        self.keyframes.append(Keyframe(scan.stamp_ns, odom, odom_cov, points, scan,
+                                       np.asarray(laser_in_base, float), self._path_m))
+        self.graph.update()
+        self.stats.time("graph", time.perf_counter() - t0)
+        if index > 0 and self.config.loop_closure.enabled:
+            t0 = time.perf_counter()
+            closed = self._close_loops(index)
+            self.stats.time("loop_closure", time.perf_counter() - t0)
+            if closed:
+                t0 = time.perf_counter()
+                self.graph.update(refresh_all=True, extra_iterations=2)
+                self.stats.time("graph", time.perf_counter() - t0)
+        self._last_pose, self._last_odom = self.graph.pose(index), odom
+        t0 = time.perf_counter()
+        self._local_map = self._build_local_map()
+        self.stats.time("local_map", time.perf_counter() - t0)
+
+    def _build_local_map(self) -> LocalMap:
+        recent = range(max(0, len(self.keyframes) - self.config.scan_matching.local_map_keyframes),
+                       len(self.keyframes))
+        poses = self.graph.poses()
+        return build_submap([self.keyframes[i].points for i in recent], poses[list(recent)],
+                            self.config.scan_matching.resolution_m)
+
+    # ------------------------------------------------------------------ loop closure
+
+    def _candidates(self, current: int, poses: np.ndarray, radius: float) -> list[int]:
+        cfg = self.config.loop_closure
+        last = current - cfg.min_separation_keyframes
+        if last < 0:
+            return []
+        path = np.array([k.path_m for k in self.keyframes[: last + 1]])
+        dist = np.hypot(*(poses[: last + 1, :2] - poses[current, :2]).T)
+        ok = np.nonzero((dist <= radius) & (self.keyframes[current].path_m - path >= cfg.min_separation_m))[0]
+        chosen: list[int] = []
+        for j in ok[np.argsort(dist[ok], kind="stable")]:
+            if all(abs(int(j) - c) > cfg.submap_keyframes for c in chosen):
+                chosen.append(int(j))
+            if len(chosen) == cfg.max_candidates:
+                break
+        return chosen
+
+    def _submap(self, center: int, current: int, poses: np.ndarray) -> LocalMap:
+        """Keyframes around `center` in `center`'s frame; cached (a submap is frozen once built)."""
+        if center not in self._submaps:
+            cfg = self.config.loop_closure
+            last = current - cfg.min_separation_keyframes
+            members = range(max(0, center - cfg.submap_keyframes), min(last, center + cfg.submap_keyframes) + 1)
+            rel = se2_between(poses[center], poses[list(members)])
+            self._submaps[center] = build_submap([self.keyframes[k].points for k in members], rel,
+                                                 self.config.scan_matching.resolution_m)
+        return self._submaps[center]
+
+    def _close_loops(self, current: int) -> int:
+        cfg = self.config.loop_closure
+        if self._cooldown > 0:
+            self._cooldown -= 1
+            return 0
+        poses = self.graph.poses()
+        drift = cfg.drift_per_m * self._path_since_closure
+        candidates = self._candidates(current, poses, cfg.search_radius_m + drift)
+        if not candidates:
+            return 0
+        self.stats.loop_searches += 1
+        points = self.keyframes[current].points
+        window = min(cfg.max_window_m, 0.5 + drift)
+        accepted = 0
+        for j in candidates:
+            self.stats.loop_candidates += 1
+            submap = self._submap(j, current, poses)
+            center = se2_between(poses[j], poses[current])
+            match = global_match(points, submap, center, window, cfg.angular_window_rad, cfg.min_score)
+            if match is None:
+                self.stats.count(self.stats.loops_rejected, "no match above min_score")
+                continue
+            ok, reason, _ = verify_loop(points, submap, match.pose, match, min_inlier_fraction=cfg.min_inlier_fraction,
+                                        min_score=cfg.min_score, max_ambiguity=cfg.max_ambiguity)
+            if not ok:
+                self.stats.count(self.stats.loops_rejected, reason)
+                continue
+            cov = covariance_to_local(match.covariance, float(match.pose[2]))
+            self.graph.add_edge(Edge(j, current, match.pose, cov, "loop", cfg.kernel, cfg.kernel_width))
+            accepted += 1
+        if accepted:
+            self.stats.loops_accepted += accepted
+            self._path_since_closure = 0.0
+            self._cooldown = cfg.cooldown_keyframes
+        return accepted
+
+    # ------------------------------------------------------------------ results
+
+    def finish(self) -> None:
+        """End of the stream: a final batch optimisation of the whole graph (when configured)."""
+        if self.config.batch_optimize and len(self.graph) > 1:
+            t0 = time.perf_counter()
+            self.graph.optimize_batch()
+            self.stats.time("batch_optimize", time.perf_counter() - t0)
+
+    def keyframe_poses(self) -> np.ndarray:
+        return self.graph.poses()
+
+    def scan_poses(self) -> np.ndarray:
+        """Map pose of every processed scan: its keyframe's optimised pose composed with the tracked offset."""
+        if not self.scan_stamps:
+            return np.zeros((0, 3))
+        kf = self.graph.poses()[np.array(self.scan_keyframe)]
+        return se2_compose(kf, np.array(self.scan_relative))
