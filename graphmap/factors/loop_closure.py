@@ -1,0 +1,214 @@
+"""Loop-closure measurements: submaps, global branch-and-bound matching, geometric verification.
+
+`global_match` searches a large window exactly (branch-and-bound on a max-pooled pyramid, Hess et al.
+2016), so a wrong initial guess inside the window cannot fool it; it also searches for the best
+*distinct* peak so `verify_loop` can reject ambiguous matches (identical rooms, repetitive corridors).
+The caller gates candidates by pose-graph uncertainty; these functions supply the geometric evidence.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from graphmap.factors.scan_matching import (
+    LocalMap,
+    MatchResult,
+    _depth_for_window,
+    _make_search,
+    branch_and_bound,
+    default_angular_step,
+    icp_refine,
+    response_covariance,
+    transform_points,
+)
+
+
+def build_submap(
+    points_base_list: Sequence[np.ndarray],
+    poses: np.ndarray,
+    resolution: float = 0.05,
+    sigma: float | None = None,
+    voxel: float | None = None,
+    normal_radius: float = 0.25,
+) -> LocalMap:
+    """A LocalMap of keyframe scans (points in base_link, one (3,) pose of base_link in the map each).
+
+    Cost is one voxel filter, one normal estimate, one distance transform and one KD-tree (~ms for
+    a few thousand points); pyramids and coarser grids are built lazily and cached on the object.
+    """
+    poses = np.atleast_2d(np.asarray(poses, float))
+    if len(points_base_list) != len(poses):
+        raise ValueError(f"{len(points_base_list)} scans but {len(poses)} poses")
+    world = np.concatenate([transform_points(p, q) for p, q in zip(points_base_list, poses)])
+    return LocalMap.from_points(
+        world, resolution, resolution if sigma is None else sigma, voxel, normal_radius
+    )
+
+
+def global_match(
+    points_base: np.ndarray,
+    submap: LocalMap,
+    center: np.ndarray,
+    linear_window_m: float = 5.0,
+    angular_window_rad: float = np.radians(30.0),
+    min_score: float = 0.6,
+    search_resolution: float = 0.1,
+    angular_step_rad: float | None = None,
+    refine: bool = True,
+    distinct_radius_m: float = 1.0,
+    distinct_radius_rad: float = np.radians(15.0),
+    second_peak_floor: float = 0.7,
+    effective_points: float = 20.0,
+) -> MatchResult | None:
+    """Best pose of the scan in the submap within +-linear/angular window of `center`, or None if no
+    pose scores above `min_score` on the search grid.
+
+    Search: exact B&B on a `search_resolution` likelihood grid (sigma = resolution) over rotations x
+    cell offsets; then point-to-line ICP on the submap points. `second_best_score` is the best score
+    of a pose farther than distinct_radius_m / distinct_radius_rad from the best (searched only above
+    second_peak_floor x best; 0 when none). Score of the result: mean likelihood on the search grid at
+    the refined pose.
+    """
+    center = np.asarray(center, float)
+    n = len(points_base)
+    if n == 0:
+        return None
+    grid = submap.grid_at(search_resolution)
+    step = (
+        default_angular_step(points_base, search_resolution) if angular_step_rad is None else angular_step_rad
+    )
+    depth = _depth_for_window(int(np.ceil(linear_window_m / search_resolution)))
+    # (voxel-filtering the scan first halves the time but biases the score to far points: more misses)
+    search = _make_search(points_base, grid.pyramid(depth), center, linear_window_m, angular_window_rad, step)
+    found = branch_and_bound(search, min_score)
+    if found is None:
+        return None
+    coarse_score, node, evaluated = found
+    coarse = search.pose(*node)
+    second = branch_and_bound(
+        search, second_peak_floor * coarse_score, exclude=(coarse, distinct_radius_m, distinct_radius_rad)
+    )
+    second_score, second_pose = (0.0, None) if second is None else (second[0], search.pose(*second[1]))
+    pose, icp_cov, inl, rmse = coarse, np.zeros((3, 3)), float("nan"), float("nan")
+    if refine and len(submap.points) >= 3:
+        icp = icp_refine(points_base, submap, coarse, max_correspondence_dist=max(0.3, 2 * search_resolution))
+        if np.hypot(*(icp.pose[:2] - coarse[:2])) < 3 * search_resolution:
+            pose, icp_cov, inl, rmse = icp.pose, icp.covariance, icp.inlier_fraction, icp.rmse
+    olson = response_covariance(
+        points_base,
+        grid,
+        pose,
+        3 * search_resolution,
+        search_resolution,
+        np.radians(4.0),
+        np.radians(2.0),
+        effective_points,
+    )
+    score = grid.score(points_base, pose)
+    return MatchResult(
+        pose,
+        score,
+        icp_cov + olson,
+        True,
+        "ok",
+        n,
+        inl,
+        rmse,
+        False,
+        second_score,
+        second_pose,
+        stats={
+            "coarse_pose": coarse,
+            "coarse_score": coarse_score,
+            "evaluated": evaluated,
+            "n_rotations": len(search.angles),
+            "second_evaluated": 0 if second is None else second[2],
+        },
+    )
+
+
+def verify_loop(
+    points_base: np.ndarray,
+    submap: LocalMap,
+    pose: np.ndarray,
+    match: MatchResult | None = None,
+    inlier_dist: float = 0.1,
+    min_inlier_fraction: float = 0.7,
+    min_score: float = 0.65,
+    max_rmse: float = 0.035,
+    max_ambiguity: float = 0.9,
+    ambiguity_window_m: float = 4.0,
+    ambiguity_window_rad: float = np.radians(30.0),
+    search_resolution: float = 0.1,
+) -> tuple[bool, str, dict]:
+    """Geometric check of a loop hypothesis: the scan at `pose` in the submap.
+
+    Rejects when the inlier fraction (scan points within `inlier_dist` of a map point) is low, the
+    likelihood score (search grid) is low, the point-to-line RMS of the inliers is high, or the match
+    is ambiguous: a distinct pose (see `global_match`) scores >= max_ambiguity x the best. The
+    ambiguity comes from `match` if given, else from a B&B search over the ambiguity window.
+    stats: inlier_fraction, score, rmse, ambiguity (second-best / best), second_best_pose.
+
+    Defaults from Intel (79 true revisits vs 130 scans > 6 m away, 11-scan submaps, +-3 m / +-30 deg):
+    true: median score 0.85, inliers 0.88, rmse 0.017 m; false: median 0.43 / 0.44 / 0.033 m, 95th
+    percentile 0.65 / 0.68 / 0.051 m. With global_match(min_score=0.6) these defaults accept 53 of
+    the 79 true revisits (all within 0.1 m) and 1 of the 130 false pairs: the caller's pose-graph
+    gate remains necessary.
+    """
+    pose = np.asarray(pose, float)
+    n = len(points_base)
+    if n == 0:
+        return False, "no points", {}
+    pw = transform_points(points_base, pose)
+    inl = np.isfinite(submap.all_tree.query(pw, k=1, distance_upper_bound=inlier_dist)[0])
+    dist, j = submap.tree.query(pw, k=1, distance_upper_bound=inlier_dist)
+    lined = np.isfinite(dist)
+    res = ((pw[lined] - submap.points[j[lined]]) * submap.normals[j[lined]]).sum(1)
+    rmse = float(np.sqrt(np.mean(res**2))) if lined.any() else float("inf")
+    grid = submap.grid_at(search_resolution)
+    score = grid.score(points_base, pose)
+    if match is not None and match.stats.get("coarse_score") is not None:
+        best, second, second_pose = (
+            max(match.stats["coarse_score"], score),
+            match.second_best_score,
+            match.second_best_pose,
+        )
+    else:
+        m = global_match(
+            points_base,
+            submap,
+            pose,
+            ambiguity_window_m,
+            ambiguity_window_rad,
+            0.0,
+            search_resolution,
+            refine=False,
+        )
+        best, second, second_pose = (
+            (score, 0.0, None)
+            if m is None
+            else (m.stats["coarse_score"], m.second_best_score, m.second_best_pose)
+        )
+    ambiguity = float(second / best) if best > 0 else 1.0
+    stats = {
+        "inlier_fraction": float(inl.mean()),
+        "score": score,
+        "rmse": rmse,
+        "ambiguity": ambiguity,
+        "second_best_pose": second_pose,
+        "n_points": n,
+    }
+    if stats["inlier_fraction"] < min_inlier_fraction:
+        return False, f"inlier fraction {stats['inlier_fraction']:.2f} < {min_inlier_fraction:.2f}", stats
+    if score < min_score:
+        return False, f"score {score:.2f} < {min_score:.2f}", stats
+    if rmse > max_rmse:
+        return False, f"rmse {rmse:.3f} m > {max_rmse:.3f} m", stats
+    if ambiguity >= max_ambiguity:
+        return False, f"ambiguous: a distinct pose scores {ambiguity:.2f} of the best", stats
+    return True, "ok", stats
+
+
+__all__ = ["build_submap", "global_match", "verify_loop"]

@@ -1,0 +1,816 @@
+"""LiDAR scan matching on numpy arrays: scan points, likelihood grids, correlative search, ICP.
+
+Conventions: a pose is (x, y, yaw) of base_link in the map frame; `points_base` are (N, 2) points in
+base_link (apply the laser extrinsic with `transform_points` first); map points are (M, 2) in the map
+frame. Covariances are 3x3 over (x, y, yaw) in the map frame unless a name says `local`
+(GTSAM Pose2 tangent = body frame; see `covariance_to_local`).
+
+The correlative search is exact on the grid (the argmax an exhaustive search over rotations x cell
+offsets would return) but computed by branch-and-bound on a max-pooled pyramid (Olson 2009,
+Hess et al. 2016), so one code path serves both the small sequential window and the large loop window.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from graphmap.geometry import se2_between, wrap_angle
+from graphmap.records import Scan
+
+MAX_GATHER = 4_000_000  # candidate x point lookups per batch (bounds memory of the vectorised search)
+
+
+# ----------------------------------------------------------------------------- points
+
+
+def scan_points(
+    scan: Scan | tuple[np.ndarray, np.ndarray],
+    max_range: float | None = None,
+    min_range: float | None = None,
+) -> np.ndarray:
+    """(N, 2) float64 points in the sensor frame of the valid beams of a scan (any field of view).
+
+    `scan` is a Scan or (ranges, angles). NaN/inf, <= range_min / min_range and >= range_max /
+    max_range beams (no-returns) are dropped.
+    """
+    if isinstance(scan, Scan):
+        ranges, angles = np.asarray(scan.ranges, float), scan.angles
+        lo = scan.range_min if min_range is None else max(min_range, scan.range_min)
+        hi = scan.range_max if max_range is None else min(max_range, scan.range_max)
+    else:
+        ranges, angles = np.asarray(scan[0], float), np.asarray(scan[1], float)
+        lo = 0.0 if min_range is None else min_range
+        hi = np.inf if max_range is None else max_range
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(ranges) & (ranges > lo) & (ranges < hi)
+    r, a = ranges[ok], angles[ok]
+    return np.column_stack([r * np.cos(a), r * np.sin(a)])
+
+
+def transform_points(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Points (N, 2) expressed in the frame whose pose (x, y, yaw) is given -> parent frame."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    p = np.asarray(points, float)
+    return np.column_stack([c * p[:, 0] - s * p[:, 1] + pose[0], s * p[:, 0] + c * p[:, 1] + pose[1]])
+
+
+def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
+    """One point (the first) per `voxel`-sized square cell; keeps order of first occurrence."""
+    if len(points) == 0 or voxel <= 0:
+        return points
+    keys = np.floor(points / voxel).astype(np.int64)
+    _, first = np.unique(keys[:, 0] * 2_000_003 + keys[:, 1], return_index=True)
+    return points[np.sort(first)]
+
+
+def covariance_to_local(cov_map: np.ndarray, yaw: float) -> np.ndarray:
+    """Map-frame (x, y, yaw) covariance of a pose -> body-frame (GTSAM Pose2 tangent) covariance."""
+    r = np.eye(3)
+    c, s = np.cos(yaw), np.sin(yaw)
+    r[:2, :2] = [[c, s], [-s, c]]  # R(yaw)^T
+    return r @ cov_map @ r.T
+
+
+def relative_measurement(
+    anchor_pose: np.ndarray, pose: np.ndarray, cov_map: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Between-factor measurement anchor ⊖ pose and its body-frame covariance (anchor held fixed)."""
+    return se2_between(anchor_pose, pose), covariance_to_local(cov_map, float(pose[2]))
+
+
+# ----------------------------------------------------------------------------- grids
+
+
+@dataclass
+class LikelihoodGrid:
+    """exp(-d^2 / 2 sigma^2) of the distance d to the nearest map point, on a square grid.
+
+    values[iy, ix] is the cell [x0 + ix*res, x0 + (ix+1)*res) x [y0 + iy*res, ...); a zero border
+    cell surrounds the map so out-of-map lookups read 0.
+    """
+
+    values: np.ndarray  # float32 (H, W)
+    origin: np.ndarray  # (2,) map coordinates of the lower-left corner of cell (0, 0)
+    resolution: float
+    sigma: float
+    _pyramids: dict[int, GridPyramid] = field(default_factory=dict, repr=False)
+    _cache: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def from_points(
+        cls,
+        points_world: np.ndarray,
+        resolution: float = 0.05,
+        sigma: float = 0.05,
+        margin: float | None = None,
+    ) -> LikelihoodGrid:
+        """Rasterise map points and distance-transform them (cv2, 5x5-mask Euclidean)."""
+        pts = np.asarray(points_world, float)
+        if len(pts) == 0:
+            raise ValueError("LikelihoodGrid needs at least one map point")
+        margin = 3.0 * sigma + 2 * resolution if margin is None else margin
+        lo = pts.min(0) - margin
+        size = np.ceil((pts.max(0) + margin - lo) / resolution).astype(int) + 1
+        ij = np.floor((pts - lo) / resolution).astype(np.int64)
+        img = np.ones((size[1], size[0]), np.uint8)
+        img[ij[:, 1], ij[:, 0]] = 0
+        dist = cv2.distanceTransform(img, cv2.DIST_L2, 5)  # 5x5 mask: ~1% distance error, 2x faster
+        k = -0.5 * (resolution / sigma) ** 2
+        values = np.exp(dist * dist * np.float32(k)).astype(np.float32)
+        values[[0, -1], :] = 0.0
+        values[:, [0, -1]] = 0.0
+        return cls(values, lo, resolution, sigma)
+
+    @property
+    def log_values(self) -> np.ndarray:
+        """log(max(values, 0.05)): per-point log-likelihood with an outlier floor (built on first use)."""
+        if "log" not in self._cache:
+            self._cache["log"] = np.log(np.maximum(self.values, np.float32(0.05)))
+        return self._cache["log"]
+
+    def lookup(self, points_world: np.ndarray, bilinear: bool = True) -> np.ndarray:
+        """Grid value at each point (N,) (or (..., N) for (..., N, 2)); 0 outside the grid."""
+        u = (points_world[..., 0] - self.origin[0]) / self.resolution
+        v = (points_world[..., 1] - self.origin[1]) / self.resolution
+        h, w = self.values.shape
+        flat = self.values.ravel()
+        if not bilinear:
+            iu = np.clip(u.astype(np.int64), 0, w - 1)
+            iv = np.clip(v.astype(np.int64), 0, h - 1)
+            return flat[iv * w + iu]
+        u, v = np.clip(u - 0.5, 0, w - 1.001), np.clip(v - 0.5, 0, h - 1.001)
+        iu, iv = u.astype(np.int64), v.astype(np.int64)
+        fu, fv = u - iu, v - iv
+        i00 = iv * w + iu
+        top = flat[i00] * (1 - fu) + flat[i00 + 1] * fu
+        bot = flat[i00 + w] * (1 - fu) + flat[i00 + w + 1] * fu
+        return top * (1 - fv) + bot * fv
+
+    def score(self, points_base: np.ndarray, pose: np.ndarray, bilinear: bool = True) -> float:
+        """Mean grid value of the points placed at `pose`: the correlative match score in [0, 1]."""
+        return (
+            float(self.lookup(transform_points(points_base, pose), bilinear).mean())
+            if len(points_base)
+            else 0.0
+        )
+
+    def pyramid(self, depth: int) -> GridPyramid:
+        """The max-pooled pyramid of this grid (built once per depth, then cached)."""
+        if depth not in self._pyramids:
+            self._pyramids[depth] = GridPyramid.from_grid(self, depth)
+        return self._pyramids[depth]
+
+
+@dataclass
+class GridPyramid:
+    """Branch-and-bound precomputation grids (Cartographer style), all at the base resolution.
+
+    levels[h][iy, ix] = max of the base grid over cells [ix, ix + 2^h) x [iy, iy + 2^h), on a copy of
+    the base grid padded with 2^depth zero cells below/left and one above/right, so any clipped
+    lookup outside reads a valid upper bound (0 far out).
+    """
+
+    levels: list[np.ndarray]
+    origin: np.ndarray
+    resolution: float
+
+    @classmethod
+    def from_grid(cls, grid: LikelihoodGrid, depth: int) -> GridPyramid:
+        pad = 2**depth
+        base = cv2.copyMakeBorder(grid.values, pad, 1, pad, 1, cv2.BORDER_CONSTANT, value=0.0)
+        levels = [base]
+        for h in range(1, depth + 1):
+            k = 2**h
+            levels.append(
+                cv2.dilate(
+                    base,
+                    np.ones((k, k), np.uint8),
+                    anchor=(0, 0),
+                    borderType=cv2.BORDER_CONSTANT,
+                    borderValue=0.0,
+                )
+            )
+        return cls(levels, grid.origin - pad * grid.resolution, grid.resolution)
+
+    @property
+    def depth(self) -> int:
+        return len(self.levels) - 1
+
+
+# ----------------------------------------------------------------------------- results
+
+
+@dataclass
+class MatchResult:
+    """A scan-to-map match: pose of base_link in the map, its score and covariance (map frame)."""
+
+    pose: np.ndarray  # (3,)
+    score: float  # mean likelihood of the points at `pose`, in [0, 1]
+    covariance: np.ndarray  # 3x3 (x, y, yaw), map frame
+    valid: bool = True
+    reason: str = "ok"
+    n_points: int = 0
+    inlier_fraction: float = float("nan")
+    rmse: float = float("nan")
+    degenerate: bool = False
+    second_best_score: float = 0.0  # best score of a distinct peak (loop matches only)
+    second_best_pose: np.ndarray | None = None
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def local_covariance(self) -> np.ndarray:
+        """Covariance in the body frame at `pose` (GTSAM Pose2 tangent convention)."""
+        return covariance_to_local(self.covariance, float(self.pose[2]))
+
+
+# ----------------------------------------------------------------------------- correlative search
+
+
+def default_angular_step(points_base: np.ndarray, resolution: float, percentile: float = 90.0) -> float:
+    """Rotation step that moves a typical far point by about one cell (Hess et al. 2016, eq. 7)."""
+    r = np.percentile(np.hypot(points_base[:, 0], points_base[:, 1]), percentile) if len(points_base) else 1.0
+    r = max(float(r), 2 * resolution)
+    return float(np.arccos(1.0 - resolution**2 / (2.0 * r * r)))
+
+
+def _depth_for_window(window_cells: int, max_depth: int = 7) -> int:
+    return int(min(max_depth, max(1, np.ceil(np.log2(max(2 * window_cells + 1, 2))) - 1)))
+
+
+@dataclass
+class _Search:
+    """The discretised problem: rotated scans as base cell indices, offsets in cells."""
+
+    pyr: GridPyramid
+    angles: np.ndarray  # (R,)
+    bx: np.ndarray  # (R, N) int32 base cell x of each rotated point at zero offset
+    by: np.ndarray
+    wx: int
+    wy: int
+    center: np.ndarray
+    prior: tuple[float, float] | None = None  # (translation std [m], rotation std [rad]) of the score penalty
+    rot_penalty: np.ndarray | None = None  # (R,) float32
+
+    def evaluate(self, level: int, r: np.ndarray, ox: np.ndarray, oy: np.ndarray) -> np.ndarray:
+        """Mean max-pooled value at `level` for candidates (r, ox, oy); exact score at level 0."""
+        grid = self.pyr.levels[level]
+        h, w = grid.shape
+        flat = grid.ravel()
+        n = self.bx.shape[1]
+        out = np.empty(len(r), np.float32)
+        step = max(1, MAX_GATHER // max(n, 1))
+        for s in range(0, len(r), step):
+            sl = slice(s, s + step)
+            x = self.bx[r[sl]] + ox[sl, None]
+            y = self.by[r[sl]] + oy[sl, None]
+            np.clip(x, 0, w - 1, out=x)
+            np.clip(y, 0, h - 1, out=y)
+            y *= w
+            y += x
+            out[sl] = flat[y].sum(1) / n
+        if self.prior is not None:  # penalty at the node's offset nearest the centre: still an upper bound
+            span = 2**level - 1
+            nx = np.clip(0, ox, ox + span).astype(np.float32)
+            ny = np.clip(0, oy, oy + span).astype(np.float32)
+            res = self.pyr.resolution
+            out *= np.exp(-0.5 * ((nx * nx + ny * ny) * (res / self.prior[0]) ** 2)) * self.rot_penalty[r]
+        return out
+
+    def pose(self, r: int, ox: int, oy: int) -> np.ndarray:
+        res = self.pyr.resolution
+        return np.array([self.center[0] + ox * res, self.center[1] + oy * res, wrap_angle(self.angles[r])])
+
+
+def _make_search(
+    points_base: np.ndarray,
+    pyr: GridPyramid,
+    center: np.ndarray,
+    linear_window_m: float,
+    angular_window_rad: float,
+    angular_step_rad: float,
+    prior_std: tuple[float, float] | None = None,
+) -> _Search:
+    n_rot = int(np.floor(angular_window_rad / angular_step_rad + 1e-9))
+    if angular_window_rad >= np.pi - 1e-9:  # full circle: no duplicate at +-pi
+        n_rot = int(np.ceil(np.pi / angular_step_rad))
+        angles = center[2] + angular_step_rad * np.arange(-n_rot, n_rot)
+    else:
+        angles = center[2] + angular_step_rad * np.arange(-n_rot, n_rot + 1)
+    c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
+    px, py = points_base[:, 0][None], points_base[:, 1][None]
+    res = pyr.resolution
+    bx = np.floor((c * px - s * py + center[0] - pyr.origin[0]) / res).astype(np.int32)
+    by = np.floor((s * px + c * py + center[1] - pyr.origin[1]) / res).astype(np.int32)
+    w = int(np.ceil(linear_window_m / res - 1e-9))
+    rot_pen = None
+    if prior_std is not None:
+        rot_pen = np.exp(-0.5 * (wrap_angle(angles - center[2]) / prior_std[1]) ** 2).astype(np.float32)
+    return _Search(pyr, angles, bx, by, w, w, np.asarray(center, float), prior_std, rot_pen)
+
+
+def branch_and_bound(
+    search: _Search,
+    lower_bound: float,
+    exclude: tuple[np.ndarray, float, float] | None = None,
+    n_probes: int = 6,
+) -> tuple[float, np.ndarray, int] | None:
+    """Best (score, (r, ox, oy), nodes evaluated) with score > lower_bound, or None.
+
+    Level-synchronous B&B: every surviving node of a level is scored at once (vectorised); nodes whose
+    max-pooled bound is <= the best exact score found so far are pruned; the incumbent is improved at
+    each level by a greedy descent from the best few nodes to a leaf. Exact on the grid.
+    `exclude = (pose, radius_m, radius_rad)` drops solutions near a pose (second-best-peak search).
+    """
+    depth = search.pyr.depth
+    step = 2**depth
+    wx, wy = search.wx, search.wy
+    gx = np.arange(-wx, wx + 1, step, dtype=np.int32)
+    gy = np.arange(-wy, wy + 1, step, dtype=np.int32)
+    n_rot = len(search.angles)
+    r, ox, oy = (a.ravel() for a in np.meshgrid(np.arange(n_rot, dtype=np.int32), gx, gy, indexing="ij"))
+    best, best_node, evaluated = lower_bound, None, 0
+
+    def allowed(rr: np.ndarray, xx: np.ndarray, yy: np.ndarray) -> np.ndarray:
+        if exclude is None:
+            return np.ones(len(rr), bool)
+        pose, rad_m, rad_a = exclude
+        res = search.pyr.resolution
+        dx = search.center[0] + xx * res - pose[0]
+        dy = search.center[1] + yy * res - pose[1]
+        da = np.abs(wrap_angle(search.angles[rr] - pose[2]))
+        return (np.hypot(dx, dy) > rad_m) | (da > rad_a)
+
+    for level in range(depth, -1, -1):
+        if len(r) == 0:
+            break
+        scores = search.evaluate(level, r, ox, oy)
+        evaluated += len(r)
+        if level == 0:
+            scores[~allowed(r, ox, oy)] = -1.0
+            i = int(np.argmax(scores))
+            if scores[i] > best:
+                best, best_node = float(scores[i]), (int(r[i]), int(ox[i]), int(oy[i]))
+            break
+        # incumbent: greedy descent (best child at each level) from the most promising nodes
+        top = np.argsort(-scores)[:n_probes]
+        pr, px, py = r[top], ox[top], oy[top]
+        for sub in range(level - 1, -1, -1):
+            h = 2**sub
+            kids_x = np.repeat(px, 4) + np.tile(np.array([0, h, 0, h], np.int32), len(px))
+            kids_y = np.repeat(py, 4) + np.tile(np.array([0, 0, h, h], np.int32), len(py))
+            kids_r = np.repeat(pr, 4)
+            val = search.evaluate(sub, kids_r, kids_x, kids_y)
+            val[(kids_x > wx) | (kids_y > wy)] = -1.0
+            if sub == 0:
+                val[~allowed(kids_r, kids_x, kids_y)] = -1.0
+            pick = np.argmax(val.reshape(-1, 4), axis=1) + 4 * np.arange(len(pr))
+            pr, px, py = kids_r[pick], kids_x[pick], kids_y[pick]
+        exact = search.evaluate(0, pr, px, py)
+        exact[~allowed(pr, px, py) | (px > wx) | (py > wy)] = -1.0
+        j = int(np.argmax(exact))
+        if exact[j] > best:
+            best, best_node = float(exact[j]), (int(pr[j]), int(px[j]), int(py[j]))
+        keep = scores > best
+        r, ox, oy = r[keep], ox[keep], oy[keep]
+        # children: split the 2^level square into four 2^(level-1) squares inside the window
+        half = 2 ** (level - 1)
+        cr = np.repeat(r, 4)
+        cx = np.repeat(ox, 4) + np.tile(np.array([0, half, 0, half], np.int32), len(ox))
+        cy = np.repeat(oy, 4) + np.tile(np.array([0, 0, half, half], np.int32), len(oy))
+        inside = (cx <= wx) & (cy <= wy)
+        r, ox, oy = cr[inside], cx[inside], cy[inside]
+    if best_node is None:
+        return None
+    return best, np.array(best_node), evaluated
+
+
+def response_covariance(
+    points_base: np.ndarray,
+    grid: LikelihoodGrid,
+    pose: np.ndarray,
+    linear_half_m: float,
+    linear_step_m: float,
+    angular_half_rad: float,
+    angular_step_rad: float,
+    effective_points: float = 20.0,
+    min_std: tuple[float, float, float] = (0.01, 0.01, 0.003),
+) -> np.ndarray:
+    """Olson (2009) covariance: weighted second moments of the match response on a lattice around `pose`.
+
+    The response of a pose is exp(sum_i log v_i * effective_points / N) (v_i: likelihood of point i,
+    floored at 0.05): the points are treated as `effective_points` independent measurements, since
+    neighbouring beams are strongly correlated. A flat response (corridor) spreads the weight over the
+    lattice and gives a large variance along that direction. Floored by adding diag(min_std^2).
+    """
+    res = grid.resolution
+    k = max(1, round(linear_step_m / res))  # lattice on whole cells: pure integer gathers
+    nl = max(1, round(linear_half_m / (k * res)))
+    na = max(1, round(angular_half_rad / angular_step_rad))
+    cells = k * np.arange(-nl, nl + 1)
+    ang = angular_step_rad * np.arange(-na, na + 1)
+    th = pose[2] + ang
+    c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+    px, py = points_base[:, 0][None], points_base[:, 1][None]
+    ix = np.floor((c * px - s * py + pose[0] - grid.origin[0]) / res).astype(np.int64)  # (A, N)
+    iy = np.floor((s * px + c * py + pose[1] - grid.origin[1]) / res).astype(np.int64)
+    h, w = grid.values.shape
+    x = np.clip(ix[:, None, None, :] + cells[None, :, None, None], 0, w - 1)  # (A, Tx, 1, N)
+    y = np.clip(iy[:, None, None, :] + cells[None, None, :, None], 0, h - 1)  # (A, 1, Ty, N)
+    ll = grid.log_values.ravel()[y * w + x].mean(-1).reshape(len(ang), -1) * effective_points  # (A, T)
+    wgt = np.exp(ll - ll.max()).ravel()
+    dx, dy = np.meshgrid(cells * res, cells * res, indexing="ij")
+    offs = np.stack([dx.ravel(), dy.ravel()], -1)  # (T, 2)
+    samples = np.column_stack([np.tile(offs, (len(ang), 1)), np.repeat(ang, len(offs))])
+    wsum = wgt.sum()
+    mean = wgt @ samples / wsum
+    d = samples - mean
+    cov = (d * wgt[:, None]).T @ d / wsum
+    return cov + np.diag(np.square(min_std))
+
+
+def correlative_match(
+    points_base: np.ndarray,
+    grid: LikelihoodGrid,
+    initial: np.ndarray,
+    linear_window_m: float = 0.3,
+    angular_window_rad: float = np.radians(15.0),
+    angular_step_rad: float | None = None,
+    min_score: float = 0.0,
+    depth: int | None = None,
+    covariance: bool = True,
+    effective_points: float = 20.0,
+    prior_std: tuple[float, float] | None = None,
+) -> MatchResult:
+    """Best pose within +-linear_window_m, +-angular_window_rad of `initial` (exact on the grid).
+
+    With `prior_std = (sigma_t, sigma_r)` the score is multiplied by
+    exp(-|dt|^2 / 2 sigma_t^2 - dyaw^2 / 2 sigma_r^2)
+    of the offset from `initial` (as Cartographer's / Karto's delta penalties), so where the geometry
+    leaves a direction free the peak stays near the initial guess. `score` is the unpenalised score.
+
+    The step in translation is the grid resolution; `angular_step_rad` defaults to
+    `default_angular_step`. Covariance: `response_covariance` over the search window (coarsely
+    sampled: 7x7 translations x 5 rotations), so a corridor gives a large variance along it.
+    """
+    initial = np.asarray(initial, float)
+    n = len(points_base)
+    if n == 0:
+        return MatchResult(initial, 0.0, np.diag([1e2, 1e2, 1e1]), False, "no points", 0)
+    step = (
+        default_angular_step(points_base, grid.resolution) if angular_step_rad is None else angular_step_rad
+    )
+    w_cells = int(np.ceil(linear_window_m / grid.resolution))
+    depth = _depth_for_window(w_cells) if depth is None else depth
+    search = _make_search(
+        points_base, grid.pyramid(depth), initial, linear_window_m, angular_window_rad, step, prior_std
+    )
+    found = branch_and_bound(search, min_score)
+    if found is None:
+        return MatchResult(
+            initial,
+            grid.score(points_base, initial),
+            np.diag([1e2, 1e2, 1e1]),
+            False,
+            f"no pose scores above {min_score:.2f}",
+            n,
+        )
+    _, (r, ox, oy), evaluated = found
+    pose = search.pose(r, ox, oy)
+    score = grid.score(points_base, pose, bilinear=False)
+    cov = (
+        response_covariance(
+            points_base,
+            grid,
+            pose,
+            linear_window_m,
+            max(linear_window_m / 3, grid.resolution),
+            min(angular_window_rad, np.radians(4.0)),
+            max(step, np.radians(2.0)),
+            effective_points,
+        )
+        if covariance
+        else np.diag([1e-4, 1e-4, 1e-5])
+    )
+    return MatchResult(
+        pose, score, cov, True, "ok", n, stats={"evaluated": evaluated, "n_rotations": len(search.angles)}
+    )
+
+
+# ----------------------------------------------------------------------------- ICP
+
+
+@dataclass
+class LocalMap:
+    """Map points with normals, a KD-tree and a likelihood grid: what both matchers need.
+
+    Treat it as immutable and cache it; pyramids and other grids are built lazily and cached on it.
+    """
+
+    points: np.ndarray  # (M, 2) map frame, with a line-like neighbourhood (used by ICP)
+    normals: np.ndarray  # (M, 2) unit
+    tree: cKDTree  # over `points`
+    grid: LikelihoodGrid
+    all_points: np.ndarray  # (K, 2) every voxel-filtered map point (used by the grids)
+    _grids: dict[tuple[float, float], LikelihoodGrid] = field(default_factory=dict, repr=False)
+    _all_tree: cKDTree | None = field(default=None, repr=False)
+
+    @property
+    def all_tree(self) -> cKDTree:
+        """KD-tree over `all_points` (built on first use)."""
+        if self._all_tree is None:
+            self._all_tree = cKDTree(self.all_points)
+        return self._all_tree
+
+    def grid_at(self, resolution: float, sigma: float | None = None) -> LikelihoodGrid:
+        """A likelihood grid of the same points at another resolution (sigma defaults to it); cached."""
+        sigma = resolution if sigma is None else sigma
+        if np.isclose(resolution, self.grid.resolution) and np.isclose(sigma, self.grid.sigma):
+            return self.grid
+        key = (round(resolution, 6), round(sigma, 6))
+        if key not in self._grids:
+            self._grids[key] = LikelihoodGrid.from_points(self.all_points, resolution, sigma)
+        return self._grids[key]
+
+    @classmethod
+    def from_points(
+        cls,
+        points_world: np.ndarray,
+        resolution: float = 0.05,
+        sigma: float = 0.05,
+        voxel: float | None = None,
+        normal_radius: float = 0.25,
+        center: np.ndarray | None = None,
+        max_radius: float | None = None,
+    ) -> LocalMap:
+        """Voxel-filter (default resolution/2), optionally crop to `max_radius` around `center`, build."""
+        pts = np.asarray(points_world, float)
+        if center is not None and max_radius is not None:
+            pts = pts[np.hypot(pts[:, 0] - center[0], pts[:, 1] - center[1]) < max_radius]
+        pts = voxel_downsample(pts, resolution / 2 if voxel is None else voxel)
+        normals, ok = estimate_normals(pts, normal_radius)
+        grid = LikelihoodGrid.from_points(pts, resolution, sigma)
+        return cls(pts[ok], normals[ok], cKDTree(pts[ok]), grid, pts)
+
+
+def estimate_normals(
+    points: np.ndarray, radius: float = 0.25, k: int = 8, max_flatness: float = 0.35
+) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normals from the PCA of each point's k nearest neighbours within `radius`, and a mask
+    of points whose neighbourhood is line-like (>= 3 neighbours, sqrt(l_min/l_max) <= max_flatness)."""
+    m = len(points)
+    if m < 3:
+        return np.zeros((m, 2)), np.zeros(m, bool)
+    k = min(k, m)
+    dist, idx = cKDTree(points).query(points, k=k, distance_upper_bound=radius)
+    valid = np.isfinite(dist)
+    nb = points[np.minimum(idx, m - 1)]  # (M, k, 2); invalid neighbours masked below
+    cnt = valid.sum(1)
+    wv = valid[..., None].astype(float)
+    mean = (nb * wv).sum(1) / np.maximum(cnt, 1)[:, None]
+    d = (nb - mean[:, None, :]) * wv
+    sxx, syy, sxy = (d[..., 0] ** 2).sum(1), (d[..., 1] ** 2).sum(1), (d[..., 0] * d[..., 1]).sum(1)
+    phi = 0.5 * np.arctan2(2 * sxy, sxx - syy)  # direction of the line
+    normals = np.column_stack([-np.sin(phi), np.cos(phi)])
+    tr, det = sxx + syy, sxx * syy - sxy**2
+    disc = np.sqrt(np.maximum(tr**2 / 4 - det, 0))
+    lmax, lmin = tr / 2 + disc, np.maximum(tr / 2 - disc, 0)
+    ok = (cnt >= 3) & (np.sqrt(lmin / np.maximum(lmax, 1e-12)) <= max_flatness)
+    return normals, ok
+
+
+@dataclass
+class IcpResult:
+    pose: np.ndarray
+    covariance: np.ndarray  # map frame, sigma^2 (J^T W J)^-1
+    inlier_fraction: float  # fraction of scan points within inlier_dist of a map point
+    rmse: float  # point-to-line RMS over inliers [m]
+    iterations: int
+    hessian: np.ndarray
+
+
+def icp_refine(
+    points_base: np.ndarray,
+    ref: LocalMap,
+    initial: np.ndarray,
+    max_iterations: int = 20,
+    max_correspondence_dist: float = 0.3,
+    robust_scale: float = 0.05,
+    inlier_dist: float = 0.1,
+    min_sigma: float = 0.01,
+    tol: float = 1e-5,
+    prior_std: tuple[float, float, float] | None = (0.1, 0.1, 0.1),
+) -> IcpResult:
+    """Point-to-line ICP (Gauss-Newton, Cauchy weights with scale `robust_scale`) against map points
+    with normals; the gate `max_correspondence_dist` shrinks towards 3*robust_scale as it converges.
+
+    `prior_std` is a weak Gaussian pull towards `initial` (residuals weighted 1/robust_scale^2) so a
+    direction the geometry leaves free (corridor) stays at the correlative peak instead of sliding;
+    it only matters where the scan carries (almost) no information. Covariance sigma^2 (J^T W J)^-1
+    from the data alone, sigma the weighted residual std (at least `min_sigma`)."""
+    pose0 = np.asarray(initial, float)
+    pose = pose0.copy()
+    prior = np.zeros((3, 3)) if prior_std is None else np.diag(robust_scale**2 / np.square(prior_std))
+    n = len(points_base)
+    hess = np.zeros((3, 3))
+    it = 0
+    gate = max_correspondence_dist
+    for it in range(1, max_iterations + 1):
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        rx = c * points_base[:, 0] - s * points_base[:, 1]
+        ry = s * points_base[:, 0] + c * points_base[:, 1]
+        pw = np.column_stack([rx + pose[0], ry + pose[1]])
+        dist, j = ref.tree.query(pw, k=1, distance_upper_bound=gate)
+        m = np.isfinite(dist)
+        if m.sum() < 3:
+            break
+        nrm = ref.normals[j[m]]
+        res = ((pw[m] - ref.points[j[m]]) * nrm).sum(1)
+        jac = np.column_stack([nrm[:, 0], nrm[:, 1], -nrm[:, 0] * ry[m] + nrm[:, 1] * rx[m]])
+        w = 1.0 / (1.0 + (res / robust_scale) ** 2)
+        hess = (jac * w[:, None]).T @ jac
+        grad = (jac * w[:, None]).T @ res
+        diff = pose - pose0
+        diff[2] = wrap_angle(diff[2])
+        try:
+            delta = -np.linalg.solve(hess + prior + 1e-9 * np.eye(3), grad + prior @ diff)
+        except np.linalg.LinAlgError:
+            break
+        pose = pose + delta
+        pose[2] = wrap_angle(pose[2])
+        small = abs(delta[0]) + abs(delta[1]) < tol and abs(delta[2]) < tol
+        if small and gate <= 3 * robust_scale + 1e-9:
+            break
+        if small or it >= 3:
+            gate = max(3 * robust_scale, gate * 0.7)
+    pw = transform_points(points_base, pose)
+    dist, j = ref.tree.query(pw, k=1, distance_upper_bound=max(inlier_dist, gate))
+    inl = dist < inlier_dist
+    res = ((pw[inl] - ref.points[j[inl]]) * ref.normals[j[inl]]).sum(1) if inl.any() else np.zeros(0)
+    rmse = float(np.sqrt(np.mean(res**2))) if len(res) else float("inf")
+    w = 1.0 / (1.0 + (res / robust_scale) ** 2)
+    dof = max(float(w.sum()) - 3.0, 1.0)
+    sigma2 = max(float((w * res**2).sum()) / dof, min_sigma**2)
+    try:
+        cov = sigma2 * np.linalg.inv(hess + 1e-9 * np.eye(3))
+    except np.linalg.LinAlgError:
+        cov = np.diag([1e2, 1e2, 1e1])
+    return IcpResult(pose, cov, float(inl.mean()) if n else 0.0, rmse, it, hess)
+
+
+# ----------------------------------------------------------------------------- sequential matcher
+
+
+@dataclass(frozen=True)
+class MatchParams:
+    """Sequential matcher settings. Windows cover the Intel log's odometry error between keyframes
+    (worst 0.22 m / 10.6 deg against GMapping's poses) with margin."""
+
+    resolution: float = 0.05
+    sigma: float = 0.05
+    linear_window_m: float = 0.3
+    angular_window_rad: float = float(np.radians(15.0))
+    angular_step_rad: float | None = float(np.radians(1.0))  # ICP absorbs the rest
+    max_range: float = 30.0
+    min_points: int = 40
+    # weak-but-right matches (a new area in view) beat odometry on Intel: keep them, with their covariance
+    min_score: float = 0.25
+    min_inlier_fraction: float = 0.25
+    icp_iterations: int = 20
+    max_correspondence_dist: float = 0.3
+    robust_scale: float = 0.03  # Cauchy scale of the point-to-line residuals (best of 0.03-0.05 on Intel)
+    # mild correlative penalty (translation m, rotation rad) on the offset from `initial`
+    prior_std: tuple[float, float] | None = (0.3, 0.35)
+    max_icp_shift_m: float = 0.2  # ICP farther than this from the correlative peak -> keep the peak
+    effective_points: float = 20.0
+    degenerate_std_m: float = 0.1  # largest translational std above this flags the match as degenerate
+    reject_degenerate: bool = False
+    # covariance floor: on the 73 consecutive-keyframe ground-truth relations of Intel the mean NEES of
+    # the local covariance is 2.98 (3 = calibrated; median 0.57, heavy tail: use a robust noise model)
+    min_std: tuple[float, float, float] = (0.015, 0.015, float(np.radians(0.5)))
+
+
+def match_scan(
+    points_base: np.ndarray,
+    local_map: LocalMap | np.ndarray,
+    initial: np.ndarray,
+    params: MatchParams = MatchParams(),
+) -> MatchResult:
+    """Sequential keyframe match: correlative B&B search around `initial`, then point-to-line ICP.
+
+    `local_map` is a prebuilt LocalMap (cache it) or the recent keyframes' points in the map frame.
+    Covariance = ICP Hessian covariance + Olson response covariance over the search window (map
+    frame), so it is large along a corridor. `valid` is False (with `reason`) for too few points, a
+    low correlative score, a low ICP inlier fraction, or (with reject_degenerate) degenerate geometry.
+    """
+    initial = np.asarray(initial, float)
+    pts = (
+        points_base[np.hypot(points_base[:, 0], points_base[:, 1]) < params.max_range]
+        if len(points_base)
+        else points_base
+    )
+    n = len(pts)
+    if n < params.min_points:
+        return MatchResult(initial, 0.0, np.diag([1e2, 1e2, 1e1]), False, f"too few points ({n})", n)
+    if not isinstance(local_map, LocalMap):
+        local_map = LocalMap.from_points(
+            local_map,
+            params.resolution,
+            params.sigma,
+            center=initial[:2],
+            max_radius=params.max_range + params.linear_window_m,
+        )
+    grid = local_map.grid
+    coarse = correlative_match(
+        voxel_downsample(pts, params.resolution),
+        grid,
+        initial,
+        params.linear_window_m,
+        params.angular_window_rad,
+        params.angular_step_rad,
+        covariance=False,
+        prior_std=params.prior_std,
+    )
+    if not coarse.valid:
+        return coarse
+    icp = icp_refine(
+        pts,
+        local_map,
+        coarse.pose,
+        params.icp_iterations,
+        params.max_correspondence_dist,
+        params.robust_scale,
+    )
+    pose = icp.pose
+    if np.hypot(*(pose[:2] - coarse.pose[:2])) > params.max_icp_shift_m:  # ICP ran away: keep the grid peak
+        pose = coarse.pose
+    score = grid.score(pts, pose)
+    olson = response_covariance(
+        pts,
+        grid,
+        pose,
+        params.linear_window_m,
+        params.linear_window_m / 3,
+        np.radians(4.0),
+        np.radians(2.0),
+        params.effective_points,
+        (0.0, 0.0, 0.0),
+    )
+    cov = icp.covariance + olson + np.diag(np.square(params.min_std))
+    std_max = float(np.sqrt(np.linalg.eigvalsh(cov[:2, :2])[-1]))
+    degenerate = std_max > params.degenerate_std_m
+    valid, reason = True, "ok"
+    if score < params.min_score:
+        valid, reason = False, f"low score {score:.2f} < {params.min_score:.2f}"
+    elif icp.inlier_fraction < params.min_inlier_fraction:
+        valid, reason = (
+            False,
+            f"low inlier fraction {icp.inlier_fraction:.2f} < {params.min_inlier_fraction:.2f}",
+        )
+    elif degenerate:
+        reason = f"degenerate geometry (std {std_max:.2f} m along the weakest direction)"
+        valid = not params.reject_degenerate
+    return MatchResult(
+        pose,
+        score,
+        cov,
+        valid,
+        reason,
+        n,
+        icp.inlier_fraction,
+        icp.rmse,
+        degenerate,
+        stats={
+            "coarse_pose": coarse.pose,
+            "coarse_score": coarse.score,
+            "icp_iterations": icp.iterations,
+            "icp_covariance": icp.covariance,
+            "response_covariance": olson,
+            **coarse.stats,
+        },
+    )
+
+
+__all__ = [
+    "GridPyramid",
+    "IcpResult",
+    "LikelihoodGrid",
+    "LocalMap",
+    "MatchParams",
+    "MatchResult",
+    "branch_and_bound",
+    "correlative_match",
+    "covariance_to_local",
+    "default_angular_step",
+    "estimate_normals",
+    "icp_refine",
+    "match_scan",
+    "relative_measurement",
+    "response_covariance",
+    "scan_points",
+    "transform_points",
+    "voxel_downsample",
+]

@@ -1,0 +1,283 @@
+"""Scan matching and loop closure: synthetic worlds (own ray caster) and real Intel scans."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graphmap.factors.loop_closure import build_submap, global_match, verify_loop
+from graphmap.factors.scan_matching import (
+    LikelihoodGrid,
+    LocalMap,
+    _make_search,
+    branch_and_bound,
+    match_scan,
+    scan_points,
+    transform_points,
+)
+from graphmap.geometry import se2_between, se2_compose, wrap_angle
+from graphmap.records import Scan
+
+# ----------------------------------------------------------------------------- synthetic worlds
+
+
+def box(x0: float, y0: float, x1: float, y1: float) -> list[tuple[float, float, float, float]]:
+    return [(x0, y0, x1, y0), (x1, y0, x1, y1), (x1, y1, x0, y1), (x0, y1, x0, y0)]
+
+
+def room(dx: float = 0.0) -> list[tuple[float, float, float, float]]:
+    """An 8 x 6 m room with an asymmetric set of obstacles, shifted by dx."""
+    segs = (
+        box(0, 0, 8, 6)
+        + box(1.0, 1.0, 1.6, 1.4)
+        + box(5.5, 3.8, 6.5, 4.2)
+        + [(3.0, 6.0, 3.0, 4.5), (8.0, 2.0, 6.8, 2.0)]
+    )
+    return [(a + dx, b, c + dx, d) for a, b, c, d in segs]
+
+
+CORRIDOR = [(-30.0, -1.0, 30.0, -1.0), (-30.0, 1.0, 30.0, 1.0)]
+
+
+def raycast(
+    segs: list,
+    pose: np.ndarray,
+    n: int = 360,
+    fov: float = 2 * np.pi,
+    max_range: float = 20.0,
+    noise: float = 0.0,
+    seed: int = 0,
+) -> Scan:
+    """A Scan of the segments from `pose` (nearest hit per beam; inf = no return)."""
+    ang = -fov / 2 + fov / n * np.arange(n)
+    d = np.stack([np.cos(ang + pose[2]), np.sin(ang + pose[2])], -1)[:, None]  # (n, 1, 2)
+    s = np.array(segs, float)
+    a, e = s[None, :, :2], s[None, :, 2:] - s[None, :, :2]
+    o = a - pose[None, None, :2]
+    den = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (o[..., 0] * e[..., 1] - o[..., 1] * e[..., 0]) / den
+        u = (o[..., 0] * d[..., 1] - o[..., 1] * d[..., 0]) / den
+    t = np.where((np.abs(den) > 1e-12) & (u >= 0) & (u <= 1) & (t > 0), t, np.inf).min(1)
+    t = t + np.random.default_rng(seed).normal(0, noise, n) * np.isfinite(t)
+    t[t > max_range] = np.inf
+    return Scan("/scan", 0, "laser", -fov / 2, fov / n, 0.05, max_range, t.astype(np.float32))
+
+
+def dense_map(segs: list, spacing: float = 0.02) -> np.ndarray:
+    out = []
+    for x0, y0, x1, y1 in segs:
+        k = max(2, int(np.hypot(x1 - x0, y1 - y0) / spacing))
+        t = np.linspace(0, 1, k)[:, None]
+        out.append(np.array([x0, y0]) * (1 - t) + np.array([x1, y1]) * t)
+    return np.concatenate(out)
+
+
+def pose_error(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    d = se2_between(a, b)
+    return float(np.hypot(d[0], d[1])), float(np.degrees(abs(wrap_angle(d[2]))))
+
+
+# ----------------------------------------------------------------------------- unit
+
+
+def test_scan_points_drops_invalid_and_handles_360():
+    r = np.array([1.0, np.nan, np.inf, 0.01, 90.0, 2.0], np.float32)
+    s = Scan("/scan", 0, "laser", -np.pi, 2 * np.pi / 6, 0.05, 80.0, r)
+    p = scan_points(s)
+    assert p.shape == (2, 2)
+    np.testing.assert_allclose(np.hypot(*p.T), [1.0, 2.0], rtol=1e-6)
+    np.testing.assert_allclose(p[0], [-1.0, 0.0], atol=1e-6)  # first beam at -pi
+    assert len(scan_points(s, max_range=1.5)) == 1
+    q = transform_points(p, np.array([1.0, 2.0, np.pi / 2]))
+    np.testing.assert_allclose(q[0], [1.0, 1.0], atol=1e-9)
+
+
+def test_likelihood_grid_and_pyramid_bound():
+    pts = dense_map(room())
+    g = LikelihoodGrid.from_points(pts, 0.05, 0.05)
+    assert g.values.min() >= 0 and g.values.max() <= 1
+    assert g.lookup(pts, bilinear=True).mean() > 0.75  # sigma = one cell: bilinear blur between cells
+    assert g.lookup(np.array([[4.0, 3.0]]))[0] < 1e-3  # room centre: far from walls
+    pyr = g.pyramid(3)
+    base, top = pyr.levels[0], pyr.levels[3]
+    rng = np.random.default_rng(1)
+    for iy, ix in rng.integers(0, np.array(base.shape) - 8, size=(50, 2)):
+        assert top[iy, ix] == pytest.approx(base[iy : iy + 8, ix : ix + 8].max())
+
+
+def test_branch_and_bound_equals_exhaustive():
+    scan_pose = np.array([3.0, 2.5, 0.3])
+    pts = scan_points(raycast(room(), scan_pose, n=180))
+    g = LikelihoodGrid.from_points(dense_map(room()), 0.05, 0.05)
+    search = _make_search(
+        pts, g.pyramid(3), scan_pose + [0.12, -0.08, 0.05], 0.3, np.radians(6.0), np.radians(1.0)
+    )
+    score, _, _ = branch_and_bound(search, 0.0)
+    r, ox, oy = (
+        a.ravel()
+        for a in np.meshgrid(
+            np.arange(len(search.angles)),
+            np.arange(-search.wx, search.wx + 1),
+            np.arange(-search.wy, search.wy + 1),
+            indexing="ij",
+        )
+    )
+    brute = search.evaluate(0, r, ox, oy)
+    assert score == pytest.approx(float(brute.max()), abs=1e-6)
+
+
+# ----------------------------------------------------------------------------- synthetic matching
+
+
+@pytest.mark.parametrize("perturb", [(0.25, -0.2, 8.0), (-0.3, 0.1, -10.0), (0.05, 0.28, 3.0)])
+def test_synthetic_room_recovers_perturbation(perturb):
+    truth = np.array([2.5, 3.2, 0.7])
+    pts = scan_points(raycast(room(), truth, n=360, noise=0.005))
+    local = LocalMap.from_points(dense_map(room()))
+    initial = se2_compose(truth, np.array([perturb[0], perturb[1], np.radians(perturb[2])]))
+    res = match_scan(pts, local, initial)
+    assert res.valid, res.reason
+    dt, dr = pose_error(truth, res.pose)
+    assert dt < 0.01 and dr < 0.3
+    assert res.score > 0.8 and not res.degenerate
+
+
+def test_corridor_covariance_larger_along_than_across():
+    truth = np.array([0.0, 0.2, 0.0])
+    pts = scan_points(raycast(CORRIDOR, truth, n=360, max_range=8.0))
+    local = LocalMap.from_points(dense_map(CORRIDOR))
+    res = match_scan(pts, local, truth + [0.1, 0.05, 0.03])
+    cov = res.covariance
+    assert cov[0, 0] > 10 * cov[1, 1]  # x is along the corridor
+    assert res.degenerate
+    assert abs(res.pose[1] - truth[1]) < 0.01 and abs(res.pose[2]) < np.radians(
+        0.3
+    )  # across and yaw still exact
+    # rotated corridor: the covariance rotates with it
+    rot = np.array([0.0, 0.0, np.pi / 4])
+    segs = [tuple(transform_points(np.array([[a, b], [c, d]]), rot).ravel()) for a, b, c, d in CORRIDOR]
+    res2 = match_scan(pts, LocalMap.from_points(dense_map(segs)), se2_compose(rot, truth))
+    w, v = np.linalg.eigh(res2.covariance[:2, :2])
+    assert w[1] > 10 * w[0] and abs(abs(v[:, 1] @ [np.sqrt(0.5), np.sqrt(0.5)]) - 1) < 0.05
+
+
+def test_few_points_is_invalid():
+    pts = scan_points(raycast(room(), np.array([3.0, 3.0, 0.0]), n=20))
+    res = match_scan(pts, LocalMap.from_points(dense_map(room())), np.array([3.0, 3.0, 0.0]))
+    assert not res.valid and "few points" in res.reason
+
+
+def test_identical_rooms_ambiguous_rejected_single_room_accepted():
+    rooms = room() + room(dx=10.0)  # two identical closed rooms 10 m apart
+    truth = np.array([2.0, 3.0, 0.4])
+    pts = scan_points(raycast(rooms, truth, n=360))
+    both = LocalMap.from_points(dense_map(rooms))
+    center = np.array([6.0, 3.0, 0.4])  # between the rooms: the guess cannot decide
+    m = global_match(pts, both, center, 6.0, np.radians(20.0), 0.5)
+    assert m is not None and m.second_best_score > 0.95 * m.stats["coarse_score"]
+    ok, reason, _ = verify_loop(pts, both, m.pose, m)
+    assert not ok and "ambiguous" in reason
+    one = LocalMap.from_points(dense_map(room()))
+    m1 = global_match(pts, one, center, 6.0, np.radians(20.0), 0.5)
+    ok1, reason1, _ = verify_loop(pts, one, m1.pose, m1)
+    assert ok1, reason1
+    assert pose_error(truth, m1.pose)[0] < 0.01
+
+
+# ----------------------------------------------------------------------------- Intel
+
+
+@pytest.fixture(scope="module")
+def intel(intel_raw, config):
+    from graphmap.io.source import open_source
+    from graphmap.records import Odometry
+
+    scans, odom = [], []
+    for rec in open_source(intel_raw, config.topics).records():
+        if isinstance(rec, Scan):
+            scans.append(rec)
+        elif isinstance(rec, Odometry):
+            odom.append((rec.x, rec.y, rec.yaw))
+    assert len(scans) == len(odom) == 910
+    return [scan_points(s) for s in scans], np.array(odom)
+
+
+@pytest.mark.parametrize("k", [50, 400, 800])
+def test_intel_self_match_recovers_known_perturbation(intel, k):
+    pts = intel[0][k]
+    local = LocalMap.from_points(pts)
+    for dx, dy, dyaw in [(0.3, 0.0, 0.0), (-0.2, 0.2, 10.0), (0.1, -0.25, -8.0)]:
+        res = match_scan(pts, local, np.array([dx, dy, np.radians(dyaw)]))
+        dt, dr = pose_error(np.zeros(3), res.pose)
+        assert res.valid and dt < 0.01 and dr < 0.3, (k, dx, dy, dyaw, res.pose, res.reason)
+
+
+def chained_local_map(pts, odom, k, n_prev=3):
+    """Poses of k-n_prev..k by matching along the chain from odometry; the local map of them."""
+    poses = [odom[k - n_prev]]
+    for i in range(k - n_prev + 1, k + 1):
+        local = LocalMap.from_points(
+            np.concatenate([transform_points(pts[j], p) for j, p in zip(range(k - n_prev, i), poses)])
+        )
+        poses.append(
+            match_scan(pts[i], local, se2_compose(poses[-1], se2_between(odom[i - 1], odom[i]))).pose
+        )
+    world = np.concatenate([transform_points(pts[j], p) for j, p in zip(range(k - n_prev, k + 1), poses)])
+    return LocalMap.from_points(world), np.array(poses)
+
+
+@pytest.mark.parametrize("k", [100, 300, 600])
+def test_intel_sequential_match_improves_residual_over_odometry(intel, k):
+    pts, odom = intel
+    local, poses = chained_local_map(pts, odom, k)
+    guess = se2_compose(poses[-1], se2_between(odom[k], odom[k + 1]))
+    res = match_scan(pts[k + 1], local, guess)
+    assert res.valid, res.reason
+
+    def residual(pose):  # median point-to-map distance and fraction of points within 5 cm
+        d, _ = local.all_tree.query(transform_points(pts[k + 1], pose), distance_upper_bound=1.0)
+        return float(np.median(np.minimum(d, 1.0))), float(np.mean(d < 0.05))
+
+    (med_m, inl_m), (med_o, inl_o) = residual(res.pose), residual(guess)
+    assert med_m < 0.5 * med_o and inl_m > inl_o + 0.1, (med_m, med_o, inl_m, inl_o)
+    assert res.inlier_fraction > 0.6 and res.rmse < 0.03
+    assert np.all(np.linalg.eigvalsh(res.covariance) > 0)
+
+
+@pytest.mark.parametrize("k", [200, 700])
+def test_intel_global_match_finds_large_offset_despite_wrong_guess(intel, k):
+    pts = intel[0][k]
+    sub = build_submap([pts], np.zeros((1, 3)))
+    wrong = np.array([2.5, -2.0, np.radians(35.0)])
+    m = global_match(pts, sub, wrong, 4.0, np.radians(45.0), 0.5)
+    assert m is not None
+    dt, dr = pose_error(np.zeros(3), m.pose)
+    assert dt < 0.02 and dr < 0.5
+    ok, reason, _ = verify_loop(pts, sub, m.pose, m)
+    assert ok, reason
+
+
+def test_intel_loop_verification_rejects_wrong_candidate_accepts_right(intel):
+    pts, odom = intel
+    local, poses = chained_local_map(pts, odom, 300)
+    right = match_scan(pts[301], local, se2_compose(poses[-1], se2_between(odom[300], odom[301])))
+    ok, reason, stats = verify_loop(pts[301], local, right.pose, None)
+    assert ok, (reason, stats)
+    # a scan from another part of the building, placed at the candidate's best pose
+    for other in (30, 600):
+        m = global_match(pts[other], local, right.pose, 3.0, np.radians(30.0), 0.3)
+        pose = right.pose if m is None else m.pose
+        ok, reason, _ = verify_loop(pts[other], local, pose, m)
+        assert not ok, (other, reason)
+
+
+def test_local_covariance_rotates_into_body_frame():
+    from graphmap.factors.scan_matching import relative_measurement
+
+    cov_map = np.diag([0.04, 0.0001, 0.0001])  # uncertain along map x
+    delta, cov_local = relative_measurement(np.zeros(3), np.array([1.0, 2.0, np.pi / 2]), cov_map)
+    np.testing.assert_allclose(delta, [1.0, 2.0, np.pi / 2])
+    assert cov_local[1, 1] == pytest.approx(0.04) and cov_local[0, 0] == pytest.approx(
+        0.0001
+    )  # body y = map x
