@@ -153,6 +153,39 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_optimize(args: argparse.Namespace) -> int:
+    from graphmap.errors import InputError
+    from graphmap.io.g2o import read_g2o, to_gtsam, write_g2o
+    from graphmap.optimize import optimize_pose_graph
+
+    source = args.input
+    if source.is_dir():
+        from graphmap.offline import optimize_run
+
+        config = _config(args)
+        summary = optimize_run(source, args.out or source, config)
+        print(summary)
+        return 0
+    if source.suffix != ".g2o":
+        raise InputError(f"{source}: expected a .g2o pose graph or a run directory written by graphmap run")
+    data = read_g2o(source)
+    result = optimize_pose_graph(data, method=args.method, init=args.init, max_iterations=args.max_iterations)
+    out = args.out or Path(f"{source.stem}-optimized.g2o")
+    write_g2o(out, data.with_poses(result.poses))
+    graph, guess = to_gtsam(data)
+    origin = "its vertices" if data.vertices else "the odometry chain"
+    print(f"{source}: {len(data.node_ids())} poses, {len(data.edges)} edges; "
+          f"cost of the input guess ({origin}) {graph.error(guess):.6g}")
+    for st in result.stages:
+        cost = "" if st.cost != st.cost else f"  cost {st.cost:.6g}"
+        its = f"  {st.iterations} iterations" if st.iterations else ""
+        print(f"  {st.name:<24} {st.seconds:7.3f} s{cost}{its}")
+    print(f"initial cost {result.initial_cost:.6g} (init {result.init}), final cost {result.final_cost:.6g}, "
+          f"{result.iterations} iterations, {result.seconds:.3f} s")
+    print(f"wrote {out}")
+    return 0
+
+
 def _floats_list(text: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
@@ -187,6 +220,18 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--world", default="default", help="world to simulate (default, twin_rooms)")
     _add_config_options(sim)
     sim.set_defaults(func=cmd_sim)
+
+    optimize = sub.add_parser("optimize", help="optimise a g2o pose graph, or a whole run offline")
+    optimize.add_argument("input", type=Path, metavar="RUN_DIR|GRAPH.g2o")
+    optimize.add_argument("--out", type=Path, help="output g2o file (default ./<name>-optimized.g2o) or run directory "
+                                                   "(default: the run directory itself)")
+    optimize.add_argument("--method", choices=["robust", "lm", "gn", "dogleg"], default="robust",
+                          help="robust: chordal initialisation then Levenberg-Marquardt (default)")
+    optimize.add_argument("--init", choices=["chordal", "lago", "file", "odometry"],
+                          help="initial guess (default: chordal for robust, the file's vertices otherwise)")
+    optimize.add_argument("--max-iterations", type=int, default=100)
+    _add_config_options(optimize)
+    optimize.set_defaults(func=cmd_optimize)
 
     bench = sub.add_parser("bench", help="drift of estimated trajectories against ground truth or relations")
     bench.add_argument("estimates", nargs="+", metavar="ESTIMATE",

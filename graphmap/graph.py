@@ -1,7 +1,7 @@
 """The pose graph over keyframes: gtsam.Pose2 of base_link in the map, iSAM2 online, batch LM offline.
 
 Keyframe i is variable X(i). Constraints are between-factors (odometry, scan matching, loop closure); the
-first keyframe carries a tight prior (the gauge). Every constraint is also kept as a plain `Edge` so the
+first keyframe carries a tight prior (the gauge). Every constraint is also kept as a plain `Constraint` so the
 whole graph can be written to g2o, re-optimised in batch, or inspected in tests.
 """
 
@@ -19,7 +19,7 @@ PRIOR_SIGMAS = np.array([1e-3, 1e-3, 1e-4])
 
 
 @dataclass(frozen=True)
-class Edge:
+class Constraint:
     """One between-constraint: measurement Z = X_i⁻¹ X_j (x, y, yaw), its covariance, kind and robust kernel."""
 
     i: int
@@ -44,7 +44,7 @@ class PoseGraph:
     _pending: gtsam.NonlinearFactorGraph = field(init=False, repr=False)
     _pending_values: gtsam.Values = field(init=False, repr=False)
     _poses: list[np.ndarray] = field(default_factory=list, init=False)
-    edges: list[Edge] = field(default_factory=list, init=False)
+    constraints: list[Constraint] = field(default_factory=list, init=False)
 
     def __post_init__(self) -> None:
         params = gtsam.ISAM2Params()
@@ -68,11 +68,11 @@ class PoseGraph:
             self._pending.add(gtsam.PriorFactorPose2(X(0), gtsam.Pose2(*pose), noise))
         return index
 
-    def add_edge(self, edge: Edge) -> None:
+    def add_constraint(self, edge: Constraint) -> None:
         """Queue a between-constraint for the next update."""
         if not (0 <= edge.i < len(self) and 0 <= edge.j < len(self)):
             raise IndexError(f"edge {edge.i}->{edge.j} refers to a keyframe that does not exist ({len(self)} exist)")
-        self.edges.append(edge)
+        self.constraints.append(edge)
         kernel = robust_kernel(edge.robust, edge.robust_width)
         self._pending.add(between_factor(X(edge.i), X(edge.j), edge.measurement, edge.covariance, kernel))
 
@@ -109,7 +109,7 @@ class PoseGraph:
         graph = gtsam.NonlinearFactorGraph()
         graph.add(gtsam.PriorFactorPose2(X(0), gtsam.Pose2(*self._poses[0]),
                                          gtsam.noiseModel.Diagonal.Sigmas(PRIOR_SIGMAS)))
-        for e in self.edges:
+        for e in self.constraints:
             graph.add(between_factor(X(e.i), X(e.j), e.measurement, e.covariance,
                                      robust_kernel(e.robust, e.robust_width)))
         values = gtsam.Values()

@@ -235,7 +235,7 @@ class Pipeline:
         st = slam.stats
         latency = np.array(st.keyframe_latency_s) if st.keyframe_latency_s else np.zeros(1)
         edges: dict[str, int] = defaultdict(int)
-        for e in slam.graph.edges:
+        for e in slam.graph.constraints:
             edges[e.kind] += 1
         return {
             "graphmap_version": __version__,

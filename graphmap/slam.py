@@ -31,7 +31,7 @@ from graphmap.factors.scan_matching import (
     voxel_downsample,
 )
 from graphmap.geometry import se2_between, se2_compose
-from graphmap.graph import Edge, PoseGraph
+from graphmap.graph import Constraint, PoseGraph
 from graphmap.keyframes import is_keyframe
 from graphmap.records import Scan
 
@@ -157,11 +157,11 @@ class Slam:
             self._path_since_closure += self._path_m - prev.path_m
             delta = odometry_delta(prev.odom, odom)
             cov = odometry_covariance(prev.odom, odom, prev.odom_cov, odom_cov, self.config.odometry_noise)
-            self.graph.add_edge(Edge(index - 1, index, delta, cov, "odometry"))
+            self.graph.add_constraint(Constraint(index - 1, index, delta, cov, "odometry"))
             if match is not None and match.valid:
                 measurement, local_cov = relative_measurement(self.graph.pose(index - 1), match.pose,
                                                               match.covariance)
-                self.graph.add_edge(Edge(index - 1, index, measurement, local_cov, "scan"))
+                self.graph.add_constraint(Constraint(index - 1, index, measurement, local_cov, "scan"))
         self.keyframes.append(Keyframe(scan.stamp_ns, odom, odom_cov, points, scan,
                                        np.asarray(laser_in_base, float), self._path_m))
         self.graph.update()
@@ -228,28 +228,63 @@ class Slam:
         self.stats.loop_searches += 1
         points = self.keyframes[current].points
         window = min(cfg.max_window_m, 0.5 + drift)
-        accepted = 0
-        for j in candidates:
-            self.stats.loop_candidates += 1
-            submap = self._submap(j, current, poses)
-            center = se2_between(poses[j], poses[current])
-            match = global_match(points, submap, center, window, cfg.angular_window_rad, cfg.min_score)
-            if match is None:
-                self.stats.count(self.stats.loops_rejected, "no match above min_score")
-                continue
-            ok, reason, _ = verify_loop(points, submap, match.pose, match, min_inlier_fraction=cfg.min_inlier_fraction,
-                                        min_score=cfg.min_score, max_ambiguity=cfg.max_ambiguity)
-            if not ok:
-                self.stats.count(self.stats.loops_rejected, reason)
-                continue
-            cov = covariance_to_local(match.covariance, float(match.pose[2]))
-            self.graph.add_edge(Edge(j, current, match.pose, cov, "loop", cfg.kernel, cfg.kernel_width))
-            accepted += 1
+        accepted = sum(self._try_loop(j, current, poses, window) for j in candidates)
         if accepted:
             self.stats.loops_accepted += accepted
             self._path_since_closure = 0.0
             self._cooldown = cfg.cooldown_keyframes
         return accepted
+
+    def _try_loop(self, j: int, current: int, poses: np.ndarray, window_m: float) -> bool:
+        """Match keyframe `current` in the submap around `j` within ±window_m of the graph's relative pose;
+        add a robust loop constraint when it passes verification."""
+        cfg = self.config.loop_closure
+        self.stats.loop_candidates += 1
+        points = self.keyframes[current].points
+        submap = self._submap(j, current, poses)
+        center = se2_between(poses[j], poses[current])
+        match = global_match(points, submap, center, window_m, cfg.angular_window_rad, cfg.min_score)
+        if match is None:
+            self.stats.count(self.stats.loops_rejected, "no match above min_score")
+            return False
+        ok, reason, _ = verify_loop(points, submap, match.pose, match, min_inlier_fraction=cfg.min_inlier_fraction,
+                                    min_score=cfg.min_score, max_ambiguity=cfg.max_ambiguity)
+        if not ok:
+            self.stats.count(self.stats.loops_rejected, reason)
+            return False
+        cov = covariance_to_local(match.covariance, float(match.pose[2]))
+        self.graph.add_constraint(Constraint(j, current, match.pose, cov, "loop", cfg.kernel, cfg.kernel_width))
+        return True
+
+    def global_loop_pass(self) -> int:
+        """Offline: try every keyframe against every older keyframe near it (not only the online
+        candidates), skipping pairs already joined; returns the number of closures added."""
+        cfg = self.config.loop_closure
+        poses = self.graph.poses()
+        joined = {(c.i, c.j) for c in self.graph.constraints if c.kind == "loop"}
+        added = 0
+        for current in range(len(self.keyframes)):
+            last = current - cfg.min_separation_keyframes
+            if last < 0:
+                continue
+            dist = np.hypot(*(poses[: last + 1, :2] - poses[current, :2]).T)
+            path = self.keyframes[current].path_m - np.array([k.path_m for k in self.keyframes[: last + 1]])
+            near = np.nonzero((dist <= cfg.search_radius_m) & (path >= cfg.min_separation_m))[0]
+            tried: list[int] = []
+            for j in near[np.argsort(dist[near], kind="stable")]:
+                if len(tried) == cfg.max_candidates:
+                    break
+                if any(abs(int(j) - t) <= cfg.submap_keyframes for t in tried):
+                    continue
+                tried.append(int(j))
+                if any((k, current) in joined for k in range(int(j) - cfg.submap_keyframes,
+                                                              int(j) + cfg.submap_keyframes + 1)):
+                    continue
+                added += self._try_loop(int(j), current, poses, window_m=1.0)
+        if added:
+            self.stats.loops_accepted += added
+            self.graph.update(refresh_all=True, extra_iterations=2)
+        return added
 
     # ------------------------------------------------------------------ results
 

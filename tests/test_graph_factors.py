@@ -6,7 +6,7 @@ import pytest
 from graphmap.config import load_config
 from graphmap.factors.odometry import message_covariance, odometry_covariance, odometry_delta, scaled_covariance
 from graphmap.geometry import se2_compose
-from graphmap.graph import Edge, PoseGraph
+from graphmap.graph import Constraint, PoseGraph
 
 NOISE = load_config().slam.odometry_noise
 
@@ -59,13 +59,13 @@ def test_loop_closure_corrects_drifted_odometry_online_and_in_batch():
         rel = odometry_delta(truth[i - 1], truth[i]) + np.array([0.03, 0.0, 0.01])  # biased odometry
         estimate = se2_compose(estimate, rel)
         graph.add_keyframe(estimate)
-        graph.add_edge(Edge(i - 1, i, rel, cov, "odometry"))
+        graph.add_constraint(Constraint(i - 1, i, rel, cov, "odometry"))
         graph.update()
     drifted = np.linalg.norm(graph.pose(len(truth) - 1)[:2] - truth[-1][:2])
     assert drifted > 0.5
     # the last pose is the first pose again: a precise loop closure
     loop_cov = np.diag([0.05**2, 0.05**2, 0.01**2])  # the drift is 14 sigma of the closure: inside Cauchy(3)'s reach
-    graph.add_edge(Edge(len(truth) - 1, 0, np.zeros(3), loop_cov, "loop", "cauchy", 3.0))
+    graph.add_constraint(Constraint(len(truth) - 1, 0, np.zeros(3), loop_cov, "loop", "cauchy", 3.0))
     graph.update(refresh_all=True, extra_iterations=2)
     closed = np.linalg.norm(graph.pose(len(truth) - 1)[:2] - truth[-1][:2])
     assert closed < 0.05 * drifted
@@ -82,7 +82,7 @@ def test_robust_kernel_limits_a_false_closure():
     cov = np.diag([0.02**2, 0.02**2, 0.005**2])
     for i in range(1, len(truth)):
         graph.add_keyframe(truth[i])
-        graph.add_edge(Edge(i - 1, i, odometry_delta(truth[i - 1], truth[i]), cov, "odometry"))
+        graph.add_constraint(Constraint(i - 1, i, odometry_delta(truth[i - 1], truth[i]), cov, "odometry"))
     graph.update()
     wrong = np.array([3.0, 2.0, 1.0])  # claims keyframe 10 sits 3.6 m from where it is relative to keyframe 2
     tight = np.diag([0.05**2, 0.05**2, 0.01**2])
@@ -92,8 +92,8 @@ def test_robust_kernel_limits_a_false_closure():
         g.add_keyframe(truth[0])
         for i in range(1, len(truth)):
             g.add_keyframe(truth[i])
-            g.add_edge(Edge(i - 1, i, odometry_delta(truth[i - 1], truth[i]), cov, "odometry"))
-        g.add_edge(Edge(2, 10, wrong, tight, "loop", kernel, 3.0))
+            g.add_constraint(Constraint(i - 1, i, odometry_delta(truth[i - 1], truth[i]), cov, "odometry"))
+        g.add_constraint(Constraint(2, 10, wrong, tight, "loop", kernel, 3.0))
         g.update(refresh_all=True, extra_iterations=3)
         g.optimize_batch()
     robust_err = np.linalg.norm(robust.poses()[:, :2] - truth[:, :2], axis=1).max()
@@ -106,4 +106,4 @@ def test_edge_to_missing_keyframe_is_rejected():
     graph = PoseGraph()
     graph.add_keyframe(np.zeros(3))
     with pytest.raises(IndexError, match="does not exist"):
-        graph.add_edge(Edge(0, 1, np.zeros(3), np.eye(3), "odometry"))
+        graph.add_constraint(Constraint(0, 1, np.zeros(3), np.eye(3), "odometry"))
