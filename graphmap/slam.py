@@ -18,7 +18,7 @@ import numpy as np
 
 from graphmap.config import Slam as SlamConfig
 from graphmap.factors.loop_closure import build_submap, global_match, verify_loop
-from graphmap.factors.odometry import odometry_covariance, odometry_delta
+from graphmap.factors.odometry import OdometryNoiseCalibration, odometry_covariance, odometry_delta
 from graphmap.factors.scan_matching import (
     LocalMap,
     MatchParams,
@@ -95,6 +95,7 @@ class Slam:
         self._path_m = 0.0
         self._path_since_closure = 0.0
         self._cooldown = 0
+        self.odometry_calibration = OdometryNoiseCalibration()
         # every processed scan: stamp, keyframe it hangs off, pose relative to that keyframe, odometry
         self.scan_stamps: list[int] = []
         self.scan_keyframe: list[int] = []
@@ -157,11 +158,13 @@ class Slam:
             self._path_since_closure += self._path_m - prev.path_m
             delta = odometry_delta(prev.odom, odom)
             cov = odometry_covariance(prev.odom, odom, prev.odom_cov, odom_cov, self.config.odometry_noise)
-            self.graph.add_constraint(Constraint(index - 1, index, delta, cov, "odometry"))
             if match is not None and match.valid:
                 measurement, local_cov = relative_measurement(self.graph.pose(index - 1), match.pose,
                                                               match.covariance)
+                self.odometry_calibration.observe(delta, measurement, cov)
                 self.graph.add_constraint(Constraint(index - 1, index, measurement, local_cov, "scan"))
+            self.graph.add_constraint(Constraint(index - 1, index, delta, self.odometry_calibration.apply(cov),
+                                                 "odometry"))
         self.keyframes.append(Keyframe(scan.stamp_ns, odom, odom_cov, points, scan,
                                        np.asarray(laser_in_base, float), self._path_m))
         self.graph.update()

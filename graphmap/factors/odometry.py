@@ -47,3 +47,38 @@ def odometry_covariance(
     """Covariance of the odometry motion i -> j (see the module doc for which source is used)."""
     from_messages = message_covariance(odom_i, cov_i, cov_j)
     return from_messages if from_messages is not None else scaled_covariance(odometry_delta(odom_i, odom_j), noise)
+
+
+class OdometryNoiseCalibration:
+    """Online calibration of the odometry noise against scan matching.
+
+    Wheel odometry (or a T265 in a bad stretch) can be far worse than the configured sigmas; factors that
+    claim too much confidence then pull the graph away from the scans. For every keyframe with a good
+    scan match, the odometry motion is compared with the matched one, each component's error whitened by
+    its sigma. Each component's variance is scaled by median(z²) / median of χ²(1) over a recent window,
+    never below 1, so a well-modelled odometry is left as configured.
+    """
+
+    CHI2_1_MEDIAN = 0.4549
+
+    def __init__(self, window: int = 50, min_samples: int = 5) -> None:
+        self.window, self.min_samples = window, min_samples
+        self._z2: list[np.ndarray] = []
+
+    def observe(self, odom_motion: np.ndarray, matched_motion: np.ndarray, covariance: np.ndarray) -> None:
+        """One comparison of odometry against the scan match for the same keyframe step."""
+        err = np.asarray(odom_motion, float) - np.asarray(matched_motion, float)
+        err[2] = (err[2] + np.pi) % (2 * np.pi) - np.pi
+        self._z2.append(err**2 / np.diag(covariance))
+        del self._z2[: -self.window]
+
+    def scale(self) -> np.ndarray:
+        """Per-component variance scale (x, y, yaw), each >= 1."""
+        if len(self._z2) < self.min_samples:
+            return np.ones(3)
+        return np.maximum(1.0, np.median(np.array(self._z2), axis=0) / self.CHI2_1_MEDIAN)
+
+    def apply(self, covariance: np.ndarray) -> np.ndarray:
+        """The covariance with every component's standard deviation scaled by sqrt(scale)."""
+        s = np.sqrt(self.scale())
+        return covariance * np.outer(s, s)
