@@ -53,6 +53,8 @@ slam:                         # SLAM Toolbox-like defaults
     sigma_yaw_per_rad: 0.1
     sigma_xy_min_m: 0.02
     sigma_yaw_min_rad: 0.01
+    kernel: huber             # odometry slips and bumps: heavy-tailed errors (calibrated online, see README)
+    kernel_width: 1.345
   scan_matching:              # every scan against a local map of the last keyframes
     resolution_m: 0.05
     voxel_m: 0.05
@@ -69,7 +71,7 @@ slam:                         # SLAM Toolbox-like defaults
     angular_window_rad: 0.52
     submap_keyframes: 5       # candidate submap: the candidate and this many keyframes on each side
     max_candidates: 2
-    cooldown_keyframes: 2     # keyframes without a search after an accepted closure
+    cooldown_keyframes: 5     # keyframes without a search after an accepted closure
     min_score: 0.55
     min_inlier_fraction: 0.6
     max_ambiguity: 0.9        # reject when a distinct second peak scores this close to the best

@@ -116,6 +116,8 @@ class OdometryNoise(_Section):
     sigma_yaw_per_rad: float = Field(gt=0)
     sigma_xy_min_m: float = Field(gt=0)
     sigma_yaw_min_rad: float = Field(gt=0)
+    kernel: Literal["none", "huber", "cauchy", "dcs"]
+    kernel_width: float = Field(gt=0)
 
 
 class ScanMatching(_Section):

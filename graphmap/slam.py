@@ -157,14 +157,15 @@ class Slam:
             prev = self.keyframes[-1]
             self._path_since_closure += self._path_m - prev.path_m
             delta = odometry_delta(prev.odom, odom)
-            cov = odometry_covariance(prev.odom, odom, prev.odom_cov, odom_cov, self.config.odometry_noise)
+            noise = self.config.odometry_noise
+            cov = odometry_covariance(prev.odom, odom, prev.odom_cov, odom_cov, noise)
             if match is not None and match.valid:
                 measurement, local_cov = relative_measurement(self.graph.pose(index - 1), match.pose,
                                                               match.covariance)
                 self.odometry_calibration.observe(delta, measurement, cov)
                 self.graph.add_constraint(Constraint(index - 1, index, measurement, local_cov, "scan"))
             self.graph.add_constraint(Constraint(index - 1, index, delta, self.odometry_calibration.apply(cov),
-                                                 "odometry"))
+                                                 "odometry", noise.kernel, noise.kernel_width))
         self.keyframes.append(Keyframe(scan.stamp_ns, odom, odom_cov, points, scan,
                                        np.asarray(laser_in_base, float), self._path_m))
         self.graph.update()

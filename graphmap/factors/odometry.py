@@ -55,14 +55,16 @@ class OdometryNoiseCalibration:
     Wheel odometry (or a T265 in a bad stretch) can be far worse than the configured sigmas; factors that
     claim too much confidence then pull the graph away from the scans. For every keyframe with a good
     scan match, the odometry motion is compared with the matched one, each component's error whitened by
-    its sigma. Each component's variance is scaled by median(z²) / median of χ²(1) over a recent window,
-    never below 1, so a well-modelled odometry is left as configured.
+    its sigma. Each component's variance is scaled so that the recent errors' `quantile` matches that of
+    χ²(1) — a high quantile, since odometry errors are heavy-tailed (slip, bumps) — never below 1, so a
+    well-modelled odometry is left as configured.
     """
 
-    CHI2_1_MEDIAN = 0.4549
+    def __init__(self, window: int = 50, min_samples: int = 5, quantile: float = 0.9) -> None:
+        from scipy.stats import chi2
 
-    def __init__(self, window: int = 50, min_samples: int = 5) -> None:
-        self.window, self.min_samples = window, min_samples
+        self.window, self.min_samples, self.quantile = window, min_samples, quantile
+        self._chi2_quantile = float(chi2.ppf(quantile, 1))
         self._z2: list[np.ndarray] = []
 
     def observe(self, odom_motion: np.ndarray, matched_motion: np.ndarray, covariance: np.ndarray) -> None:
@@ -76,7 +78,7 @@ class OdometryNoiseCalibration:
         """Per-component variance scale (x, y, yaw), each >= 1."""
         if len(self._z2) < self.min_samples:
             return np.ones(3)
-        return np.maximum(1.0, np.median(np.array(self._z2), axis=0) / self.CHI2_1_MEDIAN)
+        return np.maximum(1.0, np.quantile(np.array(self._z2), self.quantile, axis=0) / self._chi2_quantile)
 
     def apply(self, covariance: np.ndarray) -> np.ndarray:
         """The covariance with every component's standard deviation scaled by sqrt(scale)."""
