@@ -162,7 +162,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     if source.is_dir():
         from graphmap.offline import optimize_run
 
-        config = _config(args)
+        run_config = source / "config.yaml"  # the run's own settings, then --config / --set on top
+        config = load_config(args.config or (run_config if run_config.exists() else None), args.set)
         summary = optimize_run(source, args.out or source, config)
         print(summary)
         return 0
@@ -264,6 +265,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("graphmap: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into `head` and the like
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

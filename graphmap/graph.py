@@ -117,15 +117,22 @@ class PoseGraph:
             values.insert(X(i), gtsam.Pose2(*p))
         return graph, values
 
-    def optimize_batch(self, max_iterations: int = 100) -> tuple[float, float]:
-        """Levenberg–Marquardt over the whole graph from the current estimate; returns (initial, final) cost."""
+    def optimize_batch(self, max_iterations: int = 100, chordal: bool = False) -> tuple[float, float]:
+        """Levenberg–Marquardt over the whole graph from the current estimate — and, with `chordal`, also
+        from the chordal-relaxation estimate, keeping the lower final cost. Returns (initial, final) cost."""
         graph, values = self.factor_graph()
         params = gtsam.LevenbergMarquardtParams()
         params.setMaxIterations(max_iterations)
-        result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
+        starts = [values]
+        if chordal:
+            from graphmap.optimize import chordal_values
+
+            starts.append(chordal_values(graph))
+        results = [gtsam.LevenbergMarquardtOptimizer(graph, v, params).optimize() for v in starts]
+        best = min(results, key=graph.error)
         for i in range(len(self._poses)):
-            self._poses[i] = _pose_array(result.atPose2(X(i)))
-        return graph.error(values), graph.error(result)
+            self._poses[i] = _pose_array(best.atPose2(X(i)))
+        return graph.error(values), graph.error(best)
 
 
 def _pose_array(pose: gtsam.Pose2) -> np.ndarray:

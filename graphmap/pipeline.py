@@ -22,7 +22,10 @@ from graphmap import __version__
 from graphmap.config import Config
 from graphmap.errors import InputError
 from graphmap.geometry import se2_compose, se2_inverse
+from graphmap.graph import PoseGraph
 from graphmap.io.atomic import atomic_write_json, atomic_write_text
+from graphmap.io.g2o import Edge as G2oEdge
+from graphmap.io.g2o import PoseGraphData, write_g2o
 from graphmap.io.map_files import write_map_png, write_map_server
 from graphmap.io.source import Source, require_topics
 from graphmap.io.tum import write_tum
@@ -86,6 +89,9 @@ def planar_pose(matrix: np.ndarray) -> np.ndarray:
     return np.array([matrix[0, 3], matrix[1, 3], np.arctan2(matrix[1, 0], matrix[0, 0])])
 
 
+STATE_FILE = "slam_state.npz"
+
+
 class ScanStage:
     """Feeds scans to SLAM once odometry covers their stamp, with the laser's pose from TF."""
 
@@ -136,6 +142,63 @@ def corrected_trajectory(odom: Trajectory, scan_stamps: np.ndarray, scan_poses: 
     return se2_compose(c, odom.at(query_ns))
 
 
+def graph_as_g2o(graph: PoseGraph) -> PoseGraphData:
+    """The pose graph in g2o terms: optimised vertices and every constraint with its information matrix."""
+    poses = graph.poses()
+    return PoseGraphData({i: tuple(map(float, p)) for i, p in enumerate(poses)},
+                         [G2oEdge(c.i, c.j, c.measurement, c.information) for c in graph.constraints], fixed=[0])
+
+
+@dataclass
+class Outputs:
+    """What `write_outputs` wrote and computed."""
+
+    files: list[str]
+    trajectory: Trajectory
+    keyframes: Trajectory
+    timings: dict[str, float]
+    costs: tuple[float, float] | None  # (initial, final) of the batch optimisation
+
+
+def write_outputs(out_dir: Path, cfg: Config, slam: Slam, odom: Trajectory, chordal: bool = False) -> Outputs:
+    """Finish the SLAM run (batch optimisation, also from a chordal start with `chordal`) and write the
+    trajectory, keyframes, map, graph and state. Shared by `graphmap run` and `graphmap optimize RUN_DIR`."""
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    costs = slam.finish(chordal=chordal)
+    timings["slam_finish"] = time.perf_counter() - t0
+    scan_stamps = np.array(slam.scan_stamps, dtype=np.int64)
+    stamps = np.unique(np.concatenate([odom.stamps_ns, scan_stamps]))
+    trajectory = Trajectory(stamps, corrected_trajectory(odom, scan_stamps, slam.scan_poses(),
+                                                         np.array(slam.scan_odom).reshape(-1, 3), stamps))
+    keyframes = Trajectory(np.array([k.stamp_ns for k in slam.keyframes], dtype=np.int64), slam.keyframe_poses())
+
+    t0 = time.perf_counter()
+    occ_cfg = cfg.slam.occupancy
+    occupancy = OccupancyParams(cfg.slam.map_resolution_m, occ_cfg.log_odds_hit, occ_cfg.log_odds_miss,
+                                occ_cfg.occupied_thresh, occ_cfg.free_thresh)
+    rays = [scan_rays(k.scan.ranges, k.scan.angles, se2_compose(pose, k.laser_in_base), k.scan.range_min,
+                      min(k.scan.range_max, cfg.slam.max_laser_range_m), occ_cfg.missing_ray_m)
+            for k, pose in zip(slam.keyframes, keyframes.poses)]
+    grid = render_occupancy(rays, occupancy)
+    timings["occupancy"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_tum(out_dir / "trajectory.tum", trajectory.stamps_ns, trajectory.poses)
+    write_tum(out_dir / "keyframes.tum", keyframes.stamps_ns, keyframes.poses)
+    trinary = grid.trinary(occupancy)
+    write_map_server(out_dir / "map", trinary, grid.resolution, grid.origin, occupancy.occupied_thresh,
+                     occupancy.free_thresh)
+    write_map_png(out_dir / "map.png", trinary, grid.resolution, grid.origin, trajectory.poses[:, :2],
+                  keyframes.poses[:, :2])
+    write_g2o(out_dir / "graph.g2o", graph_as_g2o(slam.graph))
+    slam.save(out_dir / STATE_FILE)
+    timings["write"] = time.perf_counter() - t0
+    files = ["trajectory.tum", "keyframes.tum", "map.pgm", "map.yaml", "map.png", "graph.g2o", STATE_FILE]
+    return Outputs(files, trajectory, keyframes, timings, costs)
+
+
 class Pipeline:
     """Runs every stage over one source and writes the run directory."""
 
@@ -176,43 +239,16 @@ class Pipeline:
         if len(odom_traj) == 0:
             raise InputError(f"{source.path}: topic {topics.odom} has no readable odometry message")
 
-        t0 = time.perf_counter()
-        slam.finish()
-        timings["slam_finish"] = time.perf_counter() - t0
-        scan_stamps = np.array(slam.scan_stamps, dtype=np.int64)
-        scan_poses = slam.scan_poses()
-        stamps = np.unique(np.concatenate([odom_traj.stamps_ns, scan_stamps]))
-        trajectory = Trajectory(stamps, corrected_trajectory(odom_traj, scan_stamps, scan_poses,
-                                                             np.array(slam.scan_odom).reshape(-1, 3), stamps))
-        keyframes = Trajectory(np.array([k.stamp_ns for k in slam.keyframes], dtype=np.int64), slam.keyframe_poses())
-
-        t0 = time.perf_counter()
-        occupancy = OccupancyParams(cfg.slam.map_resolution_m, cfg.slam.occupancy.log_odds_hit,
-                                    cfg.slam.occupancy.log_odds_miss, cfg.slam.occupancy.occupied_thresh,
-                                    cfg.slam.occupancy.free_thresh)
-        rays = [scan_rays(k.scan.ranges, k.scan.angles, se2_compose(pose, k.laser_in_base), k.scan.range_min,
-                          min(k.scan.range_max, cfg.slam.max_laser_range_m), cfg.slam.occupancy.missing_ray_m)
-                for k, pose in zip(slam.keyframes, keyframes.poses)]
-        grid = render_occupancy(rays, occupancy)
-        timings["occupancy"] = time.perf_counter() - t0
-
-        t0 = time.perf_counter()
-        out_dir.mkdir(parents=True, exist_ok=True)
+        out = write_outputs(out_dir, cfg, slam, odom_traj)
+        timings.update(out.timings)
         write_tum(out_dir / "odometry.tum", odom_traj.stamps_ns, odom_traj.poses)
-        write_tum(out_dir / "trajectory.tum", trajectory.stamps_ns, trajectory.poses)
-        write_tum(out_dir / "keyframes.tum", keyframes.stamps_ns, keyframes.poses)
-        trinary = grid.trinary(occupancy)
-        write_map_server(out_dir / "map", trinary, grid.resolution, grid.origin, occupancy.occupied_thresh,
-                         occupancy.free_thresh)
-        write_map_png(out_dir / "map.png", trinary, grid.resolution, grid.origin, trajectory.poses[:, :2],
-                      keyframes.poses[:, :2])
-        atomic_write_text(out_dir / "config.yaml", yaml.safe_dump(cfg.model_dump(), sort_keys=False))
-        timings["write"] = time.perf_counter() - t0
         wall = time.perf_counter() - wall_start
 
-        report = self._report(source, monitor, odom_traj, trajectory, slam, dict(timings), wall)
+        report = self._report(source, monitor, odom_traj, out.trajectory, slam, dict(timings), wall)
+        report["outputs"] = ["odometry.tum", *out.files, "config.yaml", "report.json"]
+        atomic_write_text(out_dir / "config.yaml", yaml.safe_dump(cfg.model_dump(), sort_keys=False))
         atomic_write_json(out_dir / "report.json", report)
-        return RunResult(out_dir, odom_traj, trajectory, keyframes, report)
+        return RunResult(out_dir, odom_traj, out.trajectory, out.keyframes, report)
 
     def _report(self, source: Source, monitor: StreamMonitor, odom: Trajectory, trajectory: Trajectory,
                 slam: Slam, timings: dict[str, float], wall: float) -> dict[str, Any]:
@@ -233,10 +269,6 @@ class Pipeline:
         span = monitor.span_ns()
         duration = (span[1] - span[0]) / 1e9 if span else 0.0
         st = slam.stats
-        latency = np.array(st.keyframe_latency_s) if st.keyframe_latency_s else np.zeros(1)
-        edges: dict[str, int] = defaultdict(int)
-        for e in slam.graph.constraints:
-            edges[e.kind] += 1
         return {
             "graphmap_version": __version__,
             "source": str(source.path),
@@ -250,12 +282,23 @@ class Pipeline:
             "odometry": {"poses": len(odom), "path_length_m": odom.path_length()},
             "trajectory": {"poses": len(trajectory), "estimator": "pose graph" if len(slam.graph) else "odometry",
                            "path_length_m": trajectory.path_length()},
-            "slam": {
+            "slam": slam_summary(slam),
+        }
+
+
+def slam_summary(slam: Slam) -> dict[str, Any]:
+    """Counters of the SLAM run for report.json."""
+    st = slam.stats
+    latency = np.array(st.keyframe_latency_s) if st.keyframe_latency_s else np.zeros(1)
+    constraints: dict[str, int] = defaultdict(int)
+    for c in slam.graph.constraints:
+        constraints[c.kind] += 1
+    return {
                 "scans": st.scans,
                 "keyframes": len(slam.keyframes),
                 "matches_valid": st.matches_valid,
                 "matches_rejected": st.matches_rejected,
-                "edges": dict(edges),
+                "constraints": dict(constraints),
                 "loop_searches": st.loop_searches,
                 "loop_candidates": st.loop_candidates,
                 "loops_accepted": st.loops_accepted,
@@ -263,7 +306,4 @@ class Pipeline:
                 "keyframe_latency_ms": {"p50": float(np.percentile(latency, 50) * 1e3),
                                         "p95": float(np.percentile(latency, 95) * 1e3),
                                         "max": float(latency.max() * 1e3)},
-            },
-            "outputs": ["odometry.tum", "trajectory.tum", "keyframes.tum", "map.pgm", "map.yaml", "map.png",
-                        "config.yaml", "report.json"],
-        }
+    }

@@ -10,13 +10,17 @@ verified geometrically and added under a robust kernel.
 
 from __future__ import annotations
 
+import io
 import re
 import time
+import zipfile
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from graphmap.config import Slam as SlamConfig
+from graphmap.errors import InputError
 from graphmap.factors.loop_closure import build_submap, global_match, verify_loop
 from graphmap.factors.odometry import OdometryNoiseCalibration, odometry_covariance, odometry_delta
 from graphmap.factors.scan_matching import (
@@ -32,6 +36,7 @@ from graphmap.factors.scan_matching import (
 )
 from graphmap.geometry import se2_between, se2_compose
 from graphmap.graph import Constraint, PoseGraph
+from graphmap.io.atomic import atomic_write_bytes
 from graphmap.keyframes import is_keyframe
 from graphmap.records import Scan
 
@@ -110,10 +115,7 @@ class Slam:
         start = time.perf_counter()
         self.stats.scans += 1
         odom = np.asarray(odom, float)
-        points = voxel_downsample(
-            transform_points(scan_points(scan, max_range=self.config.max_laser_range_m), laser_in_base),
-            self.config.scan_matching.voxel_m,
-        )
+        points = self._points(scan, laser_in_base)
         if not self.keyframes:
             self._add_keyframe(scan, odom, odom_cov, points, laser_in_base, odom.copy(), None)
             self._record_scan(scan.stamp_ns, odom)
@@ -140,6 +142,13 @@ class Slam:
         else:
             self._last_pose, self._last_odom = pose, odom
             self._record_scan(scan.stamp_ns, odom, motion)
+
+    def _points(self, scan: Scan, laser_in_base: np.ndarray) -> np.ndarray:
+        """Matching points of a scan in base_link, voxel-filtered."""
+        return voxel_downsample(
+            transform_points(scan_points(scan, max_range=self.config.max_laser_range_m), laser_in_base),
+            self.config.scan_matching.voxel_m,
+        )
 
     def _record_scan(self, stamp_ns: int, odom: np.ndarray, relative: np.ndarray | None = None) -> None:
         self.scan_stamps.append(stamp_ns)
@@ -292,12 +301,77 @@ class Slam:
 
     # ------------------------------------------------------------------ results
 
-    def finish(self) -> None:
-        """End of the stream: a final batch optimisation of the whole graph (when configured)."""
-        if self.config.batch_optimize and len(self.graph) > 1:
-            t0 = time.perf_counter()
-            self.graph.optimize_batch()
-            self.stats.time("batch_optimize", time.perf_counter() - t0)
+    def finish(self, chordal: bool = False) -> tuple[float, float] | None:
+        """End of the stream: a final batch optimisation of the whole graph (when configured); with `chordal`
+        also from a chordal-relaxation start. Returns the (initial, final) cost."""
+        if not (self.config.batch_optimize and len(self.graph) > 1):
+            return None
+        t0 = time.perf_counter()
+        costs = self.graph.optimize_batch(chordal=chordal)
+        self.stats.time("batch_optimize", time.perf_counter() - t0)
+        return costs
+
+    # ------------------------------------------------------------------ persistence
+
+    def save(self, path: Path) -> None:
+        """Everything needed to resume offline (keyframe scans, constraints, tracked scans) as one .npz."""
+        kfs, cons = self.keyframes, self.graph.constraints
+        offsets = np.cumsum([0] + [len(k.scan.ranges) for k in kfs])
+        nan_cov = np.full((3, 3), np.nan)
+        arrays = {
+            "kf_stamp": np.array([k.stamp_ns for k in kfs], np.int64),
+            "kf_odom": np.array([k.odom for k in kfs]).reshape(-1, 3),
+            "kf_odom_cov": np.array([nan_cov if k.odom_cov is None else k.odom_cov for k in kfs]).reshape(-1, 3, 3),
+            "kf_laser": np.array([k.laser_in_base for k in kfs]).reshape(-1, 3),
+            "kf_path": np.array([k.path_m for k in kfs]),
+            "kf_pose": self.graph.poses(),
+            "scan_ranges": np.concatenate([k.scan.ranges for k in kfs]) if kfs else np.zeros(0, np.float32),
+            "scan_offsets": offsets,
+            "scan_params": np.array([[k.scan.angle_min, k.scan.angle_increment, k.scan.range_min, k.scan.range_max]
+                                     for k in kfs]).reshape(-1, 4),
+            "scan_meta": np.array([[k.scan.topic, k.scan.frame_id] for k in kfs], dtype=str).reshape(-1, 2),
+            "c_ij": np.array([[c.i, c.j] for c in cons], np.int64).reshape(-1, 2),
+            "c_measurement": np.array([c.measurement for c in cons]).reshape(-1, 3),
+            "c_covariance": np.array([c.covariance for c in cons]).reshape(-1, 3, 3),
+            "c_kind": np.array([[c.kind, c.robust] for c in cons], dtype=str).reshape(-1, 2),
+            "c_width": np.array([c.robust_width for c in cons]),
+            "s_stamp": np.array(self.scan_stamps, np.int64),
+            "s_keyframe": np.array(self.scan_keyframe, np.int64),
+            "s_relative": np.array(self.scan_relative).reshape(-1, 3),
+            "s_odom": np.array(self.scan_odom).reshape(-1, 3),
+        }
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **arrays)
+        atomic_write_bytes(Path(path), buffer.getvalue())
+
+    @classmethod
+    def load(cls, path: Path, config: SlamConfig) -> Slam:
+        """A Slam restored from `save` (keyframe points recomputed with this config's matching settings)."""
+        try:
+            data = np.load(Path(path), allow_pickle=False)
+            slam = cls(config)
+            for k, stamp in enumerate(data["kf_stamp"]):
+                a, b = data["scan_offsets"][k], data["scan_offsets"][k + 1]
+                amin, inc, rmin, rmax = data["scan_params"][k]
+                topic, frame = data["scan_meta"][k]
+                scan = Scan(str(topic), int(stamp), str(frame), float(amin), float(inc), float(rmin), float(rmax),
+                            data["scan_ranges"][a:b])
+                cov = data["kf_odom_cov"][k]
+                slam.keyframes.append(Keyframe(int(stamp), data["kf_odom"][k], None if np.isnan(cov).any() else cov,
+                                               slam._points(scan, data["kf_laser"][k]), scan, data["kf_laser"][k],
+                                               float(data["kf_path"][k])))
+                slam.graph.add_keyframe(data["kf_pose"][k])
+            for (i, j), z, cov, (kind, robust), width in zip(data["c_ij"], data["c_measurement"],
+                                                             data["c_covariance"], data["c_kind"], data["c_width"]):
+                slam.graph.add_constraint(Constraint(int(i), int(j), z, cov, str(kind), str(robust), float(width)))
+            slam.graph.update(refresh_all=True)
+            slam.scan_stamps = [int(v) for v in data["s_stamp"]]
+            slam.scan_keyframe = [int(v) for v in data["s_keyframe"]]
+            slam.scan_relative = list(data["s_relative"])
+            slam.scan_odom = list(data["s_odom"])
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+            raise InputError(f"{path}: not a readable SLAM state ({exc})") from None
+        return slam
 
     def keyframe_poses(self) -> np.ndarray:
         return self.graph.poses()

@@ -1,0 +1,113 @@
+"""SLAM end to end on real and simulated data: accuracy against odometry, no false loop closures, offline pass."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graphmap.cli import main
+from graphmap.evaluation.load import load_series
+from graphmap.evaluation.metrics import associate_and_align, ate
+from graphmap.evaluation.relations import read_relations, relation_errors
+from graphmap.geometry import se2_between
+from graphmap.io.g2o import read_g2o
+from graphmap.io.map_files import read_map_server
+from graphmap.io.tum import read_tum
+from graphmap.trajectory import interpolate_poses
+
+from conftest import SHARED
+
+SLAM_DATA = SHARED / "data" / "slam"
+
+
+@pytest.fixture(scope="module")
+def intel_short(tmp_path_factory) -> Path:
+    """The first 300 scans of the Intel log (about 15 minutes of the run, with several revisits)."""
+    lines = [l for l in (SLAM_DATA / "intel_kf910_rawodom.clf").read_text().splitlines() if l.startswith("FLASER")]
+    path = tmp_path_factory.mktemp("intel") / "intel_300.clf"
+    path.write_text("\n".join(lines[:300]) + "\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def intel_run(intel_short: Path, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("run") / "run"
+    assert main(["run", str(intel_short), "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def _relation_mean(spec, config) -> tuple[float, int]:
+    scored = relation_errors(load_series(spec, config.topics), read_relations(SLAM_DATA / "intel.relations"))
+    return scored["stats"]["trans_m"]["mean"], scored["scored"]
+
+
+def test_intel_relation_error_beats_odometry_by_far(intel_run: Path, config):
+    slam, n = _relation_mean(intel_run, config)
+    odom, n_odom = _relation_mean(intel_run / "odometry.tum", config)
+    assert n == n_odom > 20
+    assert slam < 0.03  # the full-log bar is 0.022 m; the design reaches ~0.018
+    assert slam < odom / 20
+    report = json.loads((intel_run / "report.json").read_text())
+    assert report["slam"]["loops_accepted"] > 0
+    assert report["slam"]["constraints"]["scan"] > 0.9 * report["slam"]["keyframes"]
+
+
+def test_run_outputs_are_standard_files(intel_run: Path):
+    stamps, _ = read_tum(intel_run / "trajectory.tum")
+    assert len(stamps) == 300  # one pose per scan and odometry stamp (they coincide in this log)
+    kf_stamps, kf_poses = read_tum(intel_run / "keyframes.tum")
+    graph = read_g2o(intel_run / "graph.g2o")
+    assert len(graph.vertices) == len(kf_stamps)
+    np.testing.assert_allclose(np.array([graph.vertices[i] for i in range(len(kf_stamps))])[:, :2], kf_poses[:, :2],
+                               atol=1e-6)
+    report = json.loads((intel_run / "report.json").read_text())
+    assert len(graph.edges) == sum(report["slam"]["constraints"].values())
+    raster, resolution, origin = read_map_server(intel_run / "map.yaml")
+    assert resolution == 0.05 and (raster == 100).sum() > 1000 and (raster == 0).sum() > 10 * (raster == 100).sum()
+    assert (intel_run / "map.png").read_bytes()[:4] == b"\x89PNG"
+    assert set(report["timings_s"]) >= {"slam.scan_matching", "slam.graph", "occupancy"}
+
+
+def test_offline_optimize_of_a_run(intel_run: Path, tmp_path: Path, config, capsys):
+    out = tmp_path / "optimized"
+    assert main(["optimize", str(intel_run), "--out", str(out)]) == 0
+    assert "added by the global pass" in capsys.readouterr().out
+    report = json.loads((out / "report.json").read_text())
+    assert report["offline"]["loops_added"] >= 0 and report["offline"]["final_cost"] <= report["offline"]["initial_cost"]
+    before, _ = _relation_mean(intel_run, config)
+    after, _ = _relation_mean(out, config)
+    assert after < 1.2 * before  # the global pass never wrecks the map
+    assert (out / "map.pgm").exists() and (out / "odometry.tum").exists()
+
+
+def test_optimize_rejects_what_is_not_a_run(tmp_path: Path, capsys):
+    assert main(["optimize", str(tmp_path)]) == 2
+    assert "slam_state.npz" in capsys.readouterr().err
+
+
+def _loop_errors(sim_dir: Path, run_dir: Path) -> np.ndarray:
+    """For every loop constraint: how far its measurement is from the true relative pose [m]."""
+    gt_stamps, gt_poses = read_tum(sim_dir / "ground_truth.tum")
+    kf_stamps, _ = read_tum(run_dir / "keyframes.tum")
+    truth = interpolate_poses(gt_stamps, gt_poses, kf_stamps)
+    graph = read_g2o(run_dir / "graph.g2o")
+    odometry_like = {(e.i, e.j) for e in graph.edges if e.j == e.i + 1}
+    loops = [e for e in graph.edges if (e.i, e.j) not in odometry_like]
+    return np.array([np.hypot(*(e.measurement - se2_between(truth[e.i], truth[e.j]))[:2]) for e in loops])
+
+
+@pytest.mark.parametrize("world", ["default", "twin_rooms"])
+def test_simulated_loops_are_true_and_beat_odometry(world: str, tmp_path: Path, config):
+    sim_dir, run_dir = tmp_path / "sim", tmp_path / "run"
+    assert main(["sim", "--out", str(sim_dir), "--world", world, "--duration", "75", "--seed", "3"]) == 0
+    assert main(["run", str(sim_dir / "sample.mcap"), "--out", str(run_dir), "--no-progress"]) == 0
+    gt = load_series(sim_dir / "ground_truth.tum", config.topics)
+    errors = {name: ate(associate_and_align(load_series(path, config.topics), gt, 1_000_000, "none"))["trans"]
+              for name, path in (("slam", run_dir), ("odometry", run_dir / "odometry.tum"))}
+    rmse = {k: float(np.sqrt(np.mean(v**2))) for k, v in errors.items()}
+    assert rmse["slam"] < 0.3 * rmse["odometry"]
+    assert rmse["slam"] < 0.05
+    loop_err = _loop_errors(sim_dir, run_dir)
+    assert len(loop_err) > 0
+    assert loop_err.max() < 0.15  # every accepted closure is a true one
