@@ -39,7 +39,11 @@ semantic:                     # paper, Table I
   depth:                      # depth gate and robust-depth patch
     min_m: 0.3
     max_m: 5.0
-    patch_px: 5
+    patch_px: 5               # side [px] of the centre patch whose median (zeros ignored) is the depth
+  candidate_expiry_s: 1.5     # a short-term candidate not seen for longer is dropped (author's code)
+  dynamic_classes: [person]   # objects of these classes are flagged dynamic (for negative evidence)
+  refine_positions: false     # paper mode: a confirmed object's pose is never updated after promotion
+  refine_huber_m: 0.10        # refine mode only: Huber width of the robust running mean of sightings
 
 slam:                         # SLAM Toolbox-like defaults
   map_resolution_m: 0.05      # occupancy raster cell size

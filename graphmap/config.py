@@ -88,6 +88,10 @@ class Semantic(_Section):
     reuse_radius_m: float = Field(gt=0)
     promotion: Promotion
     depth: DepthGate
+    candidate_expiry_s: float = Field(gt=0)
+    dynamic_classes: list[str]
+    refine_positions: bool
+    refine_huber_m: float = Field(gt=0)
 
     def cutoff(self, class_id: str) -> float:
         """Confidence cutoff of one class (its override, else the global cutoff)."""

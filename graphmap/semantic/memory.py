@@ -1,0 +1,505 @@
+"""Association and memory (paper, Sec. II.C): a long-term list of confirmed objects, a short-term buffer
+of candidates, and the promotion gate between them.
+
+For each observation of a frame: nearest-neighbour search among same-class confirmed objects
+(`LongTermMemory.nearest`); within the reuse radius it is `seen_again` (hits + 1, last seen, confidence;
+the pose is left unchanged unless `refine_positions`). Otherwise the nearest same-class candidate within
+the radius is updated (`ShortTermBuffer.update`) or a new one started (`ShortTermBuffer.start`); a
+candidate passing `promotion_gate` is promoted to the long-term list. Candidates unseen for
+`candidate_expiry_s` expire.
+
+The long-term NNS is a per-class spatial hash grid with cell = 2 x reuse radius (dict cell key -> slots;
+O(1) insert, move, remove): any object within the radius of a query lies in the 2x2 cells towards the
+quadrant of its cell the query falls in. A whole frame is one batch of 4 dict lookups per observation
+and one vectorised distance/argmin over the hits. The short-term buffer uses the same grid on the
+candidate means.
+Object state is kept column-wise in numpy arrays; `ConfirmedObject` snapshots are made on demand.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from itertools import chain
+from typing import Generic, TypeVar
+
+import numpy as np
+
+from graphmap.config import Semantic
+from graphmap.semantic.objects import Anchor, Candidate, ConfirmedObject, ObjectObservation
+
+T = TypeVar("T")
+NS = 1_000_000_000
+RADIUS_TOL_M = 1e-9
+SCORE_TOL = 1e-9
+_BITS = 21  # per cell axis: +-2^20 cells (+-1600 km at 1.6 m)
+_OFF = 1 << (_BITS - 1)
+_AXIS = np.array([1 << _BITS, 1], dtype=np.int64)
+_QUADRANT = np.array([[0, 1, 0, 1], [0, 0, 1, 1]], dtype=np.int64)  # own, x-, y- and xy-neighbour
+
+
+def cell_keys(cls_idx: np.ndarray, x: np.ndarray, y: np.ndarray, cell_m: float) -> np.ndarray:
+    """(n, 4) int64 keys of the (class, cell)s a disc of radius cell_m / 2 around each point can touch:
+    its own cell and the neighbours towards the half of the cell the point lies in."""
+    f = np.stack([x, y], axis=1) / cell_m
+    i = np.floor(f)
+    step = np.where(f - i >= 0.5, 1, -1) * _AXIS  # (n, 2): +-(1 << _BITS), +-1
+    base = (np.asarray(cls_idx, np.int64) << (2 * _BITS)) + (i.astype(np.int64) + _OFF) @ _AXIS
+    return base[:, None] + step @ _QUADRANT
+
+
+def nearest_within(qx: np.ndarray, qy: np.ndarray, owner: np.ndarray, slot: np.ndarray, px: np.ndarray,
+                   py: np.ndarray, radius_m: float, n_queries: int) -> np.ndarray:
+    """Per query the nearest of its (owner, slot) pairs within `radius_m` (points px, py), else -1."""
+    out = np.full(n_queries, -1, dtype=np.int64)
+    if len(slot) == 0:
+        return out
+    d2 = (px[slot] - qx[owner]) ** 2 + (py[slot] - qy[owner]) ** 2
+    ok = d2 <= (radius_m + RADIUS_TOL_M) ** 2
+    if not ok.any():
+        return out
+    owner, slot, d2 = owner[ok], slot[ok], d2[ok]
+    order = np.lexsort((d2, owner))
+    owner, slot = owner[order], slot[order]
+    first = np.ones(len(owner), dtype=bool)
+    first[1:] = owner[1:] != owner[:-1]
+    out[owner[first]] = slot[first]
+    return out
+
+
+def promotion_gate(xs: Sequence[float], ys: Sequence[float], score_sum: float, min_hits: int,
+                   min_mean_score: float, radius_m: float) -> bool:
+    """Sightings inside the window (given) promote when there are >= `min_hits`, their mean score is
+    >= `min_mean_score` and all lie within `radius_m` of their mean position."""
+    n = len(xs)
+    if n < min_hits or score_sum / n < min_mean_score - SCORE_TOL:
+        return False
+    mx, my = sum(xs) / n, sum(ys) / n
+    r2 = (radius_m + RADIUS_TOL_M) ** 2
+    return all((x - mx) ** 2 + (y - my) ** 2 <= r2 for x, y in zip(xs, ys))
+
+
+class ClassGrid(Generic[T]):
+    """Spatial hash over (class, cell) with cell = twice the search radius: cell key -> items. A query
+    disc lies in 2x2 cells; insert, remove and move are O(1)."""
+
+    def __init__(self, radius_m: float) -> None:
+        self.cell_m = 2.0 * (radius_m + RADIUS_TOL_M)
+        self._cells: dict[int, list[T]] = {}
+
+    def key(self, cls_idx: int, x: float, y: float) -> int:
+        ix, iy = math.floor(x / self.cell_m) + _OFF, math.floor(y / self.cell_m) + _OFF
+        return (cls_idx << (2 * _BITS)) + (ix << _BITS) + iy
+
+    def insert(self, key: int, item: T) -> None:
+        self._cells.setdefault(key, []).append(item)
+
+    def remove(self, key: int, item: T) -> None:
+        cell = self._cells[key]
+        cell.remove(item)
+        if not cell:
+            del self._cells[key]
+
+    def near(self, cls_idx: int, x: float, y: float) -> list[T]:
+        """Items in the 2x2 cells around one point."""
+        fx, fy = x / self.cell_m, y / self.cell_m
+        ix, iy = math.floor(fx), math.floor(fy)
+        sx = (1 if fx - ix >= 0.5 else -1) << _BITS
+        sy = 1 if fy - iy >= 0.5 else -1
+        base = (cls_idx << (2 * _BITS)) + ((ix + _OFF) << _BITS) + iy + _OFF
+        get = self._cells.get
+        out: list[T] = []
+        for k in (base, base + sx, base + sy, base + sx + sy):
+            cell = get(k)
+            if cell:
+                out.extend(cell)
+        return out
+
+    def near_many(self, cls_idx: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, list[T]]:
+        """(owner query index, item) pairs of all items in the 2x2 cells around each query."""
+        get, empty = self._cells.get, ()
+        cells = [get(k, empty) for k in cell_keys(cls_idx, x, y, self.cell_m).ravel().tolist()]
+        owner = np.repeat(np.arange(len(cells), dtype=np.int64) >> 2, list(map(len, cells)))
+        return owner, list(chain.from_iterable(cells))
+
+
+class LongTermMemory:
+    """Confirmed objects, column-wise, with stable ids and a per-class hash grid for NNS."""
+
+    _COLUMNS = {"ids": np.int64, "cls": np.int64, "x": float, "y": float, "yaw": float, "hits": np.int64,
+                "score_sum": float, "first_ns": np.int64, "last_ns": np.int64, "weight": float,
+                "seen_range": float, "alive": bool, "dynamic": bool, "key": np.int64}
+    ids: np.ndarray  # one entry per slot (slots are never reused; `alive` marks removed ones)
+    cls: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    hits: np.ndarray
+    score_sum: np.ndarray
+    first_ns: np.ndarray
+    last_ns: np.ndarray
+    weight: np.ndarray  # refine mode: sum of Huber weights
+    seen_range: np.ndarray
+    alive: np.ndarray
+    dynamic: np.ndarray
+    key: np.ndarray  # grid cell key
+    seen_from: np.ndarray  # (cap, 3) camera pose of the last sighting
+
+    def __init__(self, reuse_radius_m: float, huber_m: float) -> None:
+        self.radius_m = reuse_radius_m
+        self.huber_m = huber_m
+        self.grid: ClassGrid[int] = ClassGrid(reuse_radius_m)
+        self.n = 0
+        self.next_id = 1
+        self.slot_of: dict[int, int] = {}
+        self.class_names: list[str] = []
+        self.anchors: dict[int, Anchor] = {}
+        self.removed: dict[int, str] = {}
+        self._alloc(64)
+
+    def _alloc(self, cap: int) -> None:
+        for name, dtype in self._COLUMNS.items():
+            new = np.zeros(cap, dtype=dtype)
+            if self.n:
+                new[: self.n] = getattr(self, name)[: self.n]
+            setattr(self, name, new)
+        seen = np.full((cap, 3), np.nan)
+        if self.n:
+            seen[: self.n] = self.seen_from[: self.n]
+        self.seen_from = seen
+
+    def __len__(self) -> int:
+        return len(self.slot_of)
+
+    def add(self, class_id: str, cls_idx: int, x: float, y: float, yaw: float, hits: int, score_sum: float,
+            first_ns: int, last_ns: int, weight: float, dynamic: bool, seen_from: tuple[float, ...] | None,
+            seen_range: float | None, object_id: int | None = None) -> int:
+        """Append a confirmed object; returns its id (`object_id` when given, else the next free one)."""
+        oid = self.next_id if object_id is None else int(object_id)
+        if oid in self.slot_of:
+            raise ValueError(f"object id {oid} exists already")
+        self.next_id = max(self.next_id, oid + 1)
+        if self.n == len(self.ids):
+            self._alloc(2 * len(self.ids))
+        s = self.n
+        self.n += 1
+        key = self.grid.key(cls_idx, x, y)
+        for name, value in (("ids", oid), ("cls", cls_idx), ("x", x), ("y", y), ("yaw", yaw), ("hits", hits),
+                            ("score_sum", score_sum), ("first_ns", first_ns), ("last_ns", last_ns),
+                            ("weight", weight), ("alive", True), ("dynamic", dynamic), ("key", key),
+                            ("seen_range", np.nan if seen_range is None else seen_range)):
+            getattr(self, name)[s] = value
+        if seen_from is not None:
+            self.seen_from[s] = seen_from
+        self.grid.insert(key, s)
+        self.slot_of[oid] = s
+        return oid
+
+    def nearest(self, cls_idx: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Slot of the nearest same-class object within the reuse radius per query, else -1."""
+        owner, slot = self.grid.near_many(cls_idx, x, y)
+        return nearest_within(x, y, owner, np.array(slot, dtype=np.int64), self.x, self.y, self.radius_m,
+                              len(cls_idx))
+
+    def seen_again(self, slots: np.ndarray, obs: Sequence[ObjectObservation], refine: bool) -> None:
+        """Count one hit per observation on its object; last seen, confidence, where it was seen from."""
+        scores = np.array([o.score for o in obs])
+        np.add.at(self.hits, slots, 1)
+        np.add.at(self.score_sum, slots, scores)
+        np.maximum.at(self.last_ns, slots, np.array([o.stamp_ns for o in obs], dtype=np.int64))
+        self.seen_from[slots] = [o.camera_pose for o in obs]
+        self.seen_range[slots] = [o.range_m for o in obs]
+        if refine:
+            for s, o in zip(slots.tolist(), obs):
+                self._refine(s, o.x, o.y)
+
+    def _refine(self, s: int, x: float, y: float) -> None:
+        """Huber-weighted running mean of the sightings: far sightings pull with weight huber / r."""
+        dx, dy = x - self.x[s], y - self.y[s]
+        r = math.hypot(dx, dy)
+        w = 1.0 if r <= self.huber_m else self.huber_m / r
+        self.weight[s] += w
+        a = w / self.weight[s]
+        self.move_slot(s, self.x[s] + a * dx, self.y[s] + a * dy)
+
+    def move_slot(self, s: int, x: float, y: float, yaw: float | None = None) -> None:
+        """Set an object's pose, re-bucketing it when it changes cell."""
+        key = self.grid.key(int(self.cls[s]), x, y)
+        if key != self.key[s]:
+            self.grid.remove(int(self.key[s]), s)
+            self.grid.insert(key, s)
+            self.key[s] = key
+        self.x[s], self.y[s] = x, y
+        if yaw is not None:
+            self.yaw[s] = yaw
+
+    def remove(self, object_id: int, reason: str) -> ConfirmedObject:
+        """Drop an object from association and publication; the reason is kept in `removed`."""
+        obj = self.snapshot(self.slot_of[object_id])
+        s = self.slot_of.pop(object_id)
+        self.grid.remove(int(self.key[s]), s)
+        self.alive[s] = False
+        self.anchors.pop(object_id, None)
+        self.removed[object_id] = reason
+        return obj
+
+    def snapshot(self, s: int) -> ConfirmedObject:
+        oid, hits = int(self.ids[s]), int(self.hits[s])
+        seen = self.seen_from[s]
+        rng = float(self.seen_range[s])
+        return ConfirmedObject(
+            id=oid, class_id=self.class_names[int(self.cls[s])], x=float(self.x[s]), y=float(self.y[s]),
+            yaw=float(self.yaw[s]), confidence=float(self.score_sum[s]) / max(hits, 1), hits=hits,
+            first_seen_ns=int(self.first_ns[s]), last_seen_ns=int(self.last_ns[s]),
+            anchor=self.anchors.get(oid), dynamic=bool(self.dynamic[s]),
+            seen_from=None if np.isnan(seen[0]) else (float(seen[0]), float(seen[1]), float(seen[2])),
+            seen_range_m=None if math.isnan(rng) else rng)
+
+
+class ShortTermBuffer:
+    """Candidates, each holding its sightings inside the promotion window, in a hash grid on their mean."""
+
+    def __init__(self, reuse_radius_m: float, window_ns: int, expiry_ns: int) -> None:
+        self.radius_m = reuse_radius_m
+        self.window_ns = window_ns
+        self.expiry_ns = expiry_ns
+        self.items: list[Candidate] = []
+        self.grid: ClassGrid[Candidate] = ClassGrid(reuse_radius_m)
+        self._where: dict[int, tuple[int, int]] = {}  # id(candidate) -> (class index, grid key)
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def expire(self, now_ns: int) -> int:
+        """Drop candidates not seen for longer than the expiry; returns how many."""
+        old = [c for c in self.items if now_ns - c.last_seen_ns > self.expiry_ns]
+        if old:
+            for c in old:
+                self.discard(c, from_items=False)
+            self.items = [c for c in self.items if now_ns - c.last_seen_ns <= self.expiry_ns]
+        return len(old)
+
+    def nearest(self, cls_idx: int, o: ObjectObservation) -> Candidate | None:
+        """The same-class candidate whose mean is nearest to `o`, if within the reuse radius."""
+        best, best_d2 = None, (self.radius_m + RADIUS_TOL_M) ** 2
+        for c in self.grid.near(cls_idx, o.x, o.y):
+            d2 = (c.x - o.x) ** 2 + (c.y - o.y) ** 2
+            if d2 <= best_d2:
+                best, best_d2 = c, d2
+        return best
+
+    def start(self, cls_idx: int, o: ObjectObservation) -> Candidate:
+        """A new short-term record from one sighting."""
+        c = Candidate(class_id=o.class_id, first_seen_ns=o.stamp_ns, last_seen_ns=o.stamp_ns,
+                      sightings=[o], hits=1, score_sum=o.score, x=o.x, y=o.y)
+        self.items.append(c)
+        key = self.grid.key(cls_idx, c.x, c.y)
+        self.grid.insert(key, c)
+        self._where[id(c)] = (cls_idx, key)
+        return c
+
+    def update(self, c: Candidate, o: ObjectObservation) -> None:
+        """Append a sighting, drop those that left the window, refresh the mean (and its grid cell)."""
+        c.sightings.append(o)
+        c.hits += 1
+        c.score_sum += o.score
+        c.last_seen_ns = max(c.last_seen_ns, o.stamp_ns)
+        start = c.last_seen_ns - self.window_ns
+        if min(s.stamp_ns for s in c.sightings) < start:  # arrival order need not be stamp order
+            c.sightings = [s for s in c.sightings if s.stamp_ns >= start]
+        n = len(c.sightings)
+        c.x = sum(s.x for s in c.sightings) / n
+        c.y = sum(s.y for s in c.sightings) / n
+        cls_idx, key = self._where[id(c)]
+        new = self.grid.key(cls_idx, c.x, c.y)
+        if new != key:
+            self.grid.remove(key, c)
+            self.grid.insert(new, c)
+            self._where[id(c)] = (cls_idx, new)
+
+    def discard(self, c: Candidate, from_items: bool = True) -> None:
+        """Remove a candidate (promoted, merged or expired)."""
+        _, key = self._where.pop(id(c))
+        self.grid.remove(key, c)
+        if from_items:
+            self.items.remove(c)
+
+
+@dataclass(frozen=True, slots=True)
+class FrameUpdate:
+    """Outcome of one frame: per observation the object id it ended in (seen again or promoted), -1 when
+    it is held in the short-term buffer; the ids promoted in this frame; candidates expired before it."""
+
+    object_ids: tuple[int, ...]
+    promoted: tuple[int, ...]
+    expired: int
+
+
+def _circular_mean(angles: Iterable[float]) -> float:
+    c = s = 0.0
+    for a in angles:
+        c += math.cos(a)
+        s += math.sin(a)
+    return math.atan2(s, c)
+
+
+class SemanticMemory:
+    """The two memories and the per-frame association of the paper (Sec. II.C, Fig. 3)."""
+
+    def __init__(self, cfg: Semantic) -> None:
+        self.cfg = cfg
+        self.long_term = LongTermMemory(cfg.reuse_radius_m, cfg.refine_huber_m)
+        self.short_term = ShortTermBuffer(cfg.reuse_radius_m, round(cfg.promotion.window_s * NS),
+                                          round(cfg.candidate_expiry_s * NS))
+        self._cls_idx: dict[str, int] = {}
+        self._dynamic = frozenset(cfg.dynamic_classes)
+
+    def class_index(self, class_id: str) -> int:
+        idx = self._cls_idx.get(class_id)
+        if idx is None:
+            idx = self._cls_idx[class_id] = len(self._cls_idx)
+            self.long_term.class_names.append(class_id)
+        return idx
+
+    def update(self, observations: Sequence[ObjectObservation], stamp_ns: int | None = None) -> FrameUpdate:
+        """Associate the (filtered, de-duplicated) observations of one frame, in order."""
+        stamps = [o.stamp_ns for o in observations] + ([] if stamp_ns is None else [stamp_ns])
+        expired = self.short_term.expire(max(stamps)) if stamps else 0
+        if not observations:
+            return FrameUpdate((), (), expired)
+        lt = self.long_term
+        cls = np.array([self.class_index(o.class_id) for o in observations], dtype=np.int64)
+        x = np.array([o.x for o in observations])
+        y = np.array([o.y for o in observations])
+        slots = lt.nearest(cls, x, y)
+        hit = slots >= 0
+        ids = np.where(hit, lt.ids[np.maximum(slots, 0)], -1).tolist()
+        if hit.all():
+            lt.seen_again(slots, observations, self.cfg.refine_positions)
+            return FrameUpdate(tuple(ids), (), expired)
+        if hit.any():
+            idx = np.flatnonzero(hit)
+            lt.seen_again(slots[idx], [observations[i] for i in idx.tolist()], self.cfg.refine_positions)
+        promoted: list[int] = []
+        fresh_ids: list[int] = []  # objects promoted or merged into earlier in this frame
+        for i in np.flatnonzero(~hit).tolist():
+            o = observations[i]
+            fresh = self._near_fresh(fresh_ids, int(cls[i]), o)
+            if fresh is not None:
+                lt.seen_again(np.array([fresh]), [o], self.cfg.refine_positions)
+                ids[i] = int(lt.ids[fresh])
+                continue
+            c = self.short_term.nearest(int(cls[i]), o)
+            if c is None:
+                c = self.short_term.start(int(cls[i]), o)
+            else:
+                self.short_term.update(c, o)
+            if self._promotable(c):
+                merged = self._merge_into_confirmed(c)
+                if merged is not None:
+                    ids[i] = merged
+                else:
+                    ids[i] = self.promote(c)
+                    promoted.append(ids[i])
+                fresh_ids.append(ids[i])
+        return FrameUpdate(tuple(ids), tuple(promoted), expired)
+
+    def _near_fresh(self, fresh_ids: list[int], cls_idx: int, o: ObjectObservation) -> int | None:
+        """Slot of the nearest object among `fresh_ids` of the class within the reuse radius, else None."""
+        lt, r2 = self.long_term, (self.cfg.reuse_radius_m + RADIUS_TOL_M) ** 2
+        best, best_d2 = None, r2
+        for oid in fresh_ids:
+            s = lt.slot_of.get(oid)
+            if s is not None and lt.cls[s] == cls_idx:
+                d2 = (lt.x[s] - o.x) ** 2 + (lt.y[s] - o.y) ** 2
+                if d2 <= best_d2:
+                    best, best_d2 = s, d2
+        return best
+
+    def _promotable(self, c: Candidate) -> bool:
+        p = self.cfg.promotion
+        if len(c.sightings) < p.min_hits:
+            return False
+        return promotion_gate([s.x for s in c.sightings], [s.y for s in c.sightings],
+                              sum(s.score for s in c.sightings), p.min_hits, p.min_mean_score,
+                              self.cfg.reuse_radius_m)
+
+    def _merge_into_confirmed(self, c: Candidate) -> int | None:
+        """A candidate whose mean lies within the reuse radius of a same-class confirmed object (possible:
+        every sighting was just outside it) is counted as sightings of that object, not a duplicate."""
+        lt = self.long_term
+        s = int(lt.nearest(np.array([self.class_index(c.class_id)]), np.array([c.x]), np.array([c.y]))[0])
+        if s < 0:
+            return None
+        self.short_term.discard(c)
+        lt.seen_again(np.full(len(c.sightings), s), c.sightings, self.cfg.refine_positions)
+        lt.hits[s] += c.hits - len(c.sightings)  # sightings that already left the window
+        lt.score_sum[s] += c.score_sum - sum(o.score for o in c.sightings)
+        return int(lt.ids[s])
+
+    def promote(self, c: Candidate) -> int:
+        """Move a candidate to the long-term list at the mean of its window sightings; returns the new id."""
+        self.short_term.discard(c)
+        last = max(c.sightings, key=lambda s: s.stamp_ns)
+        return self.long_term.add(
+            c.class_id, self.class_index(c.class_id), c.x, c.y, _circular_mean(s.yaw for s in c.sightings),
+            hits=c.hits, score_sum=c.score_sum, first_ns=c.first_seen_ns, last_ns=c.last_seen_ns,
+            weight=float(len(c.sightings)), dynamic=c.class_id in self._dynamic, seen_from=last.camera_pose,
+            seen_range=last.range_m)
+
+    def insert(self, obj: ConfirmedObject) -> int:
+        """Add a confirmed object as is (restoring a saved map); keeps its id."""
+        oid = self.long_term.add(
+            obj.class_id, self.class_index(obj.class_id), obj.x, obj.y, obj.yaw, hits=obj.hits,
+            score_sum=obj.confidence * obj.hits, first_ns=obj.first_seen_ns, last_ns=obj.last_seen_ns,
+            weight=float(max(obj.hits, 1)), dynamic=obj.dynamic or obj.class_id in self._dynamic,
+            seen_from=obj.seen_from, seen_range=obj.seen_range_m, object_id=obj.id)
+        if obj.anchor is not None:
+            self.long_term.anchors[oid] = obj.anchor
+        return oid
+
+    def remove(self, object_id: int, reason: str) -> ConfirmedObject:
+        """Remove a confirmed object (e.g. negative evidence, a person who left); returns its last state."""
+        return self.long_term.remove(object_id, reason)
+
+    def move(self, object_id: int, x: float, y: float, yaw: float | None = None) -> None:
+        """Set a confirmed object's pose (e.g. re-derived from its anchor after a loop closure)."""
+        self.long_term.move_slot(self.long_term.slot_of[object_id], x, y, yaw)
+
+    def set_anchor(self, object_id: int, anchor: Anchor | None) -> None:
+        if object_id not in self.long_term.slot_of:
+            raise KeyError(object_id)
+        if anchor is None:
+            self.long_term.anchors.pop(object_id, None)
+        else:
+            self.long_term.anchors[object_id] = anchor
+
+    def get(self, object_id: int) -> ConfirmedObject:
+        return self.long_term.snapshot(self.long_term.slot_of[object_id])
+
+    def objects(self) -> list[ConfirmedObject]:
+        """Snapshots of all confirmed objects, by id (column-wise gather: ~3 us per object)."""
+        lt = self.long_term
+        slots = np.array([s for _, s in sorted(lt.slot_of.items())], dtype=np.int64)
+        if len(slots) == 0:
+            return []
+        hits = lt.hits[slots]
+        conf = (lt.score_sum[slots] / np.maximum(hits, 1)).tolist()
+        seen = lt.seen_from[slots]
+        seen_list = [None if np.isnan(r[0]) else tuple(r) for r in seen.tolist()]
+        rng = [None if np.isnan(r) else r for r in lt.seen_range[slots].tolist()]
+        names, anchors = lt.class_names, lt.anchors
+        return [
+            ConfirmedObject(id=i, class_id=names[c], x=x, y=y, yaw=yaw, confidence=cf, hits=h,
+                            first_seen_ns=f, last_seen_ns=last, anchor=anchors.get(i), dynamic=dyn,
+                            seen_from=sf, seen_range_m=r)
+            for i, c, x, y, yaw, cf, h, f, last, dyn, sf, r in zip(
+                lt.ids[slots].tolist(), lt.cls[slots].tolist(), lt.x[slots].tolist(), lt.y[slots].tolist(),
+                lt.yaw[slots].tolist(), conf, hits.tolist(), lt.first_ns[slots].tolist(),
+                lt.last_ns[slots].tolist(), lt.dynamic[slots].tolist(), seen_list, rng)
+        ]
+
+    @property
+    def candidates(self) -> list[Candidate]:
+        return list(self.short_term.items)

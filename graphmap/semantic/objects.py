@@ -1,0 +1,125 @@
+"""Object records of the semantic layer and the published JSON form of the confirmed-object map.
+
+Poses are planar (x, y, yaw) in the map frame [m, rad]; stamps are int nanoseconds (image header stamp).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+Pose2 = tuple[float, float, float]
+Box = tuple[float, float, float, float]  # centre u, centre v, width, height [px]
+
+
+@dataclass(frozen=True, slots=True)
+class ObjectObservation:
+    """One detection fused with depth and flattened into the map (z = 0, roll = pitch = 0).
+
+    `yaw` is the heading of the camera optical axis in the map; `range_m` the (optical-axis) depth used;
+    `bearing_rad` the direction of the object from the base_link origin, in base_link. `camera_pose` and
+    `base_pose` are where the object was seen from (map frame; camera yaw = optical-axis heading).
+    """
+
+    stamp_ns: int
+    class_id: str
+    score: float
+    x: float
+    y: float
+    yaw: float
+    range_m: float
+    bearing_rad: float
+    box: Box
+    camera_pose: Pose2
+    base_pose: Pose2
+
+
+@dataclass(slots=True, eq=False)  # identity: candidates are removed from lists by `is`
+class Candidate:
+    """A short-term record: recent same-class sightings at about one place, not yet confirmed.
+
+    `sightings` holds only those still inside the promotion window; `hits` and `score_sum` count all.
+    """
+
+    class_id: str
+    first_seen_ns: int
+    last_seen_ns: int
+    sightings: list[ObjectObservation] = field(default_factory=list)
+    hits: int = 0
+    score_sum: float = 0.0
+    x: float = 0.0  # mean of `sightings`
+    y: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Anchor:
+    """Object pose relative to a pose-graph keyframe (filled in by the graph layer)."""
+
+    keyframe: int
+    relative: Pose2
+
+
+@dataclass(frozen=True, slots=True)
+class ConfirmedObject:
+    """A long-term object: stable id, pose in the map, hit count and mean confidence of its sightings.
+
+    `seen_from` (camera pose in the map) and `seen_range_m` are those of the last sighting; `dynamic`
+    comes from `semantic.dynamic_classes`. Both feed negative evidence and are not published.
+    """
+
+    id: int
+    class_id: str
+    x: float
+    y: float
+    yaw: float
+    confidence: float
+    hits: int
+    first_seen_ns: int
+    last_seen_ns: int
+    anchor: Anchor | None = None
+    dynamic: bool = False
+    seen_from: Pose2 | None = None
+    seen_range_m: float | None = None
+
+
+def objects_to_json(objects: list[ConfirmedObject], stamp_ns: int) -> dict[str, Any]:
+    """The published map: `{"frame_id": "map", "stamp_ns", "objects": [...]}` (anchor null or dict)."""
+    return {
+        "frame_id": "map",
+        "stamp_ns": int(stamp_ns),
+        "objects": [
+            {
+                "id": o.id,
+                "class": o.class_id,
+                "x": float(o.x),
+                "y": float(o.y),
+                "yaw": float(o.yaw),
+                "confidence": float(o.confidence),
+                "hits": int(o.hits),
+                "first_seen_ns": int(o.first_seen_ns),
+                "last_seen_ns": int(o.last_seen_ns),
+                "anchor": None if o.anchor is None else
+                {"keyframe": int(o.anchor.keyframe), "relative": [float(v) for v in o.anchor.relative]},
+            }
+            for o in objects
+        ],
+    }
+
+
+def objects_from_json(data: dict[str, Any], dynamic_classes: Sequence[str] = ()) -> list[ConfirmedObject]:
+    """Read back `objects_to_json` output; `dynamic` is set from `dynamic_classes` (it is not published)."""
+    if data.get("frame_id", "map") != "map":
+        raise ValueError(f"objects are in frame {data['frame_id']!r}, expected 'map'")
+    out = []
+    for o in data["objects"]:
+        a = o.get("anchor")
+        anchor = None
+        if a is not None:
+            r = [float(v) for v in a["relative"]]
+            anchor = Anchor(int(a["keyframe"]), (r[0], r[1], r[2]))
+        out.append(ConfirmedObject(
+            id=int(o["id"]), class_id=str(o["class"]), x=float(o["x"]), y=float(o["y"]), yaw=float(o["yaw"]),
+            confidence=float(o["confidence"]), hits=int(o["hits"]), first_seen_ns=int(o["first_seen_ns"]),
+            last_seen_ns=int(o["last_seen_ns"]), anchor=anchor, dynamic=o["class"] in dynamic_classes))
+    return out

@@ -1,0 +1,228 @@
+"""Association and memory: reuse radius, promotion gate, expiry, stable ids, removal, JSON."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from graphmap.config import load_config
+from graphmap.semantic.memory import SemanticMemory, promotion_gate
+from graphmap.semantic.objects import (Anchor, ConfirmedObject, ObjectObservation, objects_from_json,
+                                       objects_to_json)
+
+NS = 1_000_000_000
+
+
+def obs(t_s: float, cls: str = "chair", x: float = 0.0, y: float = 0.0, score: float = 0.8,
+        cam: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> ObjectObservation:
+    return ObjectObservation(round(t_s * NS), cls, score, x, y, 0.3, 2.0, 0.1, (1.0, 2.0, 3.0, 4.0), cam, cam)
+
+
+def memory(*overrides: str) -> SemanticMemory:
+    return SemanticMemory(load_config(overrides=list(overrides)).semantic)
+
+
+def feed(mem: SemanticMemory, n: int, span_s: float, t0: float = 0.0, **kw: object) -> list:
+    """`n` single-observation frames evenly over `span_s` seconds; returns the FrameUpdates."""
+    stamps = [t0 + span_s * i / max(n - 1, 1) for i in range(n)]
+    return [mem.update([obs(t, **kw)]) for t in stamps]  # type: ignore[arg-type]
+
+
+def confirmed(mem: SemanticMemory, cls: str = "chair", x: float = 0.0, y: float = 0.0, oid: int = 7) -> None:
+    mem.insert(ConfirmedObject(id=oid, class_id=cls, x=x, y=y, yaw=0.5, confidence=0.8, hits=10,
+                               first_seen_ns=0, last_seen_ns=0))
+
+
+@pytest.mark.parametrize(("dist", "seen"), [(0.79, True), (0.81, False)])
+def test_reuse_radius_edge(dist: float, seen: bool):
+    mem = memory()
+    confirmed(mem)
+    up = mem.update([obs(1.0, x=dist * 0.6, y=dist * 0.8, score=0.6, cam=(1.0, 2.0, 3.0))])
+    o = mem.get(7)
+    assert (o.x, o.y, o.yaw) == (0.0, 0.0, 0.5)  # paper mode: pose unchanged
+    if seen:
+        assert up.object_ids == (7,) and o.hits == 11 and o.last_seen_ns == NS
+        assert o.confidence == pytest.approx((8.0 + 0.6) / 11)
+        assert o.seen_from == (1.0, 2.0, 3.0) and o.seen_range_m == 2.0
+        assert mem.objects() == [o]
+        assert mem.candidates == []
+    else:
+        assert up.object_ids == (-1,) and o.hits == 10 and len(mem.candidates) == 1
+
+
+def test_other_class_is_not_seen_again():
+    mem = memory()
+    confirmed(mem)
+    assert mem.update([obs(1.0, cls="person", x=0.1)]).object_ids == (-1,)
+    assert [c.class_id for c in mem.candidates] == ["person"]
+
+
+@pytest.mark.parametrize(("hits", "promoted"), [(9, False), (10, True)])
+def test_promotion_hits_edge(hits: int, promoted: bool):
+    mem = memory()
+    ups = feed(mem, hits, 0.9, t0=3.0, x=1.0, score=0.7)
+    assert len(mem.objects()) == int(promoted)
+    if promoted:
+        assert ups[-1].promoted == (1,) and ups[-1].object_ids == (1,)
+        (o,) = mem.objects()
+        assert (o.id, o.class_id, o.hits) == (1, "chair", 10)
+        assert (o.first_seen_ns, o.last_seen_ns) == (3 * NS, round(3.9 * NS))
+        assert o.confidence == pytest.approx(0.7) and (o.x, o.y, o.yaw) == pytest.approx((1.0, 0.0, 0.3))
+        assert not o.dynamic and mem.candidates == []
+
+
+@pytest.mark.parametrize(("span_s", "promoted"), [(1.9, True), (2.0, True), (2.1, False)])
+def test_promotion_window_edge(span_s: float, promoted: bool):
+    mem = memory()
+    feed(mem, 10, span_s)
+    assert len(mem.objects()) == int(promoted)
+    if not promoted:  # the first sighting left the window; one more inside it promotes
+        assert mem.candidates[0].hits == 10 and len(mem.candidates[0].sightings) == 9
+        mem.update([obs(span_s + 0.1)])
+        assert mem.objects()[0].hits == 11 and mem.objects()[0].first_seen_ns == 0
+
+
+@pytest.mark.parametrize(("score", "promoted"), [(0.49, False), (0.50, True)])
+def test_promotion_mean_score_edge(score: float, promoted: bool):
+    mem = memory("semantic.confidence_cutoff=0.3")
+    feed(mem, 10, 1.0, score=score)
+    assert len(mem.objects()) == int(promoted)
+
+
+def test_promotion_needs_all_sightings_near_their_mean():
+    assert promotion_gate([0.0] * 9 + [0.85], [0.0] * 10, 5.0, 10, 0.5, 0.8)
+    assert not promotion_gate([0.0] * 9 + [1.0], [0.0] * 10, 5.0, 10, 0.5, 0.8)
+
+
+def test_candidate_expiry():
+    mem = memory()
+    mem.update([obs(0.0)])
+    mem.update([], stamp_ns=round(1.5 * NS))
+    assert len(mem.candidates) == 1  # exactly 1.5 s: kept
+    up = mem.update([obs(1.6, cls="person", x=5.0)])
+    assert up.expired == 1 and [c.class_id for c in mem.candidates] == ["person"]
+    mem.update([obs(3.2)])  # the chair again: a fresh candidate
+    (c,) = [c for c in mem.candidates if c.class_id == "chair"]
+    assert c.hits == 1 and c.first_seen_ns == round(3.2 * NS)
+
+
+def test_ids_are_stable_across_promotions_and_removals():
+    mem = memory()
+    feed(mem, 10, 1.0, x=0.0)
+    feed(mem, 10, 1.0, t0=2.0, x=5.0)
+    assert [o.id for o in mem.objects()] == [1, 2]
+    gone = mem.remove(1, "negative evidence")
+    assert gone.id == 1 and mem.long_term.removed == {1: "negative evidence"}
+    feed(mem, 10, 1.0, t0=4.0, x=10.0)
+    assert [(o.id, o.x) for o in mem.objects()] == [(2, 5.0), (3, 10.0)]
+    up = mem.update([obs(6.0, x=0.0)])  # where the removed object was: a new candidate, not id 1
+    assert up.object_ids == (-1,)
+    with pytest.raises(KeyError):
+        mem.get(1)
+
+
+def test_dynamic_classes_are_flagged():
+    mem = memory()
+    feed(mem, 10, 1.0, cls="person")
+    assert mem.objects()[0].dynamic
+
+
+def test_second_observation_in_the_promoting_frame_is_seen_again():
+    mem = memory("semantic.merge_radius_m=0.05")
+    feed(mem, 9, 0.8)
+    up = mem.update([obs(0.9), obs(0.9, x=0.3)])
+    assert up.promoted == (1,) and up.object_ids == (1, 1) and mem.get(1).hits == 11
+
+
+def test_refine_positions_is_a_robust_running_mean():
+    mem = memory("semantic.refine_positions=true")
+    confirmed(mem)
+    for i in range(200):
+        mem.update([obs(1.0 + i / 15, x=0.3 + (0.45 if i % 10 == 0 else 0.0))])  # 10 % outliers 0.45 m off
+    o = mem.get(7)
+    assert o.x == pytest.approx(0.3, abs=0.05) and o.y == 0.0 and o.hits == 210
+    mem.update([obs(20.0, x=o.x + 0.7)])  # the grid follows the moved object
+    assert mem.get(7).hits == 211
+
+
+def test_move_rebuckets_and_nearest_matches_brute_force():
+    mem = memory()
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(-20.0, 20.0, (2000, 2))
+    cls = rng.integers(0, 3, 2000)
+    for i, (p, c) in enumerate(zip(xy, cls)):
+        confirmed(mem, f"c{c}", float(p[0]), float(p[1]), oid=i + 1)
+    q = rng.uniform(-20.0, 20.0, (500, 2))
+    qc = rng.integers(0, 3, 500)
+    got = mem.long_term.nearest(np.array([mem.class_index(f"c{c}") for c in qc]), q[:, 0], q[:, 1])
+    d = np.hypot(*(q[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+    d[qc[:, None] != cls[None, :]] = np.inf
+    want = np.where(d.min(axis=1) <= 0.8, d.argmin(axis=1), -1)  # slot == insertion order
+    assert (got == want).all() and (want >= 0).sum() > 50
+    mem.move(1, 100.0, 100.0)
+    assert mem.update([obs(1.0, cls=f"c{cls[0]}", x=100.5, y=99.5)]).object_ids == (1,)
+    assert mem.update([obs(1.0, cls=f"c{cls[0]}", x=float(xy[0, 0]), y=float(xy[0, 1]))]).object_ids != (1,)
+
+
+def test_json_round_trip():
+    mem = memory()
+    feed(mem, 10, 1.0, cls="person", x=1.5, y=-2.0)
+    feed(mem, 10, 1.0, t0=2.0, x=5.0)
+    mem.set_anchor(2, Anchor(12, (0.5, -0.25, 1.0)))
+    data = json.loads(json.dumps(objects_to_json(mem.objects(), 42)))
+    assert data["frame_id"] == "map" and data["stamp_ns"] == 42
+    assert set(data["objects"][0]) == {"id", "class", "x", "y", "yaw", "confidence", "hits", "first_seen_ns",
+                                       "last_seen_ns", "anchor"}
+    assert data["objects"][0]["anchor"] is None
+    assert data["objects"][1]["anchor"] == {"keyframe": 12, "relative": [0.5, -0.25, 1.0]}
+    back = objects_from_json(data, dynamic_classes=["person"])
+    assert back == [replace(o, seen_from=None, seen_range_m=None) for o in mem.objects()]  # not published
+    restored = memory()
+    for o in back:
+        restored.insert(o)
+    assert objects_to_json(restored.objects(), 42) == data
+
+
+def test_candidate_next_to_a_confirmed_object_is_merged_not_duplicated():
+    mem = memory()
+    confirmed(mem)
+    for i in range(10):  # every sighting 0.81 m away, alternating +-20 deg: their mean is 0.76 m away
+        a = np.deg2rad(20.0 if i % 2 else -20.0)
+        up = mem.update([obs(i * 0.1, x=0.81 * np.cos(a), y=0.81 * np.sin(a))])
+    assert up.object_ids == (7,) and up.promoted == ()
+    assert [o.id for o in mem.objects()] == [7] and mem.get(7).hits == 20 and mem.candidates == []
+
+
+@pytest.mark.parametrize("bad", ["semantic.candidate_expiry_s=0", "semantic.refine_positions=maybe",
+                                 "semantic.dynamic_classes=person", "semantic.refine_huber_m=-1"])
+def test_new_config_keys_are_validated(bad: str):
+    from graphmap.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=bad.split("=")[0]):
+        load_config(overrides=[bad])
+
+
+def test_simulated_run_maps_the_objects_it_passes():
+    """Projection -> cutoffs -> near-duplicates -> memory on 12 s of the simulator (true poses)."""
+    from graphmap.semantic.filters import filter_by_confidence, suppress_near_duplicates
+    from graphmap.semantic.projection import project_detections
+    from graphmap.sim.simulate import Simulation
+    from graphmap.sim.world import default_world
+
+    cfg = load_config()
+    world = default_world(0)
+    sim = Simulation(world, cfg, 12.0, seed=0)
+    mem = SemanticMemory(cfg.semantic)
+    for i in range(len(sim.camera_stamps)):
+        fr = sim.camera_frame(i)
+        obs = project_detections(fr.detections, fr.depth, fr.info, sim.mounting.base_to_optical,
+                                 sim.true_pose(fr.detections.stamp_ns), cfg.semantic.depth)
+        obs = suppress_near_duplicates(filter_by_confidence(obs, cfg.semantic), cfg.semantic.merge_radius_m)
+        mem.update(obs, fr.detections.stamp_ns)
+    static = [o for o in mem.objects() if not o.dynamic]
+    assert len(static) >= 2
+    for o in static:  # a box centre sees the front surface: within the object's bounding radius + 0.3 m
+        d = min(np.hypot(o.x - w.x, o.y - w.y) - w.radius
+                for w in world.objects if w.class_id == o.class_id and w.static)
+        assert d < 0.3, (o, d)
