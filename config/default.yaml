@@ -44,6 +44,17 @@ semantic:                     # paper, Table I
   dynamic_classes: [person]   # objects of these classes are flagged dynamic (for negative evidence)
   refine_positions: false     # paper mode: a confirmed object's pose is never updated after promotion
   refine_huber_m: 0.10        # refine mode only: Huber width of the robust running mean of sightings
+  anchoring: anchored         # anchored: objects ride on their keyframe through loop closures; frozen: the paper
+
+detector:                     # used instead of /detections when `model` is set
+  model: null                 # an ultralytics-style ONNX export (yolo export format=onnx)
+  conf: 0.25
+  iou: 0.7
+  max_detections: 300
+  providers: [CPUExecutionProvider]
+  intra_op_threads: 2
+  inter_op_threads: 1
+  allow_spinning: false       # do not busy-wait: the detector shares the cores with SLAM
 
 slam:                         # SLAM Toolbox-like defaults
   map_resolution_m: 0.05      # occupancy raster cell size

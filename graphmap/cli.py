@@ -187,6 +187,26 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_eval(args: argparse.Namespace) -> int:
+    import json
+
+    from graphmap.evaluation.objects import evaluate_objects, format_eval, load_estimates, load_ground_truth
+    from graphmap.io.atomic import atomic_write_json
+
+    result = evaluate_objects(load_estimates(args.run), load_ground_truth(args.gt), match_radius=args.match_radius,
+                              duplicate_radius=args.duplicate_radius)
+    print(format_eval(result))
+    report_path = args.run / "report.json" if args.run.is_dir() else None
+    if report_path is not None and report_path.exists():
+        report = json.loads(report_path.read_text())
+        report["objects_eval"] = {"ground_truth": str(args.gt), **result}
+        atomic_write_json(report_path, report)
+        print(f"wrote objects_eval into {report_path}")
+    if args.json is not None:
+        atomic_write_json(args.json, result)
+    return 0
+
+
 def _floats_list(text: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
@@ -233,6 +253,14 @@ def build_parser() -> argparse.ArgumentParser:
     optimize.add_argument("--max-iterations", type=int, default=100)
     _add_config_options(optimize)
     optimize.set_defaults(func=cmd_optimize)
+
+    evaluate = sub.add_parser("eval", help="score a run's confirmed objects against ground-truth objects")
+    evaluate.add_argument("run", type=Path, metavar="RUN_DIR", help="run directory (its objects.json) or a file")
+    evaluate.add_argument("--gt", type=Path, required=True, help="ground_truth.json (e.g. from graphmap sim)")
+    evaluate.add_argument("--match-radius", type=float, default=0.5, help="Hungarian matching radius [m]")
+    evaluate.add_argument("--duplicate-radius", type=float, default=1.0, help="duplicate radius [m]")
+    evaluate.add_argument("--json", type=Path, metavar="FILE", help="also write the results here")
+    evaluate.set_defaults(func=cmd_eval)
 
     bench = sub.add_parser("bench", help="drift of estimated trajectories against ground truth or relations")
     bench.add_argument("estimates", nargs="+", metavar="ESTIMATE",

@@ -91,6 +91,7 @@ class Semantic(_Section):
     candidate_expiry_s: float = Field(gt=0)
     dynamic_classes: list[str]
     refine_positions: bool
+    anchoring: Literal["anchored", "frozen"]
     refine_huber_m: float = Field(gt=0)
 
     def cutoff(self, class_id: str) -> float:
@@ -103,6 +104,26 @@ class Semantic(_Section):
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"class_cutoffs.{name} = {value} is outside [0, 1]")
         return self
+
+
+class DetectorConfig(_Section):
+    """Detector settings (ultralytics defaults for thresholds). With no `model`, detections come from the
+    source's /detections topic."""
+
+    model: str | None = None  # path of an ultralytics-style ONNX export
+
+    conf: float = Field(0.25, ge=0, le=1)  # keep score > conf
+    iou: float = Field(0.7, gt=0, le=1)  # class-aware NMS suppresses IoU > iou
+    max_detections: int = Field(300, ge=1)
+    max_candidates: int = Field(30000, ge=1)  # best-scoring boxes entering NMS
+    providers: list[str] = Field(default_factory=lambda: ["CPUExecutionProvider"])  # in order of preference
+    intra_op_threads: int = Field(2, ge=0)  # 0 = onnxruntime default (one per physical core)
+    inter_op_threads: int = Field(1, ge=0)  # > 1 switches to the parallel execution mode
+    allow_spinning: bool = True  # idle intra-op threads busy-wait; False when sharing cores with SLAM
+    graph_optimization: Literal["disable", "basic", "extended", "all"] = "all"
+    imgsz: int = Field(640, ge=32)  # input size of models with a dynamic input shape
+    layout: Literal["auto", "yolov8", "yolov5", "end2end"] = "auto"
+    class_names: list[str] | None = None  # overrides the model's `names` metadata
 
 
 class Keyframes(_Section):
@@ -192,6 +213,7 @@ class Config(_Section):
     frames: Frames
     extrinsics: list[StaticTransform]
     semantic: Semantic
+    detector: DetectorConfig
     slam: Slam
     run: Run
 

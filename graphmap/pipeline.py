@@ -11,7 +11,7 @@ import bisect
 import time
 from collections import defaultdict, deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +30,9 @@ from graphmap.io.map_files import write_map_png, write_map_server
 from graphmap.io.source import Source, require_topics
 from graphmap.io.tum import write_tum
 from graphmap.occupancy import OccupancyParams, render_occupancy, scan_rays
-from graphmap.records import RECORD_KINDS, Odometry, Record, Scan, Transform
+from graphmap.records import RECORD_KINDS, CameraInfo, Depth, Detections, Image, Odometry, Record, Scan, Transform
+from graphmap.semantic.mapper import SemanticMapper
+from graphmap.semantic.objects import objects_to_json
 from graphmap.slam import Slam
 from graphmap.stats import rate_stats
 from graphmap.tf_buffer import TfBuffer, TfLookupError
@@ -90,6 +92,7 @@ def planar_pose(matrix: np.ndarray) -> np.ndarray:
 
 
 STATE_FILE = "slam_state.npz"
+OBJECTS_FILE = "objects.json"
 
 
 class ScanStage:
@@ -117,6 +120,84 @@ class ScanStage:
                 continue
             odom, cov = self.odometry.at(scan.stamp_ns)
             self.slam.process_scan(scan, odom, cov, laser)
+
+
+class CameraStage:
+    """Pairs each frame's detections (from /detections, or the detector on the colour image) with its aligned
+    depth, the intrinsics and the robot pose at the image stamp, and feeds the semantic mapper."""
+
+    DEPTH_TOLERANCE_NS = 20_000_000  # aligned depth carries the colour stamp; allow small re-stamping
+    DEPTH_KEEP_NS = 2_000_000_000
+
+    def __init__(self, config: Config, slam: Slam, odometry: OdometryIntegrator, tf: TfBuffer,
+                 mapper: SemanticMapper, skip: Callable[[str, str], None], detector=None) -> None:
+        self.config, self.slam, self.odometry, self.tf, self.mapper = config, slam, odometry, tf, mapper
+        self.skip, self.detector = skip, detector
+        self.info: CameraInfo | None = None
+        self.depths: deque[Depth] = deque()
+        self.waiting: deque[Detections] = deque()
+        self._graph_version = 0
+        self.detector_s = 0.0
+
+    def add_image(self, image: Image) -> None:
+        if self.detector is None:
+            return
+        t0 = time.perf_counter()
+        self.add_detections(self.detector.detect(image.rgb, image.stamp_ns, image.frame_id,
+                                                 self.config.topics.detections))
+        self.detector_s += time.perf_counter() - t0
+
+    def add_detections(self, detections: Detections) -> None:
+        self.waiting.append(detections)
+        self.flush()
+
+    def add_depth(self, depth: Depth) -> None:
+        self.depths.append(depth)
+        while self.depths and self.depths[0].stamp_ns < depth.stamp_ns - self.DEPTH_KEEP_NS:
+            self.depths.popleft()
+        self.flush()
+
+    def _depth_for(self, stamp_ns: int) -> Depth | None:
+        best = min(self.depths, key=lambda d: abs(d.stamp_ns - stamp_ns), default=None)
+        return best if best is not None and abs(best.stamp_ns - stamp_ns) <= self.DEPTH_TOLERANCE_NS else None
+
+    def flush(self, final: bool = False) -> None:
+        self.reanchor_if_moved()
+        while self.waiting:
+            dets = self.waiting[0]
+            depth = self._depth_for(dets.stamp_ns)
+            depth_passed = bool(self.depths) and self.depths[-1].stamp_ns > dets.stamp_ns + self.DEPTH_TOLERANCE_NS
+            ready = self.odometry.covers(dets.stamp_ns) and (depth is not None or depth_passed)
+            if not (ready or final):
+                return
+            self.waiting.popleft()
+            self._process(dets, depth)
+
+    def _process(self, dets: Detections, depth: Depth | None) -> None:
+        topic = dets.topic
+        if depth is None:
+            return self.skip(topic, "no aligned depth image")
+        if self.info is None:
+            return self.skip(topic, "no camera_info yet")
+        if not self.odometry.stamps or dets.stamp_ns < self.odometry.stamps[0]:
+            return self.skip(topic, "frame before the first odometry message")
+        odom, _ = self.odometry.at(dets.stamp_ns)
+        located = self.slam.pose_at(odom)
+        if located is None:
+            return self.skip(topic, "frame before the first keyframe")
+        frame = dets.frame_id or self.info.frame_id
+        try:
+            t_base_optical = self.tf.lookup(self.config.frames.base_link, frame, dets.stamp_ns)
+        except TfLookupError:
+            return self.skip(topic, f"no transform {self.config.frames.base_link} <- {frame}")
+        base_pose, keyframe, keyframe_pose = located
+        self.mapper.add_frame(dets, depth, self.info, t_base_optical, base_pose, keyframe, keyframe_pose)
+
+    def reanchor_if_moved(self) -> None:
+        """Objects ride on their keyframes: re-express them whenever the graph was re-optimised."""
+        if self.slam.graph_version != self._graph_version:
+            self._graph_version = self.slam.graph_version
+            self.mapper.reanchor(self.slam.keyframe_poses())
 
 
 @dataclass
@@ -160,9 +241,11 @@ class Outputs:
     costs: tuple[float, float] | None  # (initial, final) of the batch optimisation
 
 
-def write_outputs(out_dir: Path, cfg: Config, slam: Slam, odom: Trajectory, chordal: bool = False) -> Outputs:
-    """Finish the SLAM run (batch optimisation, also from a chordal start with `chordal`) and write the
-    trajectory, keyframes, map, graph and state. Shared by `graphmap run` and `graphmap optimize RUN_DIR`."""
+def write_outputs(out_dir: Path, cfg: Config, slam: Slam, odom: Trajectory, mapper: SemanticMapper | None = None,
+                  chordal: bool = False) -> Outputs:
+    """Finish the SLAM run (batch optimisation, also from a chordal start with `chordal`), re-anchor the
+    objects, and write the trajectory, keyframes, map, graph, state and objects. Shared by `graphmap run`
+    and `graphmap optimize RUN_DIR`."""
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     costs = slam.finish(chordal=chordal)
@@ -172,6 +255,10 @@ def write_outputs(out_dir: Path, cfg: Config, slam: Slam, odom: Trajectory, chor
     trajectory = Trajectory(stamps, corrected_trajectory(odom, scan_stamps, slam.scan_poses(),
                                                          np.array(slam.scan_odom).reshape(-1, 3), stamps))
     keyframes = Trajectory(np.array([k.stamp_ns for k in slam.keyframes], dtype=np.int64), slam.keyframe_poses())
+    objects = []
+    if mapper is not None:
+        mapper.reanchor(keyframes.poses)
+        objects = mapper.objects()
 
     t0 = time.perf_counter()
     occ_cfg = cfg.slam.occupancy
@@ -191,11 +278,15 @@ def write_outputs(out_dir: Path, cfg: Config, slam: Slam, odom: Trajectory, chor
     write_map_server(out_dir / "map", trinary, grid.resolution, grid.origin, occupancy.occupied_thresh,
                      occupancy.free_thresh)
     write_map_png(out_dir / "map.png", trinary, grid.resolution, grid.origin, trajectory.poses[:, :2],
-                  keyframes.poses[:, :2])
+                  keyframes.poses[:, :2], objects=[(o.x, o.y, f"{o.class_id} {o.hits}") for o in objects])
     write_g2o(out_dir / "graph.g2o", graph_as_g2o(slam.graph))
     slam.save(out_dir / STATE_FILE)
-    timings["write"] = time.perf_counter() - t0
     files = ["trajectory.tum", "keyframes.tum", "map.pgm", "map.yaml", "map.png", "graph.g2o", STATE_FILE]
+    if mapper is not None:
+        stamp = int(trajectory.stamps_ns[-1]) if len(trajectory) else 0
+        atomic_write_json(out_dir / OBJECTS_FILE, objects_to_json(objects, stamp))
+        files.append(OBJECTS_FILE)
+    timings["write"] = time.perf_counter() - t0
     return Outputs(files, trajectory, keyframes, timings, costs)
 
 
@@ -217,6 +308,13 @@ class Pipeline:
             tf.add_static(ext.parent, ext.child, ext.xyz, ext.rpy)
         slam = Slam(cfg.slam)
         scans = ScanStage(cfg, slam, odometry, tf, source.skips.add)
+        mapper = SemanticMapper(cfg.semantic)
+        detector = None
+        if cfg.detector.model is not None:
+            from graphmap.semantic.detector import Detector
+
+            detector = Detector(Path(cfg.detector.model), cfg.detector)
+        camera = CameraStage(cfg, slam, odometry, tf, mapper, source.skips.add, detector)
         timings: dict[str, float] = defaultdict(float)
 
         read_start = time.perf_counter()
@@ -226,25 +324,40 @@ class Pipeline:
             if isinstance(record, Odometry) and record.topic == topics.odom:
                 odometry.add(record)
                 scans.flush()
+                camera.flush()
             elif isinstance(record, Scan) and record.topic == topics.scan:
                 scans.add(record)
             elif isinstance(record, Transform) and record.topic in (topics.tf, topics.tf_static):
                 tf.add(record)
+            elif isinstance(record, Detections) and record.topic == topics.detections and detector is None:
+                camera.add_detections(record)
+            elif isinstance(record, Depth) and record.topic == topics.depth_image:
+                camera.add_depth(record)
+            elif isinstance(record, CameraInfo) and record.topic == topics.camera_info:
+                camera.info = record
+            elif isinstance(record, Image) and record.topic == topics.color_image:
+                camera.add_image(record)
             timings["slam_online"] += time.perf_counter() - t0
             if on_record is not None:
                 on_record(record)
         scans.flush(final=True)
+        camera.flush(final=True)
         timings["read"] = time.perf_counter() - read_start - timings["slam_online"]
         odom_traj = odometry.trajectory()
         if len(odom_traj) == 0:
             raise InputError(f"{source.path}: topic {topics.odom} has no readable odometry message")
 
-        out = write_outputs(out_dir, cfg, slam, odom_traj)
+        out = write_outputs(out_dir, cfg, slam, odom_traj, mapper)
         timings.update(out.timings)
+        if detector is not None:
+            timings["detector"] = camera.detector_s
         write_tum(out_dir / "odometry.tum", odom_traj.stamps_ns, odom_traj.poses)
         wall = time.perf_counter() - wall_start
 
         report = self._report(source, monitor, odom_traj, out.trajectory, slam, dict(timings), wall)
+        report["semantic"] = {**asdict(mapper.stats), "objects": len(mapper.objects()),
+                              "anchoring": cfg.semantic.anchoring,
+                              "detections_from": "detector" if detector is not None else topics.detections}
         report["outputs"] = ["odometry.tum", *out.files, "config.yaml", "report.json"]
         atomic_write_text(out_dir / "config.yaml", yaml.safe_dump(cfg.model_dump(), sort_keys=False))
         atomic_write_json(out_dir / "report.json", report)

@@ -34,7 +34,7 @@ from graphmap.factors.scan_matching import (
     transform_points,
     voxel_downsample,
 )
-from graphmap.geometry import se2_between, se2_compose
+from graphmap.geometry import se2_between, se2_compose, se2_inverse
 from graphmap.graph import Constraint, PoseGraph
 from graphmap.io.atomic import atomic_write_bytes
 from graphmap.keyframes import is_keyframe
@@ -101,6 +101,7 @@ class Slam:
         self._path_since_closure = 0.0
         self._cooldown = 0
         self.odometry_calibration = OdometryNoiseCalibration()
+        self.graph_version = 0  # bumped whenever optimisation may have moved old keyframes
         # every processed scan: stamp, keyframe it hangs off, pose relative to that keyframe, odometry
         self.scan_stamps: list[int] = []
         self.scan_keyframe: list[int] = []
@@ -156,6 +157,15 @@ class Slam:
         self.scan_relative.append(np.zeros(3) if relative is None else relative)
         self.scan_odom.append(odom)
 
+    def pose_at(self, odom: np.ndarray) -> tuple[np.ndarray, int, np.ndarray] | None:
+        """Map pose for an odometry pose near the tracked present (the current map->odom correction applied),
+        with the keyframe it is tracked from and that keyframe's pose; None before the first keyframe."""
+        if not self.keyframes:
+            return None
+        correction = se2_compose(self._last_pose, se2_inverse(self._last_odom))
+        index = len(self.keyframes) - 1
+        return se2_compose(correction, np.asarray(odom, float)), index, self.graph.pose(index)
+
     # ------------------------------------------------------------------ keyframes
 
     def _add_keyframe(self, scan: Scan, odom: np.ndarray, odom_cov: np.ndarray | None, points: np.ndarray,
@@ -186,6 +196,7 @@ class Slam:
             if closed:
                 t0 = time.perf_counter()
                 self.graph.update(refresh_all=True, extra_iterations=2)
+                self.graph_version += 1
                 self.stats.time("graph", time.perf_counter() - t0)
         self._last_pose, self._last_odom = self.graph.pose(index), odom
         t0 = time.perf_counter()
@@ -297,6 +308,7 @@ class Slam:
         if added:
             self.stats.loops_accepted += added
             self.graph.update(refresh_all=True, extra_iterations=2)
+            self.graph_version += 1
         return added
 
     # ------------------------------------------------------------------ results
@@ -308,6 +320,7 @@ class Slam:
             return None
         t0 = time.perf_counter()
         costs = self.graph.optimize_batch(chordal=chordal)
+        self.graph_version += 1
         self.stats.time("batch_optimize", time.perf_counter() - t0)
         return costs
 

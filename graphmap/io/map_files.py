@@ -90,8 +90,10 @@ def read_map_server(yaml_path: Path) -> tuple[np.ndarray, float, tuple[float, fl
 def write_map_png(
     path: Path, trinary: np.ndarray, resolution: float, origin: tuple[float, float],
     trajectory_xy: np.ndarray | None = None, keyframes_xy: np.ndarray | None = None, scale: int = 2,
+    objects: list[tuple[float, float, str]] | None = None,
 ) -> Path:
-    """A picture of the map (black walls, white free space, grey unknown) with the trajectory drawn on it."""
+    """A picture of the map (black walls, white free space, grey unknown) with the trajectory drawn on it and,
+    like the paper's RViz view, a marker per object labelled (e.g. with class and hits)."""
     grey = trinary_to_pgm(trinary)
     img = cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
     img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
@@ -107,6 +109,12 @@ def write_map_png(
     if keyframes_xy is not None:
         for x, y in to_px(keyframes_xy):
             cv2.circle(img, (int(x), int(y)), 2, (200, 120, 0), -1, cv2.LINE_AA)
+    for x, y, label in objects or []:
+        (px, py), = to_px(np.array([[x, y]]))
+        half = max(3, int(0.15 / resolution * scale))
+        cv2.rectangle(img, (int(px) - half, int(py) - half), (int(px) + half, int(py) + half), (230, 90, 20), -1)
+        cv2.putText(img, label, (int(px) + half + 2, int(py) - half), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
+                    (120, 40, 0), 1, cv2.LINE_AA)
     ok, png = cv2.imencode(".png", img)
     if not ok:
         raise RuntimeError("PNG encoding failed")

@@ -32,8 +32,8 @@ from typing import Literal
 import cv2
 import numpy as np
 import onnxruntime as ort
-from pydantic import BaseModel, ConfigDict, Field
 
+from graphmap.config import DetectorConfig
 from graphmap.errors import ConfigError, InputError
 from graphmap.records import Detection, Detections
 
@@ -60,25 +60,6 @@ _GRAPH_OPT = {
     "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
     "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
 }
-
-
-class DetectorConfig(BaseModel):
-    """Detector settings (ultralytics defaults for thresholds)."""
-
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
-
-    conf: float = Field(0.25, ge=0, le=1)  # keep score > conf
-    iou: float = Field(0.7, gt=0, le=1)  # class-aware NMS suppresses IoU > iou
-    max_detections: int = Field(300, ge=1)
-    max_candidates: int = Field(30000, ge=1)  # best-scoring boxes entering NMS
-    providers: list[str] = Field(default_factory=lambda: ["CPUExecutionProvider"])  # in order of preference
-    intra_op_threads: int = Field(2, ge=0)  # 0 = onnxruntime default (one per physical core)
-    inter_op_threads: int = Field(1, ge=0)  # > 1 switches to the parallel execution mode
-    allow_spinning: bool = True  # idle intra-op threads busy-wait; False when sharing cores with SLAM
-    graph_optimization: Literal["disable", "basic", "extended", "all"] = "all"
-    imgsz: int = Field(640, ge=32)  # input size of models with a dynamic input shape
-    layout: Literal["auto", "yolov8", "yolov5", "end2end"] = "auto"
-    class_names: list[str] | None = None  # overrides the model's `names` metadata
 
 
 # ----------------------------------------------------------------------------- pure helpers
