@@ -191,7 +191,8 @@ class CameraStage:
         except TfLookupError:
             return self.skip(topic, f"no transform {self.config.frames.base_link} <- {frame}")
         base_pose, keyframe, keyframe_pose = located
-        self.mapper.add_frame(dets, depth, self.info, t_base_optical, base_pose, keyframe, keyframe_pose)
+        self.mapper.add_frame(dets, depth, self.info, t_base_optical, base_pose, keyframe, keyframe_pose,
+                              self.slam.latest_scan)
 
     def reanchor_if_moved(self) -> None:
         """Objects ride on their keyframes: re-express them whenever the graph was re-optimised."""

@@ -102,6 +102,7 @@ class Slam:
         self._cooldown = 0
         self.odometry_calibration = OdometryNoiseCalibration()
         self.graph_version = 0  # bumped whenever optimisation may have moved old keyframes
+        self.latest_scan: tuple[Scan, np.ndarray] | None = None  # last processed scan and laser pose in base_link
         # every processed scan: stamp, keyframe it hangs off, pose relative to that keyframe, odometry
         self.scan_stamps: list[int] = []
         self.scan_keyframe: list[int] = []
@@ -115,6 +116,7 @@ class Slam:
         """Track one scan, given the odometry pose at its stamp and the laser's pose in base_link."""
         start = time.perf_counter()
         self.stats.scans += 1
+        self.latest_scan = (scan, np.asarray(laser_in_base, float))
         odom = np.asarray(odom, float)
         points = self._points(scan, laser_in_base)
         if not self.keyframes:

@@ -16,7 +16,7 @@ import numpy as np
 
 from graphmap.config import Semantic
 from graphmap.geometry import se2_between, se2_compose
-from graphmap.records import CameraInfo, Depth, Detections
+from graphmap.records import CameraInfo, Depth, Detections, Scan
 from graphmap.semantic.filters import filter_by_confidence, suppress_near_duplicates
 from graphmap.semantic.memory import FrameUpdate, SemanticMemory
 from graphmap.semantic.objects import Anchor, ConfirmedObject
@@ -50,9 +50,11 @@ class SemanticMapper:
         self.stats = SemanticStats()
 
     def add_frame(self, detections: Detections, depth: Depth, info: CameraInfo, t_base_optical: np.ndarray,
-                  base_pose: np.ndarray, keyframe: int, keyframe_pose: np.ndarray) -> FrameUpdate:
+                  base_pose: np.ndarray, keyframe: int, keyframe_pose: np.ndarray,
+                  scan: tuple[Scan, np.ndarray] | None = None) -> FrameUpdate:
         """One frame's detections with its aligned depth, the camera's static pose in base_link and the base
-        pose at the image stamp; `keyframe` is the keyframe the base pose is tracked from."""
+        pose at the image stamp; `keyframe` is the keyframe the base pose is tracked from; `scan` the LiDAR
+        scan nearest in time with the laser's pose in base_link (for range correction), when there is one."""
         self.stats.frames += 1
         self.stats.detections += len(detections.detections)
         observations = project_detections(detections, depth, info, t_base_optical, base_pose, self.cfg.depth)
