@@ -24,6 +24,7 @@ from graphmap.errors import InputError
 from graphmap.factors.loop_closure import build_submap, global_match, verify_loop
 from graphmap.factors.odometry import OdometryNoiseCalibration, odometry_covariance, odometry_delta
 from graphmap.factors.scan_matching import (
+    KeyframeCloud,
     LocalMap,
     MatchParams,
     MatchResult,
@@ -95,6 +96,7 @@ class Slam:
         self._params = match_params(config)
         self._local_map: LocalMap | None = None
         self._submaps: dict[int, LocalMap] = {}
+        self._clouds: dict[int, KeyframeCloud] = {}  # keyframe -> points + normals in its frame (built once)
         self._last_pose: np.ndarray | None = None
         self._last_odom: np.ndarray | None = None
         self._path_m = 0.0
@@ -209,8 +211,16 @@ class Slam:
         recent = range(max(0, len(self.keyframes) - self.config.scan_matching.local_map_keyframes),
                        len(self.keyframes))
         poses = self.graph.poses()
-        return build_submap([self.keyframes[i].points for i in recent], poses[list(recent)],
+        return build_submap([self._cloud(i) for i in recent], poses[list(recent)],
                             self.config.scan_matching.resolution_m)
+
+    def _cloud(self, index: int) -> KeyframeCloud:
+        """Keyframe `index`'s matching points with normals in its own frame, built on first use: a local
+        map or submap is then a transform + one distance transform + one KD-tree (no normal estimate)."""
+        if index not in self._clouds:
+            self._clouds[index] = KeyframeCloud.from_points(self.keyframes[index].points,
+                                                            self.config.scan_matching.resolution_m)
+        return self._clouds[index]
 
     # ------------------------------------------------------------------ loop closure
 
@@ -237,7 +247,7 @@ class Slam:
             last = current - cfg.min_separation_keyframes
             members = range(max(0, center - cfg.submap_keyframes), min(last, center + cfg.submap_keyframes) + 1)
             rel = se2_between(poses[center], poses[list(members)])
-            self._submaps[center] = build_submap([self.keyframes[k].points for k in members], rel,
+            self._submaps[center] = build_submap([self._cloud(k) for k in members], rel,
                                                  self.config.scan_matching.resolution_m)
         return self._submaps[center]
 

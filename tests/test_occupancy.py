@@ -56,3 +56,62 @@ def test_map_server_round_trip(tmp_path: Path):
         assert key in text
     png = write_map_png(tmp_path / "map.png", tri, params.resolution, grid.origin, np.array([[2.0, 2.0], [3, 3]]))
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _reference_counts(scans, origin, shape, res):
+    """Plain-Python renderer: per scan the set of DDA cells of every beam (one sample per cell along the major
+    axis, end point included), minus the scan's hit cells; hit and free counts add up over scans."""
+    from graphmap.occupancy import _world_endpoints
+
+    rows, cols = shape
+    free, hit = np.zeros(shape, int), np.zeros(shape, int)
+    for scan in scans:
+        u0, v0 = (scan.sensor_pose[0] - origin[0]) / res, (scan.sensor_pose[1] - origin[1]) / res
+        traversed, hits = set(), set()
+        for (ex, ey), is_hit in zip(_world_endpoints(scan), scan.hits):
+            du, dv = (ex - origin[0]) / res - u0, (ey - origin[1]) / res - v0
+            n = max(float(np.ceil(max(abs(du), abs(dv)))), 1.0)
+            cells = [(int(np.floor(k * (dv / n) + v0)), int(np.floor(k * (du / n) + u0))) for k in range(int(n) + 1)]
+            inside = [0 <= r < rows and 0 <= c < cols for r, c in cells]
+            traversed.update(cell for cell, ok in zip(cells, inside) if ok)
+            if is_hit and inside[-1]:  # the end point's cell
+                hits.add(cells[-1])
+        for r, c in traversed - hits:
+            free[r, c] += 1
+        for r, c in hits:
+            hit[r, c] += 1
+    return free, hit
+
+
+def test_fast_renderer_equals_reference_on_random_scans():
+    """render_occupancy (vectorised, fancy-index dedup) == the plain-Python reference, cell for cell."""
+    from graphmap.occupancy import _world_endpoints, beam_cells
+
+    rng = np.random.default_rng(7)
+    params = OccupancyParams(resolution=0.05, margin_m=0.5)
+    scans = []
+    for _ in range(12):
+        n = int(rng.integers(20, 200))
+        angles = np.sort(rng.uniform(-np.pi, np.pi, n))
+        ranges = rng.uniform(0.0, 6.0, n)
+        ranges[rng.random(n) < 0.1] = np.nan  # no-returns: clear missing_ray_m
+        ranges[rng.random(n) < 0.05] = 50.0  # beyond range_max: no-return as well
+        pose = np.r_[rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi)]
+        scans.append(scan_rays(ranges, angles, pose, 0.05, 8.0, missing_ray_m=1.5))
+    grid = render_occupancy(scans, params)
+    free, hit = _reference_counts(scans, grid.origin, grid.shape, params.resolution)
+    assert hit.sum() > 500 and free.sum() > 20000
+    np.testing.assert_array_equal(grid.log_odds, hit * params.log_odds_hit + free * params.log_odds_miss)
+    # a raster that cuts the scans off (samples outside are dropped; the slow path of beam_cells)
+    origin, shape = (-1.0, -2.0), (60, 90)
+    free, hit = _reference_counts(scans, origin, shape, params.resolution)
+    f2, h2 = np.zeros(shape[0] * shape[1], int), np.zeros(shape[0] * shape[1], int)
+    for s in scans:
+        traversed, hits = beam_cells(s.sensor_pose[:2], _world_endpoints(s), s.hits, origin, shape, params.resolution)
+        assert np.isin(hits, traversed).all()
+        f2[traversed] += 1
+        f2[hits] -= 1
+        h2[hits] += 1
+    assert hit.sum() > 50
+    np.testing.assert_array_equal(f2.reshape(shape), free)
+    np.testing.assert_array_equal(h2.reshape(shape), hit)

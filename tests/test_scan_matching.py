@@ -281,3 +281,59 @@ def test_local_covariance_rotates_into_body_frame():
     assert cov_local[1, 1] == pytest.approx(0.04) and cov_local[0, 0] == pytest.approx(
         0.0001
     )  # body y = map x
+
+
+# ----------------------------------------------------------------------------- fast paths
+
+
+def test_padded_pyramid_gathers_equal_clipped_gathers():
+    """A margin-padded pyramid (clip-free gathers, points far outside clamped) scores every candidate in reach
+    exactly as the clipped lookup on the plain pyramid, also for points far outside the grid."""
+    from graphmap.factors.scan_matching import _search_reach, search_margin
+
+    g = LikelihoodGrid.from_points(dense_map(room()), 0.05, 0.05)
+    rng = np.random.default_rng(3)
+    pts = np.concatenate([scan_points(raycast(room(), np.array([3.0, 2.5, 0.3]), n=180)),
+                          rng.uniform(-15, 25, (40, 2))])  # far outside the map on every side
+    for depth, window in ((2, 0.3), (3, 0.5)):
+        w = int(np.ceil(window / 0.05 - 1e-9))
+        plain = _make_search(pts, g.pyramid(depth), np.array([3.1, 2.4, 0.35]), window, np.radians(8.0),
+                             np.radians(1.0), (0.3, 0.35))
+        fast = _make_search(pts, g.pyramid(depth, search_margin(w, depth)), np.array([3.1, 2.4, 0.35]),
+                            window, np.radians(8.0), np.radians(1.0), (0.3, 0.35))
+        assert plain.flat_base is None and fast.flat_base is not None
+        reach = _search_reach(w, depth)
+        r = rng.integers(0, len(plain.angles), 3000).astype(np.int32)
+        ox, oy = (rng.integers(-reach, reach + 1, 3000).astype(np.int32) for _ in range(2))
+        for level in range(depth + 1):
+            np.testing.assert_array_equal(fast.evaluate(level, r, ox, oy), plain.evaluate(level, r, ox, oy))
+        (s_fast, node_fast, _), (s_plain, node_plain, _) = (branch_and_bound(x, 0.0) for x in (fast, plain))
+        assert s_fast == s_plain
+        np.testing.assert_array_equal(node_fast, node_plain)
+
+
+def test_local_map_from_keyframe_clouds():
+    """build_local_map(KeyframeCloud...) = the merged points of LocalMap.from_points (same voxel filter and
+    likelihood grid), with per-keyframe normals, and the sequential matcher recovers a perturbation on it."""
+    from graphmap.factors.scan_matching import KeyframeCloud, build_local_map
+
+    poses = np.array([[2.0, 3.0, 0.2], [2.6, 3.1, 0.5], [3.3, 2.8, 0.9]])
+    scans = [scan_points(raycast(room(), p, n=360, noise=0.003, seed=i)) for i, p in enumerate(poses)]
+    clouds = [KeyframeCloud.from_points(s, 0.05, voxel=0.0) for s in scans]
+    fast = build_local_map(clouds, poses, 0.05)
+    ref = build_submap(scans, poses, 0.05)
+    np.testing.assert_allclose(fast.all_points, ref.all_points, atol=1e-12)
+    np.testing.assert_allclose(fast.grid.values, ref.grid.values, atol=1e-6)
+    assert np.allclose(np.hypot(*fast.normals.T), 1.0) and len(fast.points) > 0.9 * len(ref.points)
+    # normals of the line-like points agree with the merged estimate (up to sign)
+    d, j = ref.tree.query(fast.points, k=1, distance_upper_bound=1e-9)
+    both = np.isfinite(d)
+    assert np.median(np.abs((fast.normals[both] * ref.normals[j[both]]).sum(1))) > 0.99
+    truth = np.array([2.8, 3.0, 0.6])
+    initial = se2_compose(truth, np.array([0.2, -0.15, np.radians(7.0)]))
+    res = match_scan(scan_points(raycast(room(), truth, n=360, noise=0.005, seed=9)), fast, initial)
+    assert res.valid and pose_error(truth, res.pose)[0] < 0.01 and pose_error(truth, res.pose)[1] < 0.3
+    # the default cloud filter (resolution / 2 in the keyframe's frame) and the submap path
+    assert len(KeyframeCloud.from_points(scans[0], 0.05).points) <= len(scans[0])
+    sub = build_submap(clouds, poses, 0.05)
+    np.testing.assert_array_equal(sub.all_points, fast.all_points)

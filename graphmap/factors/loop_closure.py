@@ -13,20 +13,23 @@ from collections.abc import Sequence
 import numpy as np
 
 from graphmap.factors.scan_matching import (
+    KeyframeCloud,
     LocalMap,
     MatchResult,
     _depth_for_window,
     _make_search,
     branch_and_bound,
+    build_local_map,
     default_angular_step,
     icp_refine,
     response_covariance,
+    search_pyramid,
     transform_points,
 )
 
 
 def build_submap(
-    points_base_list: Sequence[np.ndarray],
+    points_base_list: Sequence[np.ndarray] | Sequence[KeyframeCloud],
     poses: np.ndarray,
     resolution: float = 0.05,
     sigma: float | None = None,
@@ -37,10 +40,14 @@ def build_submap(
 
     Cost is one voxel filter, one normal estimate, one distance transform and one KD-tree (~ms for
     a few thousand points); pyramids and coarser grids are built lazily and cached on the object.
+    Given KeyframeClouds (built once per keyframe) instead of point arrays, the normals come with the
+    clouds and the build is `build_local_map` (about half the time; `normal_radius` is then unused).
     """
     poses = np.atleast_2d(np.asarray(poses, float))
     if len(points_base_list) != len(poses):
         raise ValueError(f"{len(points_base_list)} scans but {len(poses)} poses")
+    if len(points_base_list) and all(isinstance(c, KeyframeCloud) for c in points_base_list):
+        return build_local_map(list(points_base_list), poses, resolution, sigma, voxel)
     world = np.concatenate([transform_points(p, q) for p, q in zip(points_base_list, poses)])
     return LocalMap.from_points(
         world, resolution, resolution if sigma is None else sigma, voxel, normal_radius
@@ -81,7 +88,8 @@ def global_match(
     )
     depth = _depth_for_window(int(np.ceil(linear_window_m / search_resolution)))
     # (voxel-filtering the scan first halves the time but biases the score to far points: more misses)
-    search = _make_search(points_base, grid.pyramid(depth), center, linear_window_m, angular_window_rad, step)
+    pyr = search_pyramid(grid, int(np.ceil(linear_window_m / grid.resolution - 1e-9)), depth)
+    search = _make_search(points_base, pyr, center, linear_window_m, angular_window_rad, step)
     found = branch_and_bound(search, min_score)
     if found is None:
         return None

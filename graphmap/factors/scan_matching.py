@@ -58,13 +58,20 @@ def transform_points(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
     return np.column_stack([c * p[:, 0] - s * p[:, 1] + pose[0], s * p[:, 0] + c * p[:, 1] + pose[1]])
 
 
+def voxel_indices(points: np.ndarray, voxel: float) -> np.ndarray:
+    """Indices of `voxel_downsample`'s points: the first point of each `voxel`-sized cell, ascending."""
+    if len(points) == 0 or voxel <= 0:
+        return np.arange(len(points))
+    keys = np.floor(points / voxel).astype(np.int64)
+    _, first = np.unique(keys[:, 0] * 2_000_003 + keys[:, 1], return_index=True)
+    return np.sort(first)
+
+
 def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
     """One point (the first) per `voxel`-sized square cell; keeps order of first occurrence."""
     if len(points) == 0 or voxel <= 0:
         return points
-    keys = np.floor(points / voxel).astype(np.int64)
-    _, first = np.unique(keys[:, 0] * 2_000_003 + keys[:, 1], return_index=True)
-    return points[np.sort(first)]
+    return points[voxel_indices(points, voxel)]
 
 
 def covariance_to_local(cov_map: np.ndarray, yaw: float) -> np.ndarray:
@@ -118,9 +125,11 @@ class LikelihoodGrid:
         ij = np.floor((pts - lo) / resolution).astype(np.int64)
         img = np.ones((size[1], size[0]), np.uint8)
         img[ij[:, 1], ij[:, 0]] = 0
-        dist = cv2.distanceTransform(img, cv2.DIST_L2, 5)  # 5x5 mask: ~1% distance error, 2x faster
+        values = cv2.distanceTransform(img, cv2.DIST_L2, 5)  # 5x5 mask: ~1% distance error, 2x faster
         k = -0.5 * (resolution / sigma) ** 2
-        values = np.exp(dist * dist * np.float32(k)).astype(np.float32)
+        np.multiply(values, values, out=values)  # in place: exp(d * d * k) as float32
+        values *= np.float32(k)
+        np.exp(values, out=values)
         values[[0, -1], :] = 0.0
         values[:, [0, -1]] = 0.0
         return cls(values, lo, resolution, sigma)
@@ -158,11 +167,12 @@ class LikelihoodGrid:
             else 0.0
         )
 
-    def pyramid(self, depth: int) -> GridPyramid:
-        """The max-pooled pyramid of this grid (built once per depth, then cached)."""
-        if depth not in self._pyramids:
-            self._pyramids[depth] = GridPyramid.from_grid(self, depth)
-        return self._pyramids[depth]
+    def pyramid(self, depth: int, margin: int = 0) -> GridPyramid:
+        """The max-pooled pyramid of this grid (built once per depth and margin, then cached)."""
+        key = depth if margin == 0 else (depth, margin)
+        if key not in self._pyramids:
+            self._pyramids[key] = GridPyramid.from_grid(self, depth, margin)
+        return self._pyramids[key]
 
 
 @dataclass
@@ -171,17 +181,22 @@ class GridPyramid:
 
     levels[h][iy, ix] = max of the base grid over cells [ix, ix + 2^h) x [iy, iy + 2^h), on a copy of
     the base grid padded with 2^depth zero cells below/left and one above/right, so any clipped
-    lookup outside reads a valid upper bound (0 far out).
+    lookup outside reads a valid upper bound (0 far out). `origin` is the map position of that
+    padded grid's cell (0, 0). With `margin` > 0 every level carries `margin` more zero cells on each
+    side: cell (iy, ix) above is levels[h][iy + margin, ix + margin] (the values are the same), which
+    lets a small-window search gather without clipping (see `_make_search`).
     """
 
     levels: list[np.ndarray]
     origin: np.ndarray
     resolution: float
+    margin: int = 0
 
     @classmethod
-    def from_grid(cls, grid: LikelihoodGrid, depth: int) -> GridPyramid:
+    def from_grid(cls, grid: LikelihoodGrid, depth: int, margin: int = 0) -> GridPyramid:
         pad = 2**depth
-        base = cv2.copyMakeBorder(grid.values, pad, 1, pad, 1, cv2.BORDER_CONSTANT, value=0.0)
+        base = cv2.copyMakeBorder(grid.values, pad + margin, 1 + margin, pad + margin, 1 + margin,
+                                  cv2.BORDER_CONSTANT, value=0.0)
         levels = [base]
         for h in range(1, depth + 1):
             k = 2**h
@@ -194,7 +209,7 @@ class GridPyramid:
                     borderValue=0.0,
                 )
             )
-        return cls(levels, grid.origin - pad * grid.resolution, grid.resolution)
+        return cls(levels, grid.origin - pad * grid.resolution, grid.resolution, margin)
 
     @property
     def depth(self) -> int:
@@ -254,6 +269,10 @@ class _Search:
     center: np.ndarray
     prior: tuple[float, float] | None = None  # (translation std [m], rotation std [rad]) of the score penalty
     rot_penalty: np.ndarray | None = None  # (R,) float32
+    # (R, N) flat index into the margin-padded levels at zero offset, valid for offsets in [-reach, reach]
+    # (points far outside moved to where every such offset reads 0, as the clipped lookup does); None: clip
+    flat_base: np.ndarray | None = None
+    reach: int = 0
 
     def evaluate(self, level: int, r: np.ndarray, ox: np.ndarray, oy: np.ndarray) -> np.ndarray:
         """Mean max-pooled value at `level` for candidates (r, ox, oy); exact score at level 0."""
@@ -263,19 +282,29 @@ class _Search:
         n = self.bx.shape[1]
         out = np.empty(len(r), np.float32)
         step = max(1, MAX_GATHER // max(n, 1))
+        direct = (
+            self.flat_base is not None
+            and len(r) > 0
+            and -self.reach <= min(ox.min(), oy.min())
+            and max(ox.max(), oy.max()) <= self.reach
+        )
+        m = self.pyr.margin
         for s in range(0, len(r), step):
             sl = slice(s, s + step)
-            x = self.bx[r[sl]] + ox[sl, None]
-            y = self.by[r[sl]] + oy[sl, None]
-            np.clip(x, 0, w - 1, out=x)
-            np.clip(y, 0, h - 1, out=y)
-            y *= w
-            y += x
+            if direct:  # one gather, no clipping (same cells, same values)
+                y = self.flat_base[r[sl]] + (oy[sl] * w + ox[sl])[:, None]
+            else:
+                x = self.bx[r[sl]] + (ox[sl, None] + m)
+                y = self.by[r[sl]] + (oy[sl, None] + m)
+                np.minimum(np.maximum(x, 0, out=x), w - 1, out=x)  # = np.clip, without its Python overhead
+                np.minimum(np.maximum(y, 0, out=y), h - 1, out=y)
+                y *= w
+                y += x
             out[sl] = flat[y].sum(1) / n
         if self.prior is not None:  # penalty at the node's offset nearest the centre: still an upper bound
             span = 2**level - 1
-            nx = np.clip(0, ox, ox + span).astype(np.float32)
-            ny = np.clip(0, oy, oy + span).astype(np.float32)
+            nx = np.minimum(np.maximum(ox, 0), ox + span).astype(np.float32)  # np.clip(0, ox, ox + span)
+            ny = np.minimum(np.maximum(oy, 0), oy + span).astype(np.float32)
             res = self.pyr.resolution
             out *= np.exp(-0.5 * ((nx * nx + ny * ny) * (res / self.prior[0]) ** 2)) * self.rot_penalty[r]
         return out
@@ -309,7 +338,37 @@ def _make_search(
     rot_pen = None
     if prior_std is not None:
         rot_pen = np.exp(-0.5 * (wrap_angle(angles - center[2]) / prior_std[1]) ** 2).astype(np.float32)
-    return _Search(pyr, angles, bx, by, w, w, np.asarray(center, float), prior_std, rot_pen)
+    search = _Search(pyr, angles, bx, by, w, w, np.asarray(center, float), prior_std, rot_pen)
+    reach = _search_reach(w, pyr.depth)
+    m = pyr.margin
+    if m > 0 and m >= 2 * reach - 1:
+        # Clamp the cells so every offset in [-reach, reach] stays inside the padded levels. A clamped point
+        # lies >= margin - reach cells outside the grid: all its lookups, before and after clamping, read the
+        # zero padding (as the clipped lookup does), so scores are unchanged.
+        hm, wm = pyr.levels[0].shape
+        it = np.int32 if hm * wm < 2**31 else np.int64
+        fx = np.clip(bx.astype(it) + m, reach, wm - 1 - reach)
+        fy = np.clip(by.astype(it) + m, reach, hm - 1 - reach)
+        search.flat_base = fy * it(wm) + fx
+        search.reach = reach
+    return search
+
+
+def _search_reach(window_cells: int, depth: int) -> int:
+    """Largest |offset| branch_and_bound evaluates: the window plus the greedy descent's overshoot."""
+    return window_cells + (2 ** (depth - 1) if depth > 0 else 0)
+
+
+def search_margin(window_cells: int, depth: int) -> int:
+    """Pyramid margin (GridPyramid.margin) that lets `_Search.evaluate` gather without clipping."""
+    return 2 * _search_reach(window_cells, depth) - 1
+
+
+def search_pyramid(grid: LikelihoodGrid, window_cells: int, depth: int, max_margin: int = 64) -> GridPyramid:
+    """The grid's pyramid for a +-window_cells search: padded for clip-free gathers when that costs at most
+    `max_margin` cells a side (rounded up to a multiple of 8, so nearby windows share one cached pyramid)."""
+    margin = -(-search_margin(window_cells, depth) // 8) * 8
+    return grid.pyramid(depth, margin if margin <= max_margin else 0)
 
 
 def branch_and_bound(
@@ -344,13 +403,18 @@ def branch_and_bound(
         da = np.abs(wrap_angle(search.angles[rr] - pose[2]))
         return (np.hypot(dx, dy) > rad_m) | (da > rad_a)
 
+    def mask(vals: np.ndarray, rr: np.ndarray, xx: np.ndarray, yy: np.ndarray) -> None:
+        if exclude is not None:
+            vals[~allowed(rr, xx, yy)] = -1.0
+
+    quad_x, quad_y = np.array([0, 1, 0, 1], np.int32), np.array([0, 0, 1, 1], np.int32)
     for level in range(depth, -1, -1):
         if len(r) == 0:
             break
         scores = search.evaluate(level, r, ox, oy)
         evaluated += len(r)
         if level == 0:
-            scores[~allowed(r, ox, oy)] = -1.0
+            mask(scores, r, ox, oy)
             i = int(np.argmax(scores))
             if scores[i] > best:
                 best, best_node = float(scores[i]), (int(r[i]), int(ox[i]), int(oy[i]))
@@ -358,19 +422,21 @@ def branch_and_bound(
         # incumbent: greedy descent (best child at each level) from the most promising nodes
         top = np.argsort(-scores)[:n_probes]
         pr, px, py = r[top], ox[top], oy[top]
+        rows4 = 4 * np.arange(len(pr))
         for sub in range(level - 1, -1, -1):
             h = 2**sub
-            kids_x = np.repeat(px, 4) + np.tile(np.array([0, h, 0, h], np.int32), len(px))
-            kids_y = np.repeat(py, 4) + np.tile(np.array([0, 0, h, h], np.int32), len(py))
+            kids_x = (px[:, None] + h * quad_x).ravel()
+            kids_y = (py[:, None] + h * quad_y).ravel()
             kids_r = np.repeat(pr, 4)
             val = search.evaluate(sub, kids_r, kids_x, kids_y)
             val[(kids_x > wx) | (kids_y > wy)] = -1.0
             if sub == 0:
-                val[~allowed(kids_r, kids_x, kids_y)] = -1.0
-            pick = np.argmax(val.reshape(-1, 4), axis=1) + 4 * np.arange(len(pr))
+                mask(val, kids_r, kids_x, kids_y)
+            pick = np.argmax(val.reshape(-1, 4), axis=1) + rows4
             pr, px, py = kids_r[pick], kids_x[pick], kids_y[pick]
         exact = search.evaluate(0, pr, px, py)
-        exact[~allowed(pr, px, py) | (px > wx) | (py > wy)] = -1.0
+        exact[(px > wx) | (py > wy)] = -1.0
+        mask(exact, pr, px, py)
         j = int(np.argmax(exact))
         if exact[j] > best:
             best, best_node = float(exact[j]), (int(pr[j]), int(px[j]), int(py[j]))
@@ -379,8 +445,8 @@ def branch_and_bound(
         # children: split the 2^level square into four 2^(level-1) squares inside the window
         half = 2 ** (level - 1)
         cr = np.repeat(r, 4)
-        cx = np.repeat(ox, 4) + np.tile(np.array([0, half, 0, half], np.int32), len(ox))
-        cy = np.repeat(oy, 4) + np.tile(np.array([0, 0, half, half], np.int32), len(oy))
+        cx = (ox[:, None] + half * quad_x).ravel()
+        cy = (oy[:, None] + half * quad_y).ravel()
         inside = (cx <= wx) & (cy <= wy)
         r, ox, oy = cr[inside], cx[inside], cy[inside]
     if best_node is None:
@@ -420,7 +486,12 @@ def response_covariance(
     h, w = grid.values.shape
     x = np.clip(ix[:, None, None, :] + cells[None, :, None, None], 0, w - 1)  # (A, Tx, 1, N)
     y = np.clip(iy[:, None, None, :] + cells[None, None, :, None], 0, h - 1)  # (A, 1, Ty, N)
-    ll = grid.log_values.ravel()[y * w + x].mean(-1).reshape(len(ang), -1) * effective_points  # (A, T)
+    idx = y * w + x
+    if "log" in grid._cache:  # a reused grid (loop submaps): the cached log raster
+        logs = grid.log_values.ravel()[idx]
+    else:  # a grid used once (sequential local map): log of the gathered values only, same numbers
+        logs = np.log(np.maximum(grid.values.ravel()[idx], np.float32(0.05)))
+    ll = logs.mean(-1).reshape(len(ang), -1) * effective_points  # (A, T)
     wgt = np.exp(ll - ll.max()).ravel()
     dx, dy = np.meshgrid(cells * res, cells * res, indexing="ij")
     offs = np.stack([dx.ravel(), dy.ravel()], -1)  # (T, 2)
@@ -465,9 +536,8 @@ def correlative_match(
     )
     w_cells = int(np.ceil(linear_window_m / grid.resolution))
     depth = _depth_for_window(w_cells) if depth is None else depth
-    search = _make_search(
-        points_base, grid.pyramid(depth), initial, linear_window_m, angular_window_rad, step, prior_std
-    )
+    search = _make_search(points_base, search_pyramid(grid, w_cells, depth), initial, linear_window_m,
+                          angular_window_rad, step, prior_std)
     found = branch_and_bound(search, min_score)
     if found is None:
         return MatchResult(
@@ -517,6 +587,18 @@ class LocalMap:
     all_points: np.ndarray  # (K, 2) every voxel-filtered map point (used by the grids)
     _grids: dict[tuple[float, float], LikelihoodGrid] = field(default_factory=dict, repr=False)
     _all_tree: cKDTree | None = field(default=None, repr=False)
+    _lines: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def lines(self) -> np.ndarray:
+        """(M + 1, 3) rows (n_x, n_y, n . p) of the ICP points' lines, then a zero row: indexing it with
+        a KD-tree answer (M = no neighbour) gives a zero normal, so a zero residual and Jacobian (cached)."""
+        if self._lines is None:
+            lines = np.zeros((len(self.points) + 1, 3))
+            lines[:-1, :2] = self.normals
+            lines[:-1, 2] = (self.points * self.normals).sum(1)
+            self._lines = lines
+        return self._lines
 
     @property
     def all_tree(self) -> cKDTree:
@@ -554,6 +636,70 @@ class LocalMap:
         normals, ok = estimate_normals(pts, normal_radius)
         grid = LikelihoodGrid.from_points(pts, resolution, sigma)
         return cls(pts[ok], normals[ok], cKDTree(pts[ok]), grid, pts)
+
+
+@dataclass(frozen=True)
+class KeyframeCloud:
+    """One keyframe's matching points with their normals, in the keyframe's own (base_link) frame.
+
+    Built once per keyframe (`from_points`); a LocalMap of several keyframes is then a rigid transform of each
+    cloud, a concatenation, one voxel filter, one distance transform and one KD-tree (`build_local_map`),
+    instead of a normal estimate over the merged points every time the map is rebuilt.
+    """
+
+    points: np.ndarray  # (N, 2) keyframe frame, voxel-filtered
+    normals: np.ndarray  # (N, 2) unit, keyframe frame
+    ok: np.ndarray  # (N,) bool: line-like neighbourhood (see estimate_normals)
+
+    @classmethod
+    def from_points(
+        cls, points_base: np.ndarray, resolution: float = 0.05, voxel: float | None = None,
+        normal_radius: float = 0.25,
+    ) -> KeyframeCloud:
+        """Voxel-filter (default resolution/2, as LocalMap.from_points); normals in the keyframe's frame."""
+        pts = np.asarray(points_base, float).reshape(-1, 2)
+        pts = voxel_downsample(pts, resolution / 2 if voxel is None else voxel)
+        normals, ok = estimate_normals(pts, normal_radius)
+        return cls(pts, normals, ok)
+
+
+def build_local_map(
+    clouds: list[KeyframeCloud] | tuple[KeyframeCloud, ...],
+    poses: np.ndarray,
+    resolution: float = 0.05,
+    sigma: float | None = None,
+    voxel: float | None = None,
+) -> LocalMap:
+    """A LocalMap of keyframe clouds, one (3,) pose of each keyframe in the map frame.
+
+    Points and normals are rotated into the map with their keyframe's pose and concatenated (in order:
+    the first cloud wins a shared voxel, as in `LocalMap.from_points`), voxel-filtered (default
+    resolution/2), then rasterised into one likelihood grid (sigma defaults to the resolution) and one
+    KD-tree over the line-like points. Unlike `LocalMap.from_points` the normals come from each
+    keyframe's own points, not from the merged set.
+    """
+    poses = np.atleast_2d(np.asarray(poses, float))
+    if len(clouds) != len(poses):
+        raise ValueError(f"{len(clouds)} clouds but {len(poses)} poses")
+    if not clouds:
+        raise ValueError("build_local_map needs at least one keyframe cloud")
+    n = sum(len(c.points) for c in clouds)
+    world, normals, ok = np.empty((n, 2)), np.empty((n, 2)), np.empty(n, bool)
+    i = 0
+    for c, q in zip(clouds, poses):
+        j = i + len(c.points)
+        cq, sq = np.cos(q[2]), np.sin(q[2])
+        rot = np.array([[cq, sq], [-sq, cq]])  # row vectors: p @ rot = R(q) p
+        np.matmul(c.points, rot, out=world[i:j])
+        world[i:j] += q[:2]
+        np.matmul(c.normals, rot, out=normals[i:j])
+        ok[i:j] = c.ok
+        i = j
+    keep = voxel_indices(world, resolution / 2 if voxel is None else voxel)
+    world, normals, ok = world[keep], normals[keep], ok[keep]
+    grid = LikelihoodGrid.from_points(world, resolution, resolution if sigma is None else sigma)
+    line = world[ok]
+    return LocalMap(line, normals[ok], cKDTree(line), grid, world)
 
 
 def estimate_normals(
@@ -614,29 +760,40 @@ def icp_refine(
     pose0 = np.asarray(initial, float)
     pose = pose0.copy()
     prior = np.zeros((3, 3)) if prior_std is None else np.diag(robust_scale**2 / np.square(prior_std))
+    damped = prior + 1e-9 * np.eye(3)
     n = len(points_base)
+    px = np.ascontiguousarray(points_base[:, 0], dtype=float)
+    py = np.ascontiguousarray(points_base[:, 1], dtype=float)
+    pw = np.empty((n, 2))
     hess = np.zeros((3, 3))
     it = 0
     gate = max_correspondence_dist
+    lines = ref.lines
+    n_ref = len(ref.points)
+    jac = np.empty((3, n))  # rows: d residual / d (x, y, yaw); zero for points without a neighbour
     for it in range(1, max_iterations + 1):
         c, s = np.cos(pose[2]), np.sin(pose[2])
-        rx = c * points_base[:, 0] - s * points_base[:, 1]
-        ry = s * points_base[:, 0] + c * points_base[:, 1]
-        pw = np.column_stack([rx + pose[0], ry + pose[1]])
-        dist, j = ref.tree.query(pw, k=1, distance_upper_bound=gate)
-        m = np.isfinite(dist)
-        if m.sum() < 3:
+        rx = c * px - s * py
+        ry = s * px + c * py
+        np.add(rx, pose[0], out=pw[:, 0])
+        np.add(ry, pose[1], out=pw[:, 1])
+        _, j = ref.tree.query(pw, k=1, distance_upper_bound=gate)
+        if np.count_nonzero(j < n_ref) < 3:
             break
-        nrm = ref.normals[j[m]]
-        res = ((pw[m] - ref.points[j[m]]) * nrm).sum(1)
-        jac = np.column_stack([nrm[:, 0], nrm[:, 1], -nrm[:, 0] * ry[m] + nrm[:, 1] * rx[m]])
+        ln = lines[j].T  # (3, n): n_x, n_y, n . p
+        res = pw[:, 0] * ln[0]
+        res += pw[:, 1] * ln[1]
+        res -= ln[2]  # point-to-line distance (n . (p_w - q)); 0 without a neighbour
+        jac[:2] = ln[:2]
+        np.subtract(ln[1] * rx, ln[0] * ry, out=jac[2])
         w = 1.0 / (1.0 + (res / robust_scale) ** 2)
-        hess = (jac * w[:, None]).T @ jac
-        grad = (jac * w[:, None]).T @ res
+        jw = jac * w
+        hess = jw @ jac.T
+        grad = jw @ res
         diff = pose - pose0
         diff[2] = wrap_angle(diff[2])
         try:
-            delta = -np.linalg.solve(hess + prior + 1e-9 * np.eye(3), grad + prior @ diff)
+            delta = -np.linalg.solve(hess + damped, grad + prior @ diff)
         except np.linalg.LinAlgError:
             break
         pose = pose + delta
@@ -674,6 +831,9 @@ class MatchParams:
     linear_window_m: float = 0.3
     angular_window_rad: float = float(np.radians(15.0))
     angular_step_rad: float | None = float(np.radians(1.0))  # ICP absorbs the rest
+    # branch-and-bound pyramid depth (None: from the window). The search is exact at any depth; for the
+    # +-6-cell window 2 beats the default 3 (a 4x4 top level prunes as well and the 8x8 max-pool is not built)
+    search_depth: int | None = 2
     max_range: float = 30.0
     min_points: int = 40
     # weak-but-right matches (a new area in view) beat odometry on Intel: keep them, with their covariance
@@ -733,6 +893,7 @@ def match_scan(
         params.angular_step_rad,
         covariance=False,
         prior_std=params.prior_std,
+        depth=params.search_depth,
     )
     if not coarse.valid:
         return coarse
@@ -797,11 +958,13 @@ def match_scan(
 __all__ = [
     "GridPyramid",
     "IcpResult",
+    "KeyframeCloud",
     "LikelihoodGrid",
     "LocalMap",
     "MatchParams",
     "MatchResult",
     "branch_and_bound",
+    "build_local_map",
     "correlative_match",
     "covariance_to_local",
     "default_angular_step",
@@ -813,4 +976,5 @@ __all__ = [
     "scan_points",
     "transform_points",
     "voxel_downsample",
+    "voxel_indices",
 ]
