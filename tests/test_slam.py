@@ -111,3 +111,15 @@ def test_simulated_loops_are_true_and_beat_odometry(world: str, tmp_path: Path, 
     loop_err = _loop_errors(sim_dir, run_dir)
     assert len(loop_err) > 0
     assert loop_err.max() < 0.15  # every accepted closure is a true one
+
+
+def test_optimize_cli_on_a_g2o_file(tmp_path: Path, capsys):
+    out = tmp_path / "csail-opt.g2o"
+    assert main(["optimize", str(SHARED / "data" / "posegraph" / "CSAIL.g2o"), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "cost of the input guess (the odometry chain)" in text
+    final = float(text.split("final cost ")[1].split(",")[0])
+    assert final == pytest.approx(20.275, rel=1e-3)
+    optimized = read_g2o(out)
+    assert len(optimized.vertices) == 1045 and len(optimized.edges) == 1172
+    assert main(["optimize", str(tmp_path / "missing.g2o")]) == 2
