@@ -26,7 +26,9 @@ extrinsics:
   # REP-103 optical frame: z forward, x right, y down
   - {parent: camera_link, child: camera_color_optical_frame, xyz: [0.0, 0.0, 0.0], rpy: [-1.5707963267948966, 0.0, -1.5707963267948966]}
 
-semantic:                     # paper, Table I
+semantic:                     # paper, Table I (+ graphmap-mode extensions below)
+  mode: graphmap              # graphmap: centre estimation, LiDAR range fusion, refinement, negative evidence
+                              # paper: Table I behaviour only (box-centre depth, pose frozen at promotion, frozen anchoring)
   confidence_cutoff: 0.65     # per-class confidence cutoff (all classes)
   class_cutoffs: {}           # per-class overrides, e.g. {person: 0.5}
   classes: []                 # classes to map; empty = every class
@@ -42,9 +44,65 @@ semantic:                     # paper, Table I
     patch_px: 5               # side [px] of the centre patch whose median (zeros ignored) is the depth
   candidate_expiry_s: 1.5     # a short-term candidate not seen for longer is dropped (author's code)
   dynamic_classes: [person]   # objects of these classes are flagged dynamic (for negative evidence)
-  refine_positions: false     # paper mode: a confirmed object's pose is never updated after promotion
+  refine_positions: null      # null = by mode (graphmap: robust running mean of sightings; paper: never updated)
   refine_huber_m: 0.10        # refine mode only: Huber width of the robust running mean of sightings
-  anchoring: anchored         # anchored: objects ride on their keyframe through loop closures; frozen: the paper
+  anchoring: null             # null = by mode (graphmap: anchored, objects ride on their keyframe; paper: frozen)
+  centre:                     # footprint centre from the visible surface (semantic/centre.py)
+    enabled: null             # null = by mode
+    box_core: 0.8             # central fraction of the box used for the surface outline
+    near_quantile: 0.2        # per image column: this quantile of the depths in the box's upper half
+    surface_band_m: 0.15      # nearest-surface cluster: depths within (prior diagonal + band) of the nearest
+    # Typical horizontal footprints [m] (length >= width) of COCO classes, from common furniture and
+    # anthropometric dimensions (e.g. Neufert; dining table 4-6 seats 1.2-1.8 x 0.75-1.0 m).
+    default_prior: {length: 0.4, width: 0.4}
+    priors:
+      person: {length: 0.5, width: 0.3}       # shoulder breadth ~0.45, chest depth ~0.25-0.3
+      chair: {length: 0.55, width: 0.5}       # dining chair: seat 0.45-0.5 wide, 0.5-0.55 deep
+      couch: {length: 2.0, width: 0.9}        # 3-seat sofa
+      bed: {length: 2.05, width: 1.5}         # double bed
+      dining table: {length: 1.5, width: 0.85}
+      toilet: {length: 0.7, width: 0.4}
+      tv: {length: 1.0, width: 0.2}           # 40-50 inch screen on a stand
+      potted plant: {length: 0.4, width: 0.4} # pot 0.25-0.5 m
+      bench: {length: 1.5, width: 0.45}
+      refrigerator: {length: 0.75, width: 0.7}
+      oven: {length: 0.6, width: 0.6}
+      sink: {length: 0.6, width: 0.5}
+      suitcase: {length: 0.7, width: 0.45}
+      backpack: {length: 0.35, width: 0.25}
+      laptop: {length: 0.35, width: 0.25}
+      bicycle: {length: 1.75, width: 0.6}
+      dog: {length: 0.8, width: 0.3}
+      cat: {length: 0.45, width: 0.2}
+      bottle: {length: 0.08, width: 0.08}
+      cup: {length: 0.09, width: 0.09}
+      vase: {length: 0.2, width: 0.2}
+  lidar:                      # LiDAR range correction of the visible surface (semantic/lidar.py)
+    enabled: null             # null = by mode
+    gate_m: 0.3               # a return is fused when |lidar - depth| <= max(gate_m, gate_sigma x sigma)
+    gate_sigma: 3.0
+    depth_sigma_per_m2: 0.002 # D435 RMS error ~ 0.002 z^2 (datasheet: <= 2 % at 2 m)
+    depth_scale_sigma: 0.01   # absolute (scale) accuracy of the depth: 1 % of z (1 sigma)
+    lidar_sigma_m: 0.02       # 2D LiDAR range noise (RPLidar-class: ~1-2 cm)
+    beams: 1                  # beams on each side of the bearing considered
+  evidence:                   # negative evidence (semantic/evidence.py)
+    enabled: null             # null = by mode
+    dynamic_horizon_s: 2.0    # dynamic class, in view, not occluded, not detected this long: removed
+    static_horizon_s: 30.0    # the same for static classes
+    max_range_m: 5.0          # expected visible only up to this range (and the depth gate)
+    edge_margin_px: 20.0      # projected centre at least this far inside the image
+    occlusion_margin_m: 0.3   # measured depth this much nearer than the expected surface: occluded
+    max_frame_gap_s: 0.2      # a gap between frames counts at most this much unseen time
+    moving_m: 1.0             # a dynamic object whose estimate moved this far is tracked, not mapped:
+    moving_unseen_s: 2.0      # ... then removed when not detected this long, in view or not
+  confusion_ratio: null       # null = by mode (graphmap 3, paper 0 = off): a candidate within the reuse radius
+                              # of another class's confirmed object with this many times its hits is that
+                              # object misclassified (e.g. chair <-> dining table) and is not promoted
+  revisit:                    # promotion over several visits (graphmap): hits of earlier visits count
+    enabled: null             # null = by mode
+    min_hits_per_visit: 5     # a candidate with this many hits is kept for keep_s (else candidate_expiry_s)
+    min_hits_this_visit: 3    # ... and promoted when its total hits pass the gate, this many in the window
+    keep_s: 300.0
 
 detector:                     # used instead of /detections when `model` is set
   model: null                 # an ultralytics-style ONNX export (yolo export format=onnx)

@@ -78,9 +78,89 @@ class DepthGate(_Section):
         return self
 
 
-class Semantic(_Section):
-    """Association and memory settings; defaults are the paper's Table I."""
+class SizePrior(_Section):
+    """Typical footprint of a class [m]: `length` >= `width` (horizontal extents of its bounding box)."""
 
+    length: float = Field(gt=0)
+    width: float = Field(gt=0)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> SizePrior:
+        if self.width > self.length:
+            raise ValueError(f"width ({self.width}) must not exceed length ({self.length})")
+        return self
+
+
+class Centre(_Section):
+    """Object-centre estimation (graphmap mode): nearest-surface depth in the box, pushed back along the
+    viewing ray by the class size prior (`semantic/centre.py`)."""
+
+    enabled: bool
+    priors: dict[str, SizePrior]  # per COCO class; classes without one use `default_prior`
+    default_prior: SizePrior
+    box_core: float = Field(gt=0, le=1)  # central fraction of the box (each axis) whose depths are used
+    surface_band_m: float = Field(ge=0)  # surface: depths within prior diagonal + band of the nearest
+    near_quantile: float = Field(ge=0, le=1)
+
+
+class LidarFusion(_Section):
+    """Range correction of the visible surface with the LiDAR return at its bearing (`semantic/lidar.py`)."""
+
+    enabled: bool
+    gate_m: float = Field(gt=0)  # |lidar - depth| gate (also k sigma, whichever is larger)
+    gate_sigma: float = Field(gt=0)
+    depth_sigma_per_m2: float = Field(ge=0)  # D435 random error ~ 0.002 z^2
+    depth_scale_sigma: float = Field(ge=0)  # D435 absolute accuracy: <= 2 % (2 sigma) -> 1 % of z
+    lidar_sigma_m: float = Field(gt=0)
+    beams: int = Field(ge=0)  # half-window of beams around the bearing (nearest valid return)
+
+
+class Evidence(_Section):
+    """Negative evidence (`semantic/evidence.py`): an object expected in view, not occluded, but not
+    detected for the horizon is removed."""
+
+    enabled: bool
+    dynamic_horizon_s: float = Field(gt=0)
+    static_horizon_s: float = Field(gt=0)
+    max_range_m: float = Field(gt=0)  # beyond this the detector is not trusted to see the object
+    edge_margin_px: float = Field(ge=0)  # the projected centre must be this far inside the image
+    occlusion_margin_m: float = Field(ge=0)  # depth this much nearer than the expected surface = occluded
+    max_frame_gap_s: float = Field(gt=0)  # an in-view period longer than this between frames counts this much
+    moving_m: float = Field(gt=0)  # a dynamic object whose sightings moved this far is tracked, not mapped:
+    moving_unseen_s: float = Field(gt=0)  # ... it is removed when unseen this long, in view or not
+
+
+class Revisit(_Section):
+    """Promotion over several visits (graphmap mode): a candidate with `min_hits_per_visit` hits is kept
+    for `keep_s` instead of `candidate_expiry_s`, and is promoted once its hits over all visits reach
+    the promotion gate's `min_hits` (mean score gate alike), with at least `min_hits_this_visit` in the
+    current window, all within the reuse radius of their mean. Objects the route only glimpses (seen
+    for less than the 2 s window at a time) are then mapped."""
+
+    enabled: bool
+    min_hits_per_visit: int = Field(ge=1)
+    min_hits_this_visit: int = Field(ge=1)
+    keep_s: float = Field(gt=0)
+
+
+_MODE_DEFAULTS: dict[str, dict[str, Any]] = {
+    # paper: Table I behaviour only
+    "paper": {"refine_positions": False, "anchoring": "frozen", "centre": False, "lidar": False,
+              "evidence": False, "revisit": False, "confusion_ratio": 0.0},
+    "graphmap": {"refine_positions": True, "anchoring": "anchored", "centre": True, "lidar": True,
+                 "evidence": True, "revisit": True, "confusion_ratio": 3.0},
+}
+
+
+class Semantic(_Section):
+    """Association and memory settings; Table I values. `mode` picks the behaviour: `paper` (Table I only:
+    box-centre depth, pose frozen at promotion, no LiDAR, no negative evidence, frozen anchoring, one-visit
+    promotion) or `graphmap` (centre estimation, LiDAR range fusion, refinement with anchoring, negative
+    evidence, promotion over revisits).
+    `refine_positions`, `anchoring` and each `enabled` default to the mode's value (null / unset) and can
+    be set individually."""
+
+    mode: Literal["graphmap", "paper"]
     confidence_cutoff: float = Field(ge=0, le=1)
     class_cutoffs: dict[str, float]
     classes: list[str]
@@ -93,10 +173,38 @@ class Semantic(_Section):
     refine_positions: bool
     anchoring: Literal["anchored", "frozen"]
     refine_huber_m: float = Field(gt=0)
+    centre: Centre
+    lidar: LidarFusion
+    evidence: Evidence
+    revisit: Revisit
+    confusion_ratio: float = Field(ge=0)  # class vote; 0 = off (paper)
 
     def cutoff(self, class_id: str) -> float:
         """Confidence cutoff of one class (its override, else the global cutoff)."""
         return self.class_cutoffs.get(class_id, self.confidence_cutoff)
+
+    def prior(self, class_id: str) -> SizePrior:
+        """Size prior of one class (its own, else the default)."""
+        return self.centre.priors.get(class_id, self.centre.default_prior)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _mode_defaults(cls, data: Any) -> Any:
+        """Unset (null) switches take the mode's value."""
+        if not isinstance(data, dict):
+            return data
+        defaults = _MODE_DEFAULTS.get(data.get("mode", "graphmap"))
+        if defaults is None:
+            return data  # invalid mode: reported by field validation
+        out = dict(data)
+        for key in ("refine_positions", "anchoring", "confusion_ratio"):
+            if out.get(key) is None:
+                out[key] = defaults[key]
+        for key in ("centre", "lidar", "evidence", "revisit"):
+            section = out.get(key)
+            if isinstance(section, dict) and section.get("enabled") is None:
+                out[key] = {**section, "enabled": defaults[key]}
+        return out
 
     @model_validator(mode="after")
     def _cutoffs_in_range(self) -> Semantic:

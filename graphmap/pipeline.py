@@ -285,7 +285,7 @@ def write_outputs(out_dir: Path, cfg: Config, slam: Slam, odom: Trajectory, mapp
     files = ["trajectory.tum", "keyframes.tum", "map.pgm", "map.yaml", "map.png", "graph.g2o", STATE_FILE]
     if mapper is not None:
         stamp = int(trajectory.stamps_ns[-1]) if len(trajectory) else 0
-        atomic_write_json(out_dir / OBJECTS_FILE, objects_to_json(objects, stamp))
+        atomic_write_json(out_dir / OBJECTS_FILE, objects_to_json(objects, stamp, mapper.removed()))
         files.append(OBJECTS_FILE)
     timings["write"] = time.perf_counter() - t0
     return Outputs(files, trajectory, keyframes, timings, costs)
@@ -357,7 +357,7 @@ class Pipeline:
 
         report = self._report(source, monitor, odom_traj, out.trajectory, slam, dict(timings), wall)
         report["semantic"] = {**asdict(mapper.stats), "objects": len(mapper.objects()),
-                              "anchoring": cfg.semantic.anchoring,
+                              "anchoring": cfg.semantic.anchoring, "mode": cfg.semantic.mode,
                               "detections_from": "detector" if detector is not None else topics.detections}
         report["outputs"] = ["odometry.tum", *out.files, "config.yaml", "report.json"]
         atomic_write_text(out_dir / "config.yaml", yaml.safe_dump(cfg.model_dump(), sort_keys=False))

@@ -20,7 +20,8 @@ def obs(t_s: float, cls: str = "chair", x: float = 0.0, y: float = 0.0, score: f
 
 
 def memory(*overrides: str) -> SemanticMemory:
-    return SemanticMemory(load_config(overrides=list(overrides)).semantic)
+    """Paper mode (Table I) unless overridden."""
+    return SemanticMemory(load_config(overrides=["semantic.mode=paper", *overrides]).semantic)
 
 
 def feed(mem: SemanticMemory, n: int, span_s: float, t0: float = 0.0, **kw: object) -> list:
@@ -173,7 +174,8 @@ def test_json_round_trip():
     data = json.loads(json.dumps(objects_to_json(mem.objects(), 42)))
     assert data["frame_id"] == "map" and data["stamp_ns"] == 42
     assert set(data["objects"][0]) == {"id", "class", "x", "y", "yaw", "confidence", "hits", "first_seen_ns",
-                                       "last_seen_ns", "anchor"}
+                                       "last_seen_ns", "confirmed_ns", "anchor"}
+    assert data["objects"][0]["confirmed_ns"] == 1 * NS  # promoted at the 10th sighting
     assert data["objects"][0]["anchor"] is None
     assert data["objects"][1]["anchor"] == {"keyframe": 12, "relative": [0.5, -0.25, 1.0]}
     back = objects_from_json(data, dynamic_classes=["person"])

@@ -1,26 +1,50 @@
 """The semantic layer, composed: the paper's steps in order, then anchoring in the pose graph.
 
-Per camera frame: depth fusion and projection into the map (`projection`), per-class confidence cutoffs and
-same-frame near-duplicate suppression (`filters`), association with the long-term list and the short-term
-buffer (`memory`). Beyond the paper, a promoted object is anchored to the keyframe the robot was tracking
-from: its pose relative to that keyframe is fixed, and after every optimisation of the graph the object is
-re-expressed from its anchor, so a loop closure moves it with the map. `anchoring: frozen` keeps the paper's
-behaviour (the map-frame pose never changes) for comparison.
+Per camera frame: depth fusion and projection into the map, per-class confidence cutoffs and same-frame
+near-duplicate suppression (`filters`), association with the long-term list and the short-term buffer
+(`memory`). Beyond the paper, a promoted object is anchored to the keyframe the robot was tracking from:
+its pose relative to that keyframe is fixed, and after every optimisation of the graph the object is
+re-expressed from its anchor, so a loop closure moves it with the map.
+
+`semantic.mode` selects the behaviour (each part can also be switched on its own):
+
+- `paper` (Table I only): box-centre depth (`projection`), pose frozen at promotion, frozen anchoring,
+  no LiDAR, no negative evidence.
+- `graphmap`: the footprint centre from the visible outline and the class size prior (`centre`), the
+  outline's range corrected by the LiDAR (`lidar`), confirmed objects refined by a robust running mean
+  of their sightings (`memory.refine_positions`; the anchor is updated with the refined pose, so a
+  re-anchoring keeps it), and negative evidence removing objects that should have been seen but were not
+  (`evidence`; `removed()` lists them).
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from graphmap.config import Semantic
 from graphmap.geometry import se2_between, se2_compose
-from graphmap.records import CameraInfo, Depth, Detections, Scan
+from graphmap.records import CameraInfo, Depth, Detection, Detections, Scan
+from graphmap.semantic.centre import (ROUND_RATIO, Outline, footprint_centre, scale_outline, surface_outline,
+                                      surface_range)
+from graphmap.semantic.evidence import NegativeEvidence, expected_visible
 from graphmap.semantic.filters import filter_by_confidence, suppress_near_duplicates
+from graphmap.semantic.lidar import DepthScale, beam_cluster, beam_points, lidar_scale
 from graphmap.semantic.memory import FrameUpdate, SemanticMemory
-from graphmap.semantic.objects import Anchor, ConfirmedObject
-from graphmap.semantic.projection import project_detections
+from graphmap.semantic.objects import Anchor, ConfirmedObject, ObjectObservation, RemovedObject
+from graphmap.semantic.projection import planar_to_matrix, project_detections
+from graphmap.trajectory import interpolate_poses
+
+EDGE_PX = 1.5  # a box this close to the left/right image border is truncated: its extent is unknown
+POSE_HISTORY = 32  # base poses kept to place the LiDAR scan in time
+MAX_POSE_EXTRAPOLATION_NS = 200_000_000
+
+
+def _overlap(a: Detection, b: Detection) -> bool:
+    """Boxes intersect."""
+    return abs(a.cx - b.cx) * 2 < a.w + b.w and abs(a.cy - b.cy) * 2 < a.h + b.h
 
 
 @dataclass
@@ -35,6 +59,10 @@ class SemanticStats:
     promoted: int = 0
     expired: int = 0
     reanchored: int = 0
+    lidar_fused: int = 0
+    lidar_silhouettes: int = 0
+    removed: int = 0
+    depth_scale: float = 1.0
     skipped: dict[str, int] = field(default_factory=dict)
 
     def skip(self, reason: str) -> None:
@@ -48,6 +76,15 @@ class SemanticMapper:
         self.cfg = cfg
         self.memory = SemanticMemory(cfg)
         self.stats = SemanticStats()
+        self.depth_scale = DepthScale()
+        ev = cfg.evidence
+        self.evidence = NegativeEvidence(ev.dynamic_horizon_s, ev.static_horizon_s, ev.max_frame_gap_s,
+                                         ev.moving_m, ev.moving_unseen_s)
+        self._removed: list[RemovedObject] = []
+        self._poses: deque[tuple[int, np.ndarray]] = deque(maxlen=POSE_HISTORY)
+        self._keyframe_poses: dict[int, np.ndarray] = {}
+
+    # ------------------------------------------------------------------ per frame
 
     def add_frame(self, detections: Detections, depth: Depth, info: CameraInfo, t_base_optical: np.ndarray,
                   base_pose: np.ndarray, keyframe: int, keyframe_pose: np.ndarray,
@@ -55,34 +92,218 @@ class SemanticMapper:
         """One frame's detections with its aligned depth, the camera's static pose in base_link and the base
         pose at the image stamp; `keyframe` is the keyframe the base pose is tracked from; `scan` the LiDAR
         scan nearest in time with the laser's pose in base_link (for range correction), when there is one."""
+        cfg = self.cfg
+        base_pose = np.asarray(base_pose, float)
+        t_base_optical = np.asarray(t_base_optical, float)
+        self._poses.append((int(detections.stamp_ns), base_pose.copy()))
+        self._keyframe_poses[int(keyframe)] = np.asarray(keyframe_pose, float).copy()
         self.stats.frames += 1
         self.stats.detections += len(detections.detections)
-        observations = project_detections(detections, depth, info, t_base_optical, base_pose, self.cfg.depth)
-        self.stats.projected += len(observations)
-        observations = filter_by_confidence(observations, self.cfg)
-        self.stats.above_cutoff += len(observations)
-        observations = suppress_near_duplicates(observations, self.cfg.merge_radius_m)
+        if cfg.centre.enabled:
+            observations = filter_by_confidence(
+                self._observe(detections, depth, info, t_base_optical, base_pose, scan), cfg)
+            self.stats.above_cutoff += len(observations)
+        else:
+            observations = project_detections(detections, depth, info, t_base_optical, base_pose, cfg.depth)
+            self.stats.projected += len(observations)
+            observations = filter_by_confidence(observations, cfg)
+            self.stats.above_cutoff += len(observations)
+        observations = suppress_near_duplicates(observations, cfg.merge_radius_m)
         self.stats.after_merge += len(observations)
         update = self.memory.update(observations, stamp_ns=detections.stamp_ns)
         self.stats.promoted += len(update.promoted)
         self.stats.expired += update.expired
-        if self.cfg.anchoring == "anchored":
+        if cfg.anchoring == "anchored":
+            kf_pose = np.asarray(keyframe_pose, float)
             for object_id in update.promoted:
-                obj = self.memory.get(object_id)
-                relative = se2_between(np.asarray(keyframe_pose, float), np.array([obj.x, obj.y, obj.yaw]))
-                self.memory.set_anchor(object_id, Anchor(keyframe, tuple(float(v) for v in relative)))
+                self._anchor(object_id, int(keyframe), kf_pose)
+            if cfg.refine_positions:  # a refined pose must be carried by its anchor, or reanchor undoes it
+                promoted = set(update.promoted)
+                for object_id in {i for i in update.object_ids if i >= 0} - promoted:
+                    if object_id in self.memory.long_term.slot_of:
+                        self._update_anchor(object_id, int(keyframe), kf_pose)
+        if cfg.evidence.enabled:
+            self._negative_evidence(update, depth, info, t_base_optical, base_pose, detections.stamp_ns)
         return update
+
+    def _anchor(self, object_id: int, keyframe: int, keyframe_pose: np.ndarray) -> None:
+        obj = self.memory.get(object_id)
+        relative = se2_between(keyframe_pose, np.array([obj.x, obj.y, obj.yaw]))
+        self.memory.set_anchor(object_id, Anchor(keyframe, tuple(float(v) for v in relative)))
+
+    def _update_anchor(self, object_id: int, keyframe: int, keyframe_pose: np.ndarray) -> None:
+        """Re-express an object's (refined) map pose relative to its anchor keyframe's current pose (or the
+        current keyframe when that pose is not known)."""
+        obj = self.memory.get(object_id)
+        if obj.anchor is not None and obj.anchor.keyframe in self._keyframe_poses:
+            self._anchor(object_id, obj.anchor.keyframe, self._keyframe_poses[obj.anchor.keyframe])
+        else:
+            self._anchor(object_id, keyframe, keyframe_pose)
+
+    def _pose_at(self, stamp_ns: int) -> np.ndarray | None:
+        """Base pose at a stamp from the recent frames (interpolated, or extrapolated a little)."""
+        if not self._poses:
+            return None
+        stamps = np.array([s for s, _ in self._poses], dtype=np.int64)
+        poses = np.array([p for _, p in self._poses])
+        order = np.argsort(stamps, kind="stable")
+        stamps, poses = stamps[order], poses[order]
+        if not stamps[0] - MAX_POSE_EXTRAPOLATION_NS <= stamp_ns <= stamps[-1] + MAX_POSE_EXTRAPOLATION_NS:
+            return None
+        if len(stamps) >= 2 and (stamp_ns > stamps[-1] or stamp_ns < stamps[0]):
+            i, j = (len(stamps) - 2, len(stamps) - 1) if stamp_ns > stamps[-1] else (0, 1)
+            span = float(stamps[j] - stamps[i])
+            if span <= 0:
+                return poses[j].copy()
+            a = (stamp_ns - stamps[i]) / span
+            delta = se2_between(poses[i], poses[j]) * a
+            return se2_compose(poses[i], delta)
+        return interpolate_poses(stamps, poses, np.array([stamp_ns]))[0]
+
+    def _observe(self, detections: Detections, depth: Depth, info: CameraInfo, t_base_optical: np.ndarray,
+                 base_pose: np.ndarray, scan: tuple[Scan, np.ndarray] | None) -> list[ObjectObservation]:
+        """Graphmap-mode observations: footprint centres from the visible outline, LiDAR-corrected."""
+        cfg, lc = self.cfg, self.cfg.lidar
+        k = np.asarray(info.k, float)
+        dh, dw = depth.depth_m.shape
+        scale_uv = (dw / info.width, dh / info.height)
+        laser_map = None
+        if lc.enabled and scan is not None:
+            pose = self._pose_at(int(scan[0].stamp_ns))
+            if pose is not None:
+                laser_map = se2_compose(pose, np.asarray(scan[1], float))
+        c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
+        rot = np.array([[c, -s], [s, c]])
+        axis = rot @ t_base_optical[:2, 2]
+        yaw = float(np.arctan2(axis[1], axis[0]))
+        cam_xy = rot @ t_base_optical[:2, 3] + base_pose[:2]
+        cam = (float(cam_xy[0]), float(cam_xy[1]), yaw)
+        base = (float(base_pose[0]), float(base_pose[1]), float(base_pose[2]))
+        out: list[ObjectObservation] = []
+        kept = [d for d in detections.detections if d.score >= cfg.cutoff(d.class_id) - 1e-6]  # cut anyway
+        first = [self._outline(d, depth, k, scale_uv, t_base_optical, info.width) for d in kept]
+        for i, d in enumerate(kept):
+            outline = first[i]
+            occluders = [first[j] for j, e in enumerate(kept)
+                         if j != i and first[j] is not None and e.class_id != d.class_id
+                         and e.w * e.h > d.w * d.h and _overlap(d, e)]
+            if outline is not None and occluders:
+                outline = self._outline(d, depth, k, scale_uv, t_base_optical, info.width, occluders)
+            prior = cfg.prior(d.class_id)
+            if outline is None:
+                self.stats.skip("no depth in the box")
+                continue
+            r_surface = surface_range(outline)
+            if not cfg.depth.min_m - 1e-6 <= r_surface <= cfg.depth.max_m + 1e-6:
+                self.stats.skip("outside the depth gate")
+                continue
+            self.stats.projected += 1
+            global_factor = self.depth_scale.factor if lc.enabled else 1.0
+            outline = scale_outline(outline, global_factor)
+            beams_agree = np.zeros(0, np.int64)
+            if laser_map is not None:
+                assert scan is not None
+                factor, raw, beams_agree = lidar_scale(
+                    outline.points, outline.origin, base_pose, laser_map, scan[0], lc.depth_sigma_per_m2,
+                    lc.depth_scale_sigma, lc.lidar_sigma_m, lc.gate_m, lc.gate_sigma, lc.beams)
+                if factor is not None:
+                    outline = scale_outline(outline, factor)
+                    self.depth_scale.add(raw * global_factor)
+                    self.stats.lidar_fused += 1
+            elongated = prior.length >= ROUND_RATIO * prior.width
+            if elongated and (outline.truncated_left or outline.truncated_right):
+                # the camera sees part of it: take its silhouette in the LiDAR plane, which the border
+                # does not cut; without one the placement is unknown
+                outline = self._lidar_outline(scan, beams_agree, laser_map, base_pose, outline,
+                                              float(np.hypot(prior.length, prior.width)))
+                if outline is None:
+                    self.stats.skip("elongated object cut by the image border, no LiDAR silhouette")
+                    continue
+            centre_b = footprint_centre(outline, prior.length, prior.width)
+            if centre_b is None:
+                self.stats.skip("no footprint fit (box truncated by the image border)")
+                continue
+            centre_m = rot @ centre_b + base_pose[:2]
+            out.append(ObjectObservation(
+                stamp_ns=detections.stamp_ns, class_id=d.class_id, score=float(d.score),
+                x=float(centre_m[0]), y=float(centre_m[1]), yaw=yaw, range_m=float(surface_range(outline)),
+                bearing_rad=float(np.arctan2(centre_b[1], centre_b[0])), box=(d.cx, d.cy, d.w, d.h),
+                camera_pose=cam, base_pose=base))
+        self.stats.depth_scale = self.depth_scale.factor
+        return out
+
+    def _outline(self, d: Detection, depth: Depth, k: np.ndarray, scale_uv: tuple[float, float],
+                 t_base_optical: np.ndarray, width: int,
+                 occluders: list[Outline | None] | None = None) -> Outline | None:
+        cc, prior = self.cfg.centre, self.cfg.prior(d.class_id)
+        return surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), k, scale_uv, t_base_optical, cc.box_core,
+                               cc.near_quantile, float(np.hypot(prior.length, prior.width)) + cc.surface_band_m,
+                               width, EDGE_PX, occluders=occluders)
+
+    def _lidar_outline(self, scan: tuple[Scan, np.ndarray] | None, seeds: np.ndarray,
+                       laser_map: np.ndarray | None, base_pose: np.ndarray, outline: Outline,
+                       diagonal: float) -> Outline | None:
+        """The object's LiDAR silhouette (beams connected to those agreeing with the camera outline) as an
+        untruncated outline in base_link at the image stamp; None with fewer than 5 beams or when it reaches
+        farther than the prior's `diagonal` from the agreeing beams."""
+        if scan is None or laser_map is None or len(seeds) < 3:
+            return None
+        idx = beam_cluster(scan[0], seeds, max_beams=90)
+        if len(idx) < 5:
+            return None
+        pts_l = beam_points(scan[0], idx)
+        seed_mean = beam_points(scan[0], seeds).mean(axis=0)
+        if np.max(np.linalg.norm(pts_l - seed_mean, axis=1)) > diagonal:
+            return None  # connected to something larger than the object (a wall, a neighbour)
+        c, s = np.cos(laser_map[2]), np.sin(laser_map[2])
+        pts_map = pts_l @ np.array([[c, -s], [s, c]]).T + laser_map[:2]
+        cb, sb = np.cos(base_pose[2]), np.sin(base_pose[2])
+        pts_b = (pts_map - base_pose[:2]) @ np.array([[cb, -sb], [sb, cb]])
+        rel = pts_b - outline.origin
+        ang = np.arctan2(rel[:, 1], rel[:, 0])
+        mid = outline.bearing_centre
+        ang = mid + (ang - mid + np.pi) % (2 * np.pi) - np.pi
+        self.stats.lidar_silhouettes += 1
+        return Outline(pts_b, outline.origin, float(ang.max()), float(ang.min()), float(np.mean(ang)))
+
+    def _negative_evidence(self, update: FrameUpdate, depth: Depth, info: CameraInfo,
+                           t_base_optical: np.ndarray, base_pose: np.ndarray, stamp_ns: int) -> None:
+        objects = self.memory.objects()
+        if not objects:
+            return
+        ev, cfg = self.cfg.evidence, self.cfg
+        dh, dw = depth.depth_m.shape
+        xy = np.array([(o.x, o.y) for o in objects])
+        half = np.array([0.5 * cfg.prior(o.class_id).width for o in objects])
+        expected = expected_visible(xy, half, planar_to_matrix(base_pose) @ t_base_optical,
+                                    np.asarray(info.k, float), info.width, depth.depth_m,
+                                    (dw / info.width, dh / info.height), cfg.depth.min_m,
+                                    min(cfg.depth.max_m, ev.max_range_m), ev.edge_margin_px,
+                                    ev.occlusion_margin_m)
+        detected = {i for i in update.object_ids if i >= 0}
+        for object_id, reason in self.evidence.update(objects, detected, expected, stamp_ns):
+            self._removed.append(RemovedObject(self.memory.remove(object_id, reason), int(stamp_ns), reason))
+            self.stats.removed += 1
+
+    # ------------------------------------------------------------------ graph and output
 
     def reanchor(self, keyframe_poses: np.ndarray) -> None:
         """Re-express every anchored object from its keyframe's current pose (after an optimisation)."""
         if self.cfg.anchoring != "anchored":
             return
+        keyframe_poses = np.asarray(keyframe_poses, float)
+        self._keyframe_poses = {i: p.copy() for i, p in enumerate(keyframe_poses)}
         for obj in self.memory.objects():
             if obj.anchor is None or obj.anchor.keyframe >= len(keyframe_poses):
                 continue
-            x, y, yaw = se2_compose(keyframe_poses[obj.anchor.keyframe], np.asarray(obj.anchor.relative, float))
+            x, y, yaw = se2_compose(keyframe_poses[obj.anchor.keyframe],
+                                    np.asarray(obj.anchor.relative, float))
             self.memory.move(obj.id, float(x), float(y), float(yaw))
             self.stats.reanchored += 1
 
     def objects(self) -> list[ConfirmedObject]:
         return self.memory.objects()
+
+    def removed(self) -> list[RemovedObject]:
+        """Objects dropped by negative evidence, in order of removal (their last state, stamp, reason)."""
+        return list(self._removed)

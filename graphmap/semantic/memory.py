@@ -8,6 +8,11 @@ the radius is updated (`ShortTermBuffer.update`) or a new one started (`ShortTer
 candidate passing `promotion_gate` is promoted to the long-term list. Candidates unseen for
 `candidate_expiry_s` expire.
 
+Graphmap-mode extensions (off in paper mode): `refine_positions` (Huber running mean of the sightings;
+a dynamic-class object follows its latest sighting instead), `revisit` (a candidate with enough hits is
+kept across visits and its earlier hits count towards the gate), `confusion_ratio` (class vote: a
+candidate on top of a much better supported confirmed object of another class is not promoted).
+
 The long-term NNS is a per-class spatial hash grid with cell = 2 x reuse radius (dict cell key -> slots;
 O(1) insert, move, remove): any object within the radius of a query lies in the 2x2 cells towards the
 quadrant of its cell the query falls in. A whole frame is one batch of 4 dict lookups per observation
@@ -129,7 +134,8 @@ class LongTermMemory:
 
     _COLUMNS = {"ids": np.int64, "cls": np.int64, "x": float, "y": float, "yaw": float, "hits": np.int64,
                 "score_sum": float, "first_ns": np.int64, "last_ns": np.int64, "weight": float,
-                "seen_range": float, "alive": bool, "dynamic": bool, "key": np.int64}
+                "seen_range": float, "alive": bool, "dynamic": bool, "key": np.int64,
+                "confirmed_ns": np.int64}
     ids: np.ndarray  # one entry per slot (slots are never reused; `alive` marks removed ones)
     cls: np.ndarray
     x: np.ndarray
@@ -144,6 +150,7 @@ class LongTermMemory:
     alive: np.ndarray
     dynamic: np.ndarray
     key: np.ndarray  # grid cell key
+    confirmed_ns: np.ndarray  # promotion stamp (-1: unknown, e.g. restored without it)
     seen_from: np.ndarray  # (cap, 3) camera pose of the last sighting
 
     def __init__(self, reuse_radius_m: float, huber_m: float) -> None:
@@ -174,7 +181,7 @@ class LongTermMemory:
 
     def add(self, class_id: str, cls_idx: int, x: float, y: float, yaw: float, hits: int, score_sum: float,
             first_ns: int, last_ns: int, weight: float, dynamic: bool, seen_from: tuple[float, ...] | None,
-            seen_range: float | None, object_id: int | None = None) -> int:
+            seen_range: float | None, object_id: int | None = None, confirmed_ns: int | None = None) -> int:
         """Append a confirmed object; returns its id (`object_id` when given, else the next free one)."""
         oid = self.next_id if object_id is None else int(object_id)
         if oid in self.slot_of:
@@ -188,7 +195,8 @@ class LongTermMemory:
         for name, value in (("ids", oid), ("cls", cls_idx), ("x", x), ("y", y), ("yaw", yaw), ("hits", hits),
                             ("score_sum", score_sum), ("first_ns", first_ns), ("last_ns", last_ns),
                             ("weight", weight), ("alive", True), ("dynamic", dynamic), ("key", key),
-                            ("seen_range", np.nan if seen_range is None else seen_range)):
+                            ("seen_range", np.nan if seen_range is None else seen_range),
+                            ("confirmed_ns", -1 if confirmed_ns is None else confirmed_ns)):
             getattr(self, name)[s] = value
         if seen_from is not None:
             self.seen_from[s] = seen_from
@@ -215,7 +223,11 @@ class LongTermMemory:
                 self._refine(s, o.x, o.y)
 
     def _refine(self, s: int, x: float, y: float) -> None:
-        """Huber-weighted running mean of the sightings: far sightings pull with weight huber / r."""
+        """Huber-weighted running mean of the sightings: far sightings pull with weight huber / r. A
+        dynamic object (it may walk) follows its latest sighting instead."""
+        if self.dynamic[s]:
+            self.move_slot(s, x, y)
+            return
         dx, dy = x - self.x[s], y - self.y[s]
         r = math.hypot(dx, dy)
         w = 1.0 if r <= self.huber_m else self.huber_m / r
@@ -254,16 +266,20 @@ class LongTermMemory:
             first_seen_ns=int(self.first_ns[s]), last_seen_ns=int(self.last_ns[s]),
             anchor=self.anchors.get(oid), dynamic=bool(self.dynamic[s]),
             seen_from=None if np.isnan(seen[0]) else (float(seen[0]), float(seen[1]), float(seen[2])),
-            seen_range_m=None if math.isnan(rng) else rng)
+            seen_range_m=None if math.isnan(rng) else rng,
+            confirmed_ns=None if self.confirmed_ns[s] < 0 else int(self.confirmed_ns[s]))
 
 
 class ShortTermBuffer:
     """Candidates, each holding its sightings inside the promotion window, in a hash grid on their mean."""
 
-    def __init__(self, reuse_radius_m: float, window_ns: int, expiry_ns: int) -> None:
+    def __init__(self, reuse_radius_m: float, window_ns: int, expiry_ns: int, keep_min_hits: int = 0,
+                 keep_ns: int = 0) -> None:
         self.radius_m = reuse_radius_m
         self.window_ns = window_ns
         self.expiry_ns = expiry_ns
+        self.keep_min_hits = keep_min_hits  # revisit: candidates with this many hits expire after keep_ns
+        self.keep_ns = keep_ns
         self.items: list[Candidate] = []
         self.grid: ClassGrid[Candidate] = ClassGrid(reuse_radius_m)
         self._where: dict[int, tuple[int, int]] = {}  # id(candidate) -> (class index, grid key)
@@ -271,13 +287,20 @@ class ShortTermBuffer:
     def __len__(self) -> int:
         return len(self.items)
 
+    def _expiry(self, c: Candidate) -> int:
+        if self.keep_min_hits > 0 and c.hits >= self.keep_min_hits:
+            return max(self.keep_ns, self.expiry_ns)
+        return self.expiry_ns
+
     def expire(self, now_ns: int) -> int:
-        """Drop candidates not seen for longer than the expiry; returns how many."""
-        old = [c for c in self.items if now_ns - c.last_seen_ns > self.expiry_ns]
+        """Drop candidates not seen for longer than the expiry (revisit: the long expiry for candidates
+        with enough hits); returns how many."""
+        old = [c for c in self.items if now_ns - c.last_seen_ns > self._expiry(c)]
         if old:
             for c in old:
                 self.discard(c, from_items=False)
-            self.items = [c for c in self.items if now_ns - c.last_seen_ns <= self.expiry_ns]
+            gone = {id(c) for c in old}
+            self.items = [c for c in self.items if id(c) not in gone]
         return len(old)
 
     def nearest(self, cls_idx: int, o: ObjectObservation) -> Candidate | None:
@@ -350,8 +373,10 @@ class SemanticMemory:
     def __init__(self, cfg: Semantic) -> None:
         self.cfg = cfg
         self.long_term = LongTermMemory(cfg.reuse_radius_m, cfg.refine_huber_m)
+        rv = cfg.revisit
         self.short_term = ShortTermBuffer(cfg.reuse_radius_m, round(cfg.promotion.window_s * NS),
-                                          round(cfg.candidate_expiry_s * NS))
+                                          round(cfg.candidate_expiry_s * NS),
+                                          rv.min_hits_per_visit if rv.enabled else 0, round(rv.keep_s * NS))
         self._cls_idx: dict[str, int] = {}
         self._dynamic = frozenset(cfg.dynamic_classes)
 
@@ -395,7 +420,7 @@ class SemanticMemory:
                 c = self.short_term.start(int(cls[i]), o)
             else:
                 self.short_term.update(c, o)
-            if self._promotable(c):
+            if self._promotable(c) and not self._confused(c):
                 merged = self._merge_into_confirmed(c)
                 if merged is not None:
                     ids[i] = merged
@@ -418,12 +443,32 @@ class SemanticMemory:
         return best
 
     def _promotable(self, c: Candidate) -> bool:
-        p = self.cfg.promotion
+        p, rv = self.cfg.promotion, self.cfg.revisit
         if len(c.sightings) < p.min_hits:
-            return False
+            # revisit: the hits of earlier visits count (all sightings of this visit must agree)
+            if not (rv.enabled and c.hits >= p.min_hits and len(c.sightings) >= rv.min_hits_this_visit
+                    and c.score_sum / c.hits >= p.min_mean_score - SCORE_TOL):
+                return False
+            return promotion_gate([s.x for s in c.sightings], [s.y for s in c.sightings],
+                                  sum(s.score for s in c.sightings), 1, p.min_mean_score,
+                                  self.cfg.reuse_radius_m)
         return promotion_gate([s.x for s in c.sightings], [s.y for s in c.sightings],
                               sum(s.score for s in c.sightings), p.min_hits, p.min_mean_score,
                               self.cfg.reuse_radius_m)
+
+    def _confused(self, c: Candidate) -> bool:
+        """Class vote (`confusion_ratio` > 0): a candidate within the reuse radius of a confirmed object of
+        another class with `confusion_ratio` times its hits is that object misclassified, not promoted."""
+        ratio = self.cfg.confusion_ratio
+        if ratio <= 0:
+            return False
+        lt, own = self.long_term, self.class_index(c.class_id)
+        others = [i for i in range(len(lt.class_names)) if i != own]
+        if not others or not len(lt):
+            return False
+        n = len(others)
+        slots = lt.nearest(np.array(others, dtype=np.int64), np.full(n, c.x), np.full(n, c.y))
+        return bool(np.any((slots >= 0) & (lt.hits[np.maximum(slots, 0)] >= ratio * c.hits)))
 
     def _merge_into_confirmed(self, c: Candidate) -> int | None:
         """A candidate whose mean lies within the reuse radius of a same-class confirmed object (possible:
@@ -446,7 +491,7 @@ class SemanticMemory:
             c.class_id, self.class_index(c.class_id), c.x, c.y, _circular_mean(s.yaw for s in c.sightings),
             hits=c.hits, score_sum=c.score_sum, first_ns=c.first_seen_ns, last_ns=c.last_seen_ns,
             weight=float(len(c.sightings)), dynamic=c.class_id in self._dynamic, seen_from=last.camera_pose,
-            seen_range=last.range_m)
+            seen_range=last.range_m, confirmed_ns=c.last_seen_ns)
 
     def insert(self, obj: ConfirmedObject) -> int:
         """Add a confirmed object as is (restoring a saved map); keeps its id."""
@@ -454,7 +499,8 @@ class SemanticMemory:
             obj.class_id, self.class_index(obj.class_id), obj.x, obj.y, obj.yaw, hits=obj.hits,
             score_sum=obj.confidence * obj.hits, first_ns=obj.first_seen_ns, last_ns=obj.last_seen_ns,
             weight=float(max(obj.hits, 1)), dynamic=obj.dynamic or obj.class_id in self._dynamic,
-            seen_from=obj.seen_from, seen_range=obj.seen_range_m, object_id=obj.id)
+            seen_from=obj.seen_from, seen_range=obj.seen_range_m, object_id=obj.id,
+            confirmed_ns=obj.confirmed_ns)
         if obj.anchor is not None:
             self.long_term.anchors[oid] = obj.anchor
         return oid
@@ -490,14 +536,15 @@ class SemanticMemory:
         seen_list = [None if np.isnan(r[0]) else tuple(r) for r in seen.tolist()]
         rng = [None if np.isnan(r) else r for r in lt.seen_range[slots].tolist()]
         names, anchors = lt.class_names, lt.anchors
+        confirmed = [None if v < 0 else v for v in lt.confirmed_ns[slots].tolist()]
         return [
             ConfirmedObject(id=i, class_id=names[c], x=x, y=y, yaw=yaw, confidence=cf, hits=h,
                             first_seen_ns=f, last_seen_ns=last, anchor=anchors.get(i), dynamic=dyn,
-                            seen_from=sf, seen_range_m=r)
-            for i, c, x, y, yaw, cf, h, f, last, dyn, sf, r in zip(
+                            seen_from=sf, seen_range_m=r, confirmed_ns=cn)
+            for i, c, x, y, yaw, cf, h, f, last, dyn, sf, r, cn in zip(
                 lt.ids[slots].tolist(), lt.cls[slots].tolist(), lt.x[slots].tolist(), lt.y[slots].tolist(),
                 lt.yaw[slots].tolist(), conf, hits.tolist(), lt.first_ns[slots].tolist(),
-                lt.last_ns[slots].tolist(), lt.dynamic[slots].tolist(), seen_list, rng)
+                lt.last_ns[slots].tolist(), lt.dynamic[slots].tolist(), seen_list, rng, confirmed)
         ]
 
     @property

@@ -81,30 +81,50 @@ class ConfirmedObject:
     dynamic: bool = False
     seen_from: Pose2 | None = None
     seen_range_m: float | None = None
+    confirmed_ns: int | None = None  # stamp of the frame it was promoted in
 
 
-def objects_to_json(objects: list[ConfirmedObject], stamp_ns: int) -> dict[str, Any]:
-    """The published map: `{"frame_id": "map", "stamp_ns", "objects": [...]}` (anchor null or dict)."""
+@dataclass(frozen=True, slots=True)
+class RemovedObject:
+    """A confirmed object dropped from the map (negative evidence): its last state, when and why."""
+
+    obj: ConfirmedObject
+    removed_ns: int
+    reason: str
+
+
+def _object_json(o: ConfirmedObject) -> dict[str, Any]:
     return {
-        "frame_id": "map",
-        "stamp_ns": int(stamp_ns),
-        "objects": [
-            {
-                "id": o.id,
-                "class": o.class_id,
-                "x": float(o.x),
-                "y": float(o.y),
-                "yaw": float(o.yaw),
-                "confidence": float(o.confidence),
-                "hits": int(o.hits),
-                "first_seen_ns": int(o.first_seen_ns),
-                "last_seen_ns": int(o.last_seen_ns),
-                "anchor": None if o.anchor is None else
-                {"keyframe": int(o.anchor.keyframe), "relative": [float(v) for v in o.anchor.relative]},
-            }
-            for o in objects
-        ],
+        "id": o.id,
+        "class": o.class_id,
+        "x": float(o.x),
+        "y": float(o.y),
+        "yaw": float(o.yaw),
+        "confidence": float(o.confidence),
+        "hits": int(o.hits),
+        "first_seen_ns": int(o.first_seen_ns),
+        "last_seen_ns": int(o.last_seen_ns),
+        "confirmed_ns": None if o.confirmed_ns is None else int(o.confirmed_ns),
+        "anchor": None if o.anchor is None else
+        {"keyframe": int(o.anchor.keyframe), "relative": [float(v) for v in o.anchor.relative]},
     }
+
+
+def removed_to_json(removed: Sequence[RemovedObject]) -> list[dict[str, Any]]:
+    """The `removed` list of objects.json: each object's last state plus `removed_ns` and `reason`."""
+    return [{**_object_json(r.obj), "removed_ns": int(r.removed_ns), "reason": r.reason} for r in removed]
+
+
+def objects_to_json(objects: list[ConfirmedObject], stamp_ns: int,
+                    removed: Sequence[RemovedObject] | None = None) -> dict[str, Any]:
+    """The published map: `{"frame_id": "map", "stamp_ns", "objects": [...]}` (anchor null or dict,
+    `confirmed_ns` null for objects restored without it); with `removed`, also a top-level `"removed"`
+    list (`removed_to_json`)."""
+    doc: dict[str, Any] = {"frame_id": "map", "stamp_ns": int(stamp_ns),
+                           "objects": [_object_json(o) for o in objects]}
+    if removed is not None:
+        doc["removed"] = removed_to_json(removed)
+    return doc
 
 
 def objects_from_json(data: dict[str, Any], dynamic_classes: Sequence[str] = ()) -> list[ConfirmedObject]:
@@ -121,5 +141,6 @@ def objects_from_json(data: dict[str, Any], dynamic_classes: Sequence[str] = ())
         out.append(ConfirmedObject(
             id=int(o["id"]), class_id=str(o["class"]), x=float(o["x"]), y=float(o["y"]), yaw=float(o["yaw"]),
             confidence=float(o["confidence"]), hits=int(o["hits"]), first_seen_ns=int(o["first_seen_ns"]),
-            last_seen_ns=int(o["last_seen_ns"]), anchor=anchor, dynamic=o["class"] in dynamic_classes))
+            last_seen_ns=int(o["last_seen_ns"]), anchor=anchor, dynamic=o["class"] in dynamic_classes,
+            confirmed_ns=None if o.get("confirmed_ns") is None else int(o["confirmed_ns"])))
     return out

@@ -1,0 +1,143 @@
+"""Semantic layer on simulated runs: paper mode vs graphmap mode, several seeds.
+
+    .venv/bin/python bench/semantic_sim.py [--seeds 1 2 3] [--duration 240] [--world default]
+                                           [--out /tmp/semantic_sim] [--jobs 2] [--reuse]
+
+Per seed: `graphmap sim` (reused with --reuse when OUT/sim-SEED exists), then `graphmap run` in each
+`semantic.mode` (paper, graphmap) and `graphmap eval` against the simulator's ground truth. Prints a
+markdown table: seed, mode, static F1, RMSE, duplicates, person linger (mean / max over the estimates
+attributed to the walking person; ">=" when some are still in the final map, i.e. lower bounds), and
+whether the static bar (F1 >= 0.95, RMSE <= 0.10 m, 0 duplicates) passes.
+
+The run is in-process (the Pipeline of `graphmap run`); until pipeline.py writes the mapper's `removed()`
+into objects.json, this script adds it (top-level "removed") so that linger times are measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+MODES = ("paper", "graphmap")
+
+
+def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool) -> Path:
+    from graphmap.sim.simulate import simulate
+
+    sim_dir = out / f"sim-{world}-{seed}-{duration:g}"
+    if reuse and (sim_dir / "sample.mcap").exists() and (sim_dir / "ground_truth.json").exists():
+        return sim_dir
+    if sim_dir.exists():
+        import shutil
+
+        shutil.rmtree(sim_dir)
+    simulate(sim_dir, seed=seed, duration_s=duration, world=world)
+    return sim_dir
+
+
+def _run(sim_dir: Path, run_dir: Path, mode: str) -> dict[str, Any]:
+    """`graphmap run` in one mode; objects.json gets the removed objects if the pipeline did not add them."""
+    import graphmap.pipeline as pipeline
+    from graphmap.config import load_config
+    from graphmap.io.atomic import atomic_write_json
+    from graphmap.io.source import open_source
+    from graphmap.semantic.objects import removed_to_json
+
+    mappers = []
+
+    class Captured(pipeline.SemanticMapper):  # type: ignore[misc, valid-type]
+        def __init__(self, cfg):  # noqa: ANN001
+            super().__init__(cfg)
+            mappers.append(self)
+
+    original = pipeline.SemanticMapper
+    pipeline.SemanticMapper = Captured
+    try:
+        cfg = load_config(overrides=[f"semantic.mode={mode}"])
+        if run_dir.exists():
+            import shutil
+
+            shutil.rmtree(run_dir)
+        source = open_source(sim_dir / "sample.mcap", cfg.topics, cfg.run.reorder_window_s)
+        t0 = time.perf_counter()
+        result = pipeline.Pipeline(cfg).run(source, run_dir)
+        wall = time.perf_counter() - t0
+    finally:
+        pipeline.SemanticMapper = original
+    path = run_dir / "objects.json"
+    doc = json.loads(path.read_text())
+    if "removed" not in doc and mappers:
+        doc["removed"] = removed_to_json(mappers[-1].removed())
+        atomic_write_json(path, doc)
+    return {"wall_s": wall, "semantic": result.report.get("semantic", {})}
+
+
+def _evaluate(sim_dir: Path, run_dir: Path) -> dict[str, Any]:
+    from graphmap.evaluation.objects import evaluate_objects, load_estimates, load_ground_truth
+
+    return evaluate_objects(load_estimates(run_dir), load_ground_truth(sim_dir / "ground_truth.json"))
+
+
+def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool) -> list[dict[str, Any]]:
+    sim_dir = _simulate(out, seed, duration, world, reuse)
+    rows = []
+    for mode in MODES:
+        run_dir = out / f"run-{world}-{seed}-{duration:g}-{mode}"
+        info = _run(sim_dir, run_dir, mode)
+        res = _evaluate(sim_dir, run_dir)
+        o, dyn = res["static"]["overall"], res["dynamic"]
+        rows.append({"seed": seed, "world": world, "mode": mode, "f1": o["f1"], "rmse_m": o["rmse_m"],
+                     "duplicates": o["duplicates"], "tp": o["tp"], "fp": o["fp"], "fn": o["fn"],
+                     "linger_mean_s": dyn["linger_mean_s"], "linger_max_s": dyn["linger_max_s"],
+                     "linger_censored": dyn["n_censored"], "n_linger": dyn["n_linger"],
+                     "pass": res["bar"]["pass"], "wall_s": info["wall_s"], "run_dir": str(run_dir),
+                     "depth_scale": info["semantic"].get("depth_scale")})
+    return rows
+
+
+def _f(v: float | None, digits: int = 3) -> str:
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    out = ["| world | seed | mode | static F1 | RMSE [m] | duplicates | TP/FP/FN "
+           "| person linger mean / max [s] | bar |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lb = ">= " if r["linger_censored"] else ""
+        linger = "-" if r["linger_mean_s"] is None else \
+            f"{lb}{_f(r['linger_mean_s'], 1)} / {lb}{_f(r['linger_max_s'], 1)}"
+        out.append(f"| {r['world']} | {r['seed']} | {r['mode']} | {_f(r['f1'])} | {_f(r['rmse_m'])} | "
+                   f"{r['duplicates']} | {r['tp']}/{r['fp']}/{r['fn']} | {linger} | "
+                   f"{'pass' if r['pass'] else 'FAIL'} |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--duration", type=float, default=240.0)
+    ap.add_argument("--world", default="default")
+    ap.add_argument("--out", type=Path, default=Path("/tmp/semantic_sim"))
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--reuse", action="store_true", help="reuse simulated bags already in --out")
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, Any]] = []
+    with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
+        futures = [pool.submit(one_seed, args.out, s, args.duration, args.world, args.reuse)
+                   for s in args.seeds]
+        for f in futures:
+            rows += f.result()
+    rows.sort(key=lambda r: (r["world"], r["seed"], MODES.index(r["mode"])))
+    (args.out / f"results-{args.world}.json").write_text(json.dumps(rows, indent=2))
+    print(table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,300 @@
+"""Object centre, not the visible surface: the footprint centre of a detection from its depth pixels and a
+per-class size prior (graphmap mode; the paper uses the depth at the box centre).
+
+Per detection:
+
+1. `surface_outline`: per image column of the box core (`box_core`, the full width on a side cut by the
+   image border), a near quantile of the depths in the box's upper half (floor pixels sit in the lower
+   part of a box) -> the visible outline of the object in the horizontal plane. Columns are split into
+   depth-continuous runs (`centre_segment`, jumps > 0.25 m + 3 sigma): the run at the box centre is the
+   object, background seen beside it (the wall behind a plant, a table behind a chair) is dropped, as are
+   depths farther than the prior's diagonal (+ band) behind the nearest. When that run is the surface of
+   another detection of the frame (a larger overlapping box of another class: a table in front of a
+   chair), the pixels at and in front of it are masked and the object is looked for behind.
+2. `footprint_centre`: near-round priors (length / width < 1.25: chair, person, plant) use a circle: the
+   visible surface on the box-centre ray pushed back by half the visible width (the box's angular extent
+   at the centre range), bounded by the prior's half width and half length; a box cut by the image border
+   fits a circle of the prior's mean radius to the visible arc (`circle_fit`). Elongated priors (table,
+   tv, couch, bed) use a rectangle of the prior's size (`rect_centre`): for every yaw hypothesis (2.5 deg
+   steps, both ways round) it is placed against the outline -- along each axis, if the outline spans
+   >= 75 % of the extent the centre is the middle of the span, otherwise the near face (median of the
+   points near the nearest) plus half the extent behind it -- and costs the RMS distance of the outline
+   points to its boundary plus the mismatch of its angular extent with the box's (on a border-cut side it
+   only has to reach beyond the border). The cheapest placement wins.
+
+Geometry is planar in base_link (x forward, y left), rays from the optical centre. Errors left: the prior
+size vs the true size on the hidden side (a 1.2 x 0.7 table with the 1.5 x 0.85 prior: up to 0.15 m),
+which sightings from several viewpoints average (the confirmed object's running mean, `memory`).
+The depth rows assume objects are roughly vertical prisms (furniture seen from a low camera).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+OCCLUDER_TOL_M = 0.2  # a surface run this close to an occluder's range is the occluder
+ROUND_RATIO = 1.25  # priors closer to square than this are treated as round
+YAW_STEPS = 36  # rectangle yaw hypotheses over [0, pi/2) x 2 orientations (2.5 deg)
+ROWS_TOP, ROWS_BOTTOM = 0.05, 0.55  # rows of the box used (fractions from its top): floor pixels lie lower
+
+
+@dataclass(frozen=True)
+class Outline:
+    """Visible outline of one detection: points (n, 2) in base_link xy, the camera origin (2,) and the box's
+    angular extent (left, right bearings in base_link, rad) and its centre bearing."""
+
+    points: np.ndarray
+    origin: np.ndarray
+    bearing_left: float
+    bearing_right: float
+    bearing_centre: float
+    truncated_left: bool = False  # the box touches the image border there: its extent is unknown
+    truncated_right: bool = False
+    columns: np.ndarray | None = None  # depth-image columns of the points and their optical depths
+    depths: np.ndarray | None = None  # (occlusion reasoning between detections of a frame)
+
+
+def column_depths(depth_m: np.ndarray, u0: float, u1: float, v0: float, v1: float, near_quantile: float,
+                  behind: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(columns, per-column near-quantile depth) over depth rows [v0, v1) and columns [u0, u1] (depth
+    pixels); zeros and non-finite values ignored, NaN where a column has none. With `behind`, pixels not
+    farther than behind + OCCLUDER_TOL_M (an occluder) are ignored too."""
+    h, w = depth_m.shape
+    c0, c1 = max(int(np.floor(u0)), 0), min(int(np.ceil(u1)), w - 1)
+    r0, r1 = max(int(np.floor(v0)), 0), min(int(np.ceil(v1)), h)
+    if c1 < c0 or r1 <= r0:
+        return np.zeros(0, np.int64), np.zeros(0)
+    block = depth_m[r0:r1, c0:c1 + 1].astype(float)
+    block = np.where(np.isfinite(block) & (block > 0), block, np.nan)
+    if behind is not None:
+        block = np.where(block > behind + OCCLUDER_TOL_M, block, np.nan)
+    cols = np.arange(c0, c1 + 1)
+    ok = np.any(~np.isnan(block), axis=0)
+    z = np.full(len(cols), np.nan)
+    if ok.any():
+        z[ok] = np.nanquantile(block[:, ok], near_quantile, axis=0)
+    return cols, z
+
+
+def centre_segment(cols: np.ndarray, z: np.ndarray, centre_col: float, jump_m: float) -> np.ndarray:
+    """Mask of the depth-continuous run of columns at the box centre: runs split where neighbouring
+    columns differ by more than `jump_m` (plus 3 sigma of D435 noise) or skip more than 3 columns; the run
+    holding the column nearest to `centre_col` is kept (the detected object is at the box centre)."""
+    n = len(z)
+    if n < 2:
+        return np.ones(n, bool)
+    gate = jump_m + 3 * 0.002 * np.minimum(z[1:], z[:-1]) ** 2
+    split = (np.abs(np.diff(z)) > gate) | (np.diff(cols) > 3)
+    label = np.concatenate([[0], np.cumsum(split)])
+    chosen = label[int(np.argmin(np.abs(cols - centre_col)))]
+    return label == chosen
+
+
+def _covers(occluder: Outline, cols: np.ndarray, z: np.ndarray) -> float | None:
+    """When the run (cols, z) is mostly the occluder's surface (>= half its columns are the occluder's, at
+    its depth within OCCLUDER_TOL_M), the occluder's farthest depth there; else None."""
+    if occluder.columns is None or occluder.depths is None or len(cols) == 0:
+        return None
+    common, i_run, i_occ = np.intersect1d(cols, occluder.columns, return_indices=True)
+    if len(common) < 0.5 * len(cols):
+        return None
+    same = np.abs(z[i_run] - occluder.depths[i_occ]) <= OCCLUDER_TOL_M
+    if same.sum() < 0.5 * len(cols):
+        return None
+    return float(np.max(occluder.depths[i_occ][same]))
+
+
+def _surface_run(depth_m: np.ndarray, window: tuple[float, float, float, float], near_quantile: float,
+                 centre_col: float, jump_m: float, behind: float | None) -> tuple[np.ndarray, np.ndarray]:
+    cols, z = column_depths(depth_m, *window, near_quantile, behind)
+    good = np.isfinite(z)
+    cols, z = cols[good], z[good]
+    if len(z) == 0:
+        return cols, z
+    seg = centre_segment(cols, z, centre_col, jump_m)
+    return cols[seg], z[seg]
+
+
+def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float], k: np.ndarray,
+                    scale_uv: tuple[float, float], t_base_optical: np.ndarray, core: float,
+                    near_quantile: float, band_m: float, image_width: int | None = None,
+                    edge_px: float = 1.5, jump_m: float = 0.25,
+                    occluders: list[Outline] | None = None) -> Outline | None:
+    """The nearest-surface outline of a box (cx, cy, w, h in colour pixels) from the aligned depth image
+    (sampled at `scale_uv` = depth px per colour px); None when the box holds no valid depth. With
+    `image_width`, a box within `edge_px` of the left/right border is flagged truncated on that side (its
+    core then reaches the border). `occluders`: outlines of other detections of the frame (larger
+    overlapping boxes of other classes); when the surface run at the box centre is (mostly) one of them
+    -- same columns, same depths -- the pixels at and in front of it are ignored and the object is looked
+    for behind (a chair behind a table)."""
+    cx, cy, bw, bh = box
+    su, sv = scale_uv
+    trunc_l = image_width is not None and cx - 0.5 * bw <= edge_px
+    trunc_r = image_width is not None and cx + 0.5 * bw >= image_width - 1 - edge_px
+    half = 0.5 * core * bw
+    v_top = cy - 0.5 * bh
+    lo_u = cx - 0.5 * bw if trunc_l else cx - half
+    hi_u = cx + 0.5 * bw if trunc_r else cx + half
+    window = ((lo_u + 0.5) * su - 0.5, (hi_u + 0.5) * su - 0.5, (v_top + ROWS_TOP * bh + 0.5) * sv - 0.5,
+              (v_top + ROWS_BOTTOM * bh + 0.5) * sv - 0.5)
+    centre_col = (cx + 0.5) * su - 0.5
+    cols, z = _surface_run(depth_m, window, near_quantile, centre_col, jump_m, None)
+    hit = [b for b in (_covers(o, cols, z) for o in occluders or []) if b is not None]
+    if hit:  # the run at the centre is another detection's surface, in front: look behind it
+        behind = _surface_run(depth_m, window, near_quantile, centre_col, jump_m, max(hit))
+        if len(behind[1]) >= 3:
+            cols, z = behind
+    if len(z) == 0:
+        return None
+    keep = z <= float(np.min(z)) + band_m
+    cols, z = cols[keep], z[keep]
+    u = (cols + 0.5) / su - 0.5  # colour pixel of the column
+    rot, trans = t_base_optical[:3, :3], t_base_optical[:3, 3]
+    yn = (cy - k[1, 2]) / k[1, 1]
+    xn = (u - k[0, 2] - k[0, 1] * yn) / k[0, 0]
+    p_opt = np.stack([xn * z, np.full_like(z, yn) * z, z], axis=1)
+    pts = (p_opt @ rot.T + trans)[:, :2]
+
+    def bearing(uu: float) -> float:
+        xq = (uu - k[0, 2] - k[0, 1] * yn) / k[0, 0]
+        d = rot @ np.array([xq, yn, 1.0])
+        return float(np.arctan2(d[1], d[0]))
+
+    return Outline(pts, trans[:2].copy(), bearing(cx - 0.5 * bw), bearing(cx + 0.5 * bw), bearing(cx),
+                   bool(trunc_l), bool(trunc_r), cols.copy(), z.copy())
+
+
+def _wrap(a: np.ndarray | float) -> np.ndarray | float:
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def round_centre(outline: Outline, length: float, width: float) -> np.ndarray | None:
+    """Centre of a near-round object: nearest surface on the box-centre ray, pushed back by half the
+    visible width (angular box extent at the centre range), bounded by the prior. A box truncated by the
+    image border: a circle of the mean prior half extent fitted to the visible arc (`circle_fit`)."""
+    o = outline.origin
+    if outline.truncated_left or outline.truncated_right:
+        return circle_fit(outline.points, o, 0.25 * (length + width))
+    ray = np.array([np.cos(outline.bearing_centre), np.sin(outline.bearing_centre)])
+    rel = outline.points - o
+    along = rel @ ray
+    across = rel @ np.array([-ray[1], ray[0]])
+    near = np.abs(across) <= max(0.25 * width, 0.05)
+    r_surface = float(np.median(along[near])) if near.any() else float(np.min(along))
+    span = abs(float(_wrap(outline.bearing_left - outline.bearing_right)))
+    push = 0.5 * width
+    for _ in range(3):  # visible width at the centre range
+        visible = 2.0 * (r_surface + push) * np.tan(0.5 * span)
+        push = float(np.clip(0.5 * visible, 0.5 * width, 0.5 * length))
+    return o + (r_surface + push) * ray
+
+
+def circle_fit(points: np.ndarray, origin: np.ndarray, radius: float,
+               iterations: int = 10) -> np.ndarray | None:
+    """Centre of a circle of known radius through the visible arc (Gauss-Newton on |p - c| - r), started
+    behind the nearest point; None with fewer than 3 points or when the fit ends nearer than the arc."""
+    if len(points) < 3:
+        return None
+    rel = points - origin
+    rng = np.hypot(rel[:, 0], rel[:, 1])
+    i = int(np.argmin(rng))
+    c = points[i] + radius * rel[i] / max(rng[i], 1e-9)
+    for _ in range(iterations):
+        d = points - c
+        n = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+        r = n - radius
+        j = -d / n[:, None]
+        step, *_ = np.linalg.lstsq(j, -r, rcond=None)
+        c = c + step
+        if np.hypot(*step) < 1e-4:
+            break
+    if np.hypot(*(c - origin)) < float(np.median(rng)):
+        return None
+    return c
+
+
+def _rect_cost(pts: np.ndarray, origin: np.ndarray, yaw: float, ext: tuple[float, float],
+               bearings: tuple[float, float], trunc: tuple[bool, bool] = (False, False)
+               ) -> tuple[float, np.ndarray]:
+    """Place a rectangle of extents `ext` (along yaw, across) at `yaw` against the outline; returns
+    (cost [m], centre)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    axes = np.array([[c, s], [-s, c]])
+    local = pts @ axes.T  # (n, 2) coordinates along the rectangle axes
+    cam = axes @ origin
+    span = local.max(axis=0) - local.min(axis=0)
+    full = span >= 0.75 * np.asarray(ext)
+    centre_local = np.zeros(2)
+    for a in range(2):
+        lo, hi = float(local[:, a].min()), float(local[:, a].max())
+        e = ext[a]
+        if full[a]:
+            centre_local[a] = 0.5 * (lo + hi)
+        elif cam[a] < lo:  # the near face
+            centre_local[a] = lo + 0.5 * e
+        elif cam[a] > hi:
+            centre_local[a] = hi - 0.5 * e
+        else:
+            centre_local[a] = 0.5 * (lo + hi)
+    d = np.abs(local - centre_local) - 0.5 * np.array(ext)  # per axis: distance outside (+) / inside (-)
+    outside = np.linalg.norm(np.maximum(d, 0.0), axis=1)
+    inside = np.minimum(np.max(d, axis=1), 0.0)
+    dist = outside - inside  # distance to the boundary, both sides
+    fit = float(np.sqrt(np.mean(dist ** 2)))
+    corners = centre_local + 0.5 * np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) * np.array(ext)
+    corners_xy = corners @ axes  # back to base xy
+    rel = corners_xy - origin
+    ang = np.arctan2(rel[:, 1], rel[:, 0])
+    mid = 0.5 * (bearings[0] + bearings[1])
+    ang = mid + _wrap(ang - mid)
+    rng = float(np.linalg.norm(centre_local @ axes - origin))
+    # the rectangle must project onto the box; where the box is cut by the image border, beyond it
+    left_err = max(bearings[0] - float(ang.max()), 0.0) if trunc[0] else abs(float(ang.max()) - bearings[0])
+    right_err = max(float(ang.min()) - bearings[1], 0.0) if trunc[1] else abs(float(ang.min()) - bearings[1])
+    extent_err = left_err + right_err
+    return fit + rng * extent_err, centre_local @ axes
+
+
+def rect_centre(outline: Outline, length: float, width: float) -> np.ndarray:
+    """Centre of an elongated object: the best-fitting placement of the prior rectangle (see module doc)."""
+    left, right = outline.bearing_left, outline.bearing_right  # left > right (y left)
+    best_cost, best = np.inf, None
+    for i in range(YAW_STEPS):
+        yaw = 0.5 * np.pi * i / YAW_STEPS
+        for ext in ((length, width), (width, length)):
+            cost, centre = _rect_cost(outline.points, outline.origin, yaw, ext, (left, right),
+                                      (outline.truncated_left, outline.truncated_right))
+            if cost < best_cost:
+                best_cost, best = cost, centre
+    assert best is not None
+    return best
+
+
+def footprint_centre(outline: Outline, length: float, width: float) -> np.ndarray | None:
+    """Footprint centre (base_link xy) of an object of prior `length` x `width` from its visible outline
+    (None: a round object's arc does not fit). An elongated object's box truncated by the image border is
+    placed with the border constraint only (the rectangle must reach beyond it): weak, the mapper uses
+    the LiDAR silhouette instead."""
+    if len(outline.points) < 3 or length < ROUND_RATIO * width:
+        return round_centre(outline, length, width)
+    return rect_centre(outline, length, width)
+
+
+def surface_range(outline: Outline) -> float:
+    """Distance from the camera origin to the visible surface on the box-centre ray."""
+    ray = np.array([np.cos(outline.bearing_centre), np.sin(outline.bearing_centre)])
+    rel = outline.points - outline.origin
+    along = rel @ ray
+    across = rel @ np.array([-ray[1], ray[0]])
+    near = np.abs(across) <= 0.1
+    return float(np.median(along[near])) if near.any() else float(np.min(along))
+
+
+def scale_outline(outline: Outline, factor: float) -> Outline:
+    """The outline with its ranges from the camera origin scaled (a depth-scale correction)."""
+    pts = outline.origin + factor * (outline.points - outline.origin)
+    return Outline(pts, outline.origin, outline.bearing_left, outline.bearing_right, outline.bearing_centre,
+                   outline.truncated_left, outline.truncated_right, outline.columns,
+                   None if outline.depths is None else outline.depths * factor)

@@ -1,0 +1,128 @@
+"""Negative evidence (graphmap mode): confirmed objects that should have been seen but were not are
+removed.
+
+Per camera frame, for every confirmed object not detected in the frame (`expected_visible`):
+
+- in the camera frustum: its centre, on a horizontal ray at the camera's height, projects at least
+  `edge_margin_px` inside the image width, in front of the camera;
+- within range: the expected visible surface (centre range minus half the prior's width) lies inside the
+  depth gate and within `max_range_m`;
+- not occluded: the measured depth around its projected column at the horizon row is not notably nearer
+  than that surface (`occlusion_margin_m`); no valid depth counts as unknown (not expected).
+
+The time the object is expected but not detected accumulates (each frame counts its gap to the previous
+one, at most `max_frame_gap_s`); a detection resets it. Past `dynamic_horizon_s` (dynamic classes, e.g.
+person) or `static_horizon_s` (static ones) the object is removed. A dynamic object whose estimate has
+moved more than `moving_m` since it was confirmed is being tracked (a walking person): it is removed once
+not detected for `moving_unseen_s`, in view or not, since its position is unknown once it is not seen.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from graphmap.semantic.objects import ConfirmedObject
+
+NS = 1_000_000_000
+
+
+def project_to_image(xy_map: np.ndarray, t_map_optical: np.ndarray, k: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Columns u and optical depths z of map points on the horizontal plane of the optical centre."""
+    pts = np.column_stack([np.asarray(xy_map, float).reshape(-1, 2),
+                           np.full(len(np.asarray(xy_map).reshape(-1, 2)), t_map_optical[2, 3])])
+    p = (pts - t_map_optical[:3, 3]) @ t_map_optical[:3, :3]
+    z = p[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = k[0, 0] * p[:, 0] / z + k[0, 1] * p[:, 1] / z + k[0, 2]
+        v = k[1, 1] * p[:, 1] / z + k[1, 2]
+    return np.where(z > 0, u, np.nan), z, np.where(z > 0, v, np.nan)
+
+
+def depth_at_columns(depth_m: np.ndarray, u: np.ndarray, v: np.ndarray, scale_uv: tuple[float, float],
+                     half_px: int = 2) -> np.ndarray:
+    """Median valid depth of a (2 half_px + 1)-square patch per colour pixel (u, v); NaN where none."""
+    h, w = depth_m.shape
+    out = np.full(len(u), np.nan)
+    for i, (uu, vv) in enumerate(zip(np.asarray(u, float), np.asarray(v, float))):
+        if not (np.isfinite(uu) and np.isfinite(vv)):
+            continue
+        c = int(round((uu + 0.5) * scale_uv[0] - 0.5))
+        r = int(round((vv + 0.5) * scale_uv[1] - 0.5))
+        patch = depth_m[max(r - half_px, 0):min(r + half_px + 1, h),
+                        max(c - half_px, 0):min(c + half_px + 1, w)]
+        vals = patch[np.isfinite(patch) & (patch > 0)]
+        if vals.size:
+            out[i] = float(np.median(vals))
+    return out
+
+
+def expected_visible(xy_map: np.ndarray, half_depth_m: np.ndarray, t_map_optical: np.ndarray, k: np.ndarray,
+                     width: int, depth_m: np.ndarray, scale_uv: tuple[float, float], min_m: float,
+                     max_m: float,
+                     edge_margin_px: float, occlusion_margin_m: float) -> np.ndarray:
+    """Mask of map points (object centres) the camera should see now: in frustum, in range, not occluded."""
+    u, z, v = project_to_image(xy_map, t_map_optical, k)
+    surface = z - np.asarray(half_depth_m, float)
+    in_view = np.isfinite(u) & (u >= edge_margin_px) & (u <= width - 1 - edge_margin_px)
+    in_view &= (surface >= min_m) & (surface <= max_m)
+    measured = np.full(len(u), np.nan)
+    if in_view.any():
+        measured[in_view] = depth_at_columns(depth_m, u[in_view], v[in_view], scale_uv)
+    return in_view & np.isfinite(measured) & (measured >= surface - occlusion_margin_m)
+
+
+@dataclass
+class _Track:
+    origin: tuple[float, float]
+    unseen_s: float = 0.0
+    last_frame_ns: int | None = None
+    last_detected_ns: int = 0
+    moving: bool = False
+
+
+@dataclass
+class NegativeEvidence:
+    """Per-object unseen-while-expected time; decides removals."""
+
+    dynamic_horizon_s: float
+    static_horizon_s: float
+    max_frame_gap_s: float
+    moving_m: float
+    moving_unseen_s: float
+    tracks: dict[int, _Track] = field(default_factory=dict)
+
+    def update(self, objects: list[ConfirmedObject], detected: set[int], expected: np.ndarray,
+               stamp_ns: int) -> list[tuple[int, str]]:
+        """One frame: `objects` confirmed now, ids `detected` in this frame, `expected` mask over
+        `objects`; returns (id, reason) of the objects to remove."""
+        remove: list[tuple[int, str]] = []
+        alive = set()
+        for obj, exp in zip(objects, np.asarray(expected, bool).tolist()):
+            alive.add(obj.id)
+            tr = self.tracks.get(obj.id)
+            if tr is None:
+                tr = self.tracks[obj.id] = _Track((obj.x, obj.y), last_detected_ns=obj.last_seen_ns)
+            gap = 0.0 if tr.last_frame_ns is None else min(max(stamp_ns - tr.last_frame_ns, 0) / NS,
+                                                            self.max_frame_gap_s)
+            tr.last_frame_ns = stamp_ns
+            if obj.dynamic and np.hypot(obj.x - tr.origin[0], obj.y - tr.origin[1]) > self.moving_m:
+                tr.moving = True
+            if obj.id in detected:
+                tr.unseen_s = 0.0
+                tr.last_detected_ns = max(tr.last_detected_ns, obj.last_seen_ns, stamp_ns)
+                continue
+            if exp:
+                tr.unseen_s += gap
+            horizon = self.dynamic_horizon_s if obj.dynamic else self.static_horizon_s
+            if tr.unseen_s > horizon:
+                remove.append((obj.id, "not seen while in view"))
+            elif tr.moving and (stamp_ns - max(tr.last_detected_ns, obj.last_seen_ns)) / NS \
+                    > self.moving_unseen_s:
+                remove.append((obj.id, "moving object lost"))
+        for oid in list(self.tracks):
+            if oid not in alive:
+                del self.tracks[oid]
+        return remove

@@ -1,0 +1,174 @@
+"""LiDAR-corrected range of the visible surface (graphmap mode).
+
+The D435's depth error grows with z^2 and carries a scale error (datasheet: <= 2 % at 2 m); a 2D LiDAR
+measures range to ~1-2 cm at any distance, but only in its plane (objects must be tall enough to cross
+it). Per detection, every point of the visible outline (`centre.surface_outline`) is looked up in the
+scan nearest in time: the beam at its bearing from the laser (plus `beams` neighbours; the return
+closest to the depth range). A return that agrees with the depth range within the gate
+(max(gate_m, gate_sigma x sigma)) is fused by inverse-variance weighting; a disagreeing one (the LiDAR
+passes over a low object, or sees something else) is ignored. The outline is then rescaled about the
+camera by the median fused / depth range ratio of the agreeing points.
+
+`DepthScale` keeps a robust running estimate of the depth scale (median of the LiDAR / depth ratios of
+agreeing points, one per detection): detections without agreeing returns are corrected by it.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from graphmap.records import Scan
+
+
+def depth_sigma(z: np.ndarray, sigma_per_m2: float, scale_sigma: float) -> np.ndarray:
+    """1-sigma depth error at range z: random (k z^2) and scale (s z) parts in quadrature."""
+    z = np.asarray(z, float)
+    return np.hypot(sigma_per_m2 * z * z, scale_sigma * z)
+
+
+def returns_at(points_map: np.ndarray, laser_pose: np.ndarray, scan: Scan,
+               beams: int, with_index: bool = False) -> tuple[np.ndarray, ...]:
+    """For map points (n, 2): (range from the laser, the scan's range at their bearing (NaN: none), unit
+    beam directions (n, 2) in the map). Of the beam at the bearing and `beams` on each side, the valid
+    return closest to the point's range is taken."""
+    pts = np.asarray(points_map, float).reshape(-1, 2)
+    lx, ly, lyaw = (float(v) for v in laser_pose)
+    rel = pts - [lx, ly]
+    rho = np.hypot(rel[:, 0], rel[:, 1])
+    bearing = np.arctan2(rel[:, 1], rel[:, 0]) - lyaw
+    ranges = np.asarray(scan.ranges, float)
+    n = len(ranges)
+    out = np.full(len(pts), np.nan)
+    if n == 0 or scan.angle_increment == 0:
+        dirs = rel / np.maximum(rho, 1e-9)[:, None]
+        return (rho, out, dirs, np.full(len(pts), -1)) if with_index else (rho, out, dirs)
+    full = abs(n * scan.angle_increment - 2 * np.pi) < 1e-6
+    rel_angle = bearing - scan.angle_min
+    if full:
+        rel_angle = rel_angle % (2 * np.pi)
+    else:
+        rel_angle = (rel_angle + np.pi) % (2 * np.pi) - np.pi
+    centre = np.rint(rel_angle / scan.angle_increment).astype(np.int64)
+    idx = centre[:, None] + np.arange(-beams, beams + 1)[None, :]
+    if full:
+        idx %= n
+        inside = np.ones(idx.shape, bool)
+    else:
+        inside = (idx >= 0) & (idx < n)
+        idx = np.clip(idx, 0, n - 1)
+    r = ranges[idx]
+    ok = inside & np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
+    diff = np.where(ok, np.abs(r - rho[:, None]), np.inf)
+    best = np.argmin(diff, axis=1)
+    got = np.isfinite(diff[np.arange(len(pts)), best])
+    out[got] = r[np.arange(len(pts)), best][got]
+    dirs = rel / np.maximum(rho, 1e-9)[:, None]
+    if with_index:
+        return rho, out, dirs, np.where(got, idx[np.arange(len(pts)), best], -1)
+    return rho, out, dirs
+
+
+def fuse_ranges(rho_depth: np.ndarray, rho_lidar: np.ndarray, sigma_depth: np.ndarray, sigma_lidar: float,
+                gate_m: float, gate_sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse-variance fusion where the LiDAR agrees: (fused ranges, agree mask). Disagreeing or missing
+    returns leave the depth range."""
+    rho_depth = np.asarray(rho_depth, float)
+    rho_lidar = np.asarray(rho_lidar, float)
+    sd = np.asarray(sigma_depth, float)
+    gate = np.maximum(gate_m, gate_sigma * np.hypot(sd, sigma_lidar))
+    agree = np.isfinite(rho_lidar) & (np.abs(rho_lidar - rho_depth) <= gate)
+    wd, wl = 1.0 / np.maximum(sd, 1e-9) ** 2, 1.0 / sigma_lidar ** 2
+    fused = np.where(agree, (wd * rho_depth + wl * np.where(agree, rho_lidar, 0.0)) / (wd + wl), rho_depth)
+    return fused, agree
+
+
+class DepthScale:
+    """Running robust estimate of the depth scale (LiDAR range / depth range) from agreeing points."""
+
+    def __init__(self, keep: int = 300, min_samples: int = 20) -> None:
+        self.samples: deque[float] = deque(maxlen=keep)
+        self.min_samples = min_samples
+
+    def add(self, ratio: float) -> None:
+        if np.isfinite(ratio):
+            self.samples.append(float(ratio))
+
+    @property
+    def factor(self) -> float:
+        """Multiply depth ranges by this (1 until enough samples)."""
+        if len(self.samples) < self.min_samples:
+            return 1.0
+        return float(np.median(self.samples))
+
+
+def lidar_scale(points_base: np.ndarray, origin_base: np.ndarray, base_pose: np.ndarray,
+                laser_pose_map: np.ndarray, scan: Scan, depth_sigma_per_m2: float, depth_scale_sigma: float,
+                lidar_sigma_m: float, gate_m: float, gate_sigma: float, beams: int,
+                min_points: int = 3) -> tuple[float | None, float | None, np.ndarray]:
+    """Range correction of one outline: (factor on camera ranges from fusion, raw LiDAR / depth ratio,
+    beam indices of the agreeing points); factors None when fewer than `min_points` agree."""
+    c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
+    rot = np.array([[c, -s], [s, c]])
+    pts_map = np.asarray(points_base, float) @ rot.T + base_pose[:2]
+    cam_map = rot @ np.asarray(origin_base, float) + base_pose[:2]
+    rho_l_d, rho_l, dirs, beam = returns_at(pts_map, laser_pose_map, scan, beams, with_index=True)
+    z_cam = np.linalg.norm(pts_map - cam_map, axis=1)
+    fused, agree = fuse_ranges(rho_l_d, rho_l, depth_sigma(z_cam, depth_sigma_per_m2, depth_scale_sigma),
+                               lidar_sigma_m, gate_m, gate_sigma)
+    n = int(agree.sum())
+    if n < min_points:
+        return None, None, beam[agree]
+    laser_xy = np.asarray(laser_pose_map[:2], float)
+    p_fused = laser_xy + fused[agree, None] * dirs[agree]
+    p_lidar = laser_xy + rho_l[agree, None] * dirs[agree]
+    z0 = np.maximum(z_cam[agree], 1e-6)
+    factor = float(np.median(np.linalg.norm(p_fused - cam_map, axis=1) / z0))
+    raw = float(np.median(np.linalg.norm(p_lidar - cam_map, axis=1) / z0))
+    return factor, raw, beam[agree]
+
+
+def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams: int = 180) -> np.ndarray:
+    """Indices of the beams connected to the `seeds` (neighbouring valid returns whose ranges differ by
+    less than `jump_m` + 1 % of the range): the object's silhouette in the laser plane, also where it
+    leaves the camera's view. Empty without seeds."""
+    seeds = np.unique(np.asarray(seeds, np.int64))
+    seeds = seeds[seeds >= 0]
+    r = np.asarray(scan.ranges, float)
+    n = len(r)
+    if len(seeds) == 0 or n == 0:
+        return np.zeros(0, np.int64)
+    full = abs(n * scan.angle_increment - 2 * np.pi) < 1e-6
+    valid = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
+    member = np.zeros(n, bool)
+    member[seeds] = valid[seeds]
+    for step in (1, -1):
+        for s0 in seeds.tolist():
+            i, count = s0, 0
+            while count < max_beams:
+                j = i + step
+                if full:
+                    j %= n
+                elif not 0 <= j < n:
+                    break
+                if not valid[j]:
+                    k = j + step  # one dropout is bridged
+                    k = k % n if full else k
+                    if not (0 <= k < n) or not valid[k] or abs(r[k] - r[i]) > jump_m + 0.01 * r[i]:
+                        break
+                    j = k
+                elif abs(r[j] - r[i]) > jump_m + 0.01 * r[i]:
+                    break
+                if member[j]:
+                    break
+                member[j] = True
+                i, count = j, count + 1
+    return np.flatnonzero(member)
+
+
+def beam_points(scan: Scan, idx: np.ndarray) -> np.ndarray:
+    """(n, 2) points of beams `idx` in the laser frame."""
+    ang = scan.angle_min + scan.angle_increment * np.asarray(idx, float)
+    r = np.asarray(scan.ranges, float)[idx]
+    return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)

@@ -1,0 +1,174 @@
+"""Object centre from the visible surface: synthetic prisms rendered by the simulator's camera (noise-free
+depth unless asked), boxes from their projected outline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graphmap.config import load_config
+from graphmap.geometry import quat_from_rpy, se3
+from graphmap.records import CameraInfo, Depth, Detection, Detections
+from graphmap.semantic.centre import (Outline, circle_fit, footprint_centre, rect_centre, round_centre,
+                                      surface_outline)
+from graphmap.semantic.projection import project_detections
+from graphmap.sim.camera import CameraModel, render
+from graphmap.sim.detector import object_outline, project
+from graphmap.sim.world import World, WorldObject
+
+CAM = CameraModel()
+BASE_Z = 0.30
+WALLS = np.array([[[-30, -30], [30, -30]], [[30, -30], [30, 30]], [[30, 30], [-30, 30]],
+                  [[-30, 30], [-30, -30]]], float)
+
+
+def t_base_optical() -> np.ndarray:
+    ext = {e.child: e for e in load_config().extrinsics}
+    link, opt = ext["camera_link"], ext["camera_color_optical_frame"]
+    return se3(np.array(link.xyz), quat_from_rpy(*link.rpy)) @ se3(np.array(opt.xyz), quat_from_rpy(*opt.rpy))
+
+
+def prism(cls: str, x: float, y: float, yaw: float, shape: str, length: float, width: float,
+          height: float, oid: int = 0) -> WorldObject:
+    radius = length / 2 if shape == "circle" else float(np.hypot(length, width) / 2)
+    return WorldObject(oid, cls, x, y, yaw, shape, radius, length, width, height, (120, 120, 120))
+
+
+def camera_frame(objects: list[WorldObject], base_pose: np.ndarray, stamp_ns: int = 0, score: float = 0.9,
+                 rng: np.random.Generator | None = None, walls: np.ndarray = WALLS
+                 ) -> tuple[Detections, Depth, CameraInfo]:
+    """Detections (exact projected boxes, clipped to the image) and the depth of a level camera."""
+    world = World("t", walls, tuple(objects), np.zeros((2, 2)))
+    t_bo = t_base_optical()
+    base_pose = np.asarray(base_pose, float)
+    c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
+    cam_xy = base_pose[:2] + np.array([[c, -s], [s, c]]) @ t_bo[:2, 3]
+    cam_pose = np.array([*cam_xy, base_pose[2]])
+    r = render(world, cam_pose, BASE_Z + t_bo[2, 3], 0.0, CAM)
+    depth = np.where(np.isfinite(r.depth), r.depth, 0.0).astype(np.float32)
+    if rng is not None:
+        depth = (depth + rng.normal(0.0, 1.0, depth.shape) * 0.0015 * depth ** 2).astype(np.float32)
+    tb = np.eye(4)
+    tb[:2, :2] = [[c, -s], [s, c]]
+    tb[:2, 3] = base_pose[:2]
+    tb[2, 3] = BASE_Z
+    dets = []
+    for obj in objects:
+        if r.visible_px.get(obj.id, 0) == 0:
+            continue
+        uv, z = project(object_outline(obj, 0.0), tb @ t_bo, CAM.k)
+        if np.any(z <= 0.05):
+            continue
+        x0, y0 = np.maximum(uv.min(axis=0), 0.0)
+        x1, y1 = np.minimum(uv.max(axis=0), [CAM.width - 1.0, CAM.height - 1.0])
+        dets.append(Detection(obj.class_id, score, (x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0))
+    info = CameraInfo("/ci", stamp_ns, "camera_color_optical_frame", CAM.width, CAM.height, CAM.k,
+                      np.zeros(5))
+    return (Detections("/det", stamp_ns, "camera_color_optical_frame", tuple(dets)),
+            Depth("/d", stamp_ns, "camera_color_optical_frame", depth), info)
+
+
+def centre_in_map(objects: list[WorldObject], base_pose: np.ndarray, length: float, width: float,
+                  rng: np.random.Generator | None = None, walls: np.ndarray = WALLS) -> np.ndarray:
+    dets, depth, info = camera_frame(objects, base_pose, rng=rng, walls=walls)
+    d = dets.detections[0]
+    outline = surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), CAM.k, (1.0, 1.0), t_base_optical(), 0.8,
+                              0.2, float(np.hypot(length, width)) + 0.15, CAM.width)
+    assert outline is not None
+    centre = footprint_centre(outline, length, width)
+    assert centre is not None
+    c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
+    return np.array([[c, -s], [s, c]]) @ centre + np.asarray(base_pose[:2], float)
+
+
+def looking_at(target: tuple[float, float], distance: float, bearing: float) -> np.ndarray:
+    """Base pose `distance` from the target at `bearing` (map), facing it."""
+    x = target[0] + distance * np.cos(bearing)
+    y = target[1] + distance * np.sin(bearing)
+    return np.array([x, y, bearing + np.pi])
+
+
+def test_table_centre_from_two_viewpoints_is_the_footprint_centre():
+    # a 1.4 x 0.8 table (prior: 1.5 x 0.85); the box-centre depth lands on the face seen, 0.4-0.7 m short
+    table = prism("dining table", 2.0, 1.0, 0.1, "box", 1.4, 0.8, 0.75)
+    views = [looking_at((2.0, 1.0), 3.0, -np.pi / 2 + 0.1), looking_at((2.0, 1.0), 3.2, np.pi + 0.1)]
+    truth = np.array([2.0, 1.0])
+    estimates = [centre_in_map([table], v, 1.5, 0.85) for v in views]
+    for e in estimates:
+        assert np.linalg.norm(e - truth) < 0.12  # prior size error: (1.5 - 1.4) / 2, (0.85 - 0.8) / 2
+    assert np.linalg.norm(np.mean(estimates, axis=0) - truth) < 0.1
+    cfg = load_config(overrides=["semantic.mode=paper"]).semantic
+    for v in views:  # the paper's box-centre depth: the visible face
+        dets, depth, info = camera_frame([table], v)
+        (o,) = project_detections(dets, depth, info, t_base_optical(), v, cfg.depth)
+        assert np.hypot(o.x - truth[0], o.y - truth[1]) > 0.3
+
+
+def test_oblique_table_picks_the_orientation_that_fits():
+    table = prism("dining table", 0.0, 0.0, 0.6, "box", 1.5, 0.85, 0.75)
+    for bearing in (-2.0, -0.9, 0.4, 2.5):
+        e = centre_in_map([table], looking_at((0.0, 0.0), 3.0, bearing), 1.5, 0.85)
+        assert np.linalg.norm(e) < 0.1
+
+
+@pytest.mark.parametrize("bearing", [0.0, 1.3, -2.4])
+def test_round_objects_are_pushed_back_by_their_radius(bearing: float):
+    chair = prism("chair", 1.0, -1.0, 0.0, "circle", 0.5, 0.5, 0.9)
+    e = centre_in_map([chair], looking_at((1.0, -1.0), 2.5, bearing), 0.55, 0.5, rng=np.random.default_rng(3))
+    assert np.linalg.norm(e - [1.0, -1.0]) < 0.05
+
+
+def test_background_beside_the_object_is_not_part_of_its_surface():
+    # a plant in front of a wall 1 m behind it: the wall inside the box must not pull the centre back
+    plant = prism("potted plant", 3.0, 0.0, 0.0, "circle", 0.4, 0.4, 1.0)
+    walls = np.concatenate([WALLS, np.array([[[4.0, -3.0], [4.0, 3.0]]])])
+    e = centre_in_map([plant], np.array([0.0, 0.0, 0.0]), 0.4, 0.4, walls=walls)
+    assert np.linalg.norm(e - [3.0, 0.0]) < 0.05
+
+
+def test_circle_fit_recovers_a_partly_seen_arc():
+    centre, r = np.array([3.0, 0.5]), 0.25
+    facing = np.arctan2(-centre[1], -centre[0])  # the arc point nearest to a camera at the origin
+    ang = facing + np.linspace(-0.3, 1.2, 25)  # one side cut by the image border
+    pts = centre + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    c = circle_fit(pts, np.zeros(2), r)
+    assert c is not None and np.linalg.norm(c - centre) < 1e-3
+    assert circle_fit(pts[:2], np.zeros(2), r) is None
+
+
+def test_round_centre_is_bounded_by_the_prior():
+    # a wide box (the detector's box is twice the object) cannot push the centre beyond half the length
+    pts = np.array([[2.0, y] for y in np.linspace(-0.1, 0.1, 11)])
+    outline = Outline(pts, np.zeros(2), 0.4, -0.4, 0.0)
+    c = round_centre(outline, 0.5, 0.4)
+    assert c is not None and 2.2 - 1e-9 <= c[0] <= 2.25 + 1e-9
+
+
+def test_face_on_table_is_pushed_back_by_its_hidden_side():
+    pts = np.array([[2.0, y] for y in np.linspace(-0.7, 0.7, 29)])  # a 1.4 m face, seen whole, face-on
+    whole = Outline(pts, np.zeros(2), float(np.arctan2(0.7, 2.0)), float(np.arctan2(-0.7, 2.0)), 0.0)
+    c = rect_centre(whole, 1.5, 0.85)
+    assert c[0] == pytest.approx(2.425, abs=0.03) and abs(c[1]) < 0.03
+    end = Outline(pts[10:19], np.zeros(2), float(np.arctan2(0.2, 2.0)), float(np.arctan2(-0.2, 2.0)), 0.0)
+    c = rect_centre(end, 1.5, 0.4)  # a 0.4 m end face: the long side runs away from the camera
+    assert c[0] == pytest.approx(2.75, abs=0.03)
+
+
+def test_chair_behind_a_table_is_not_placed_on_the_table():
+    # seen from the west, the table (lower, larger box) hides the chair's lower part
+    table = prism("dining table", 2.0, 0.0, 0.0, "box", 1.4, 0.8, 0.75, oid=0)
+    chair = prism("chair", 3.2, 0.05, 0.0, "circle", 0.5, 0.5, 0.9, oid=1)
+    pose = np.array([-2.5, 0.0, 0.0])
+    dets, depth, info = camera_frame([table, chair], pose)
+    by_class = {d.class_id: d for d in dets.detections}
+    d, t = by_class["chair"], by_class["dining table"]
+    args = (CAM.k, (1.0, 1.0), t_base_optical(), 0.8, 0.2, float(np.hypot(0.55, 0.5)) + 0.15, CAM.width)
+    table_outline = surface_outline(depth.depth_m, (t.cx, t.cy, t.w, t.h), *args[:-2],
+                                    float(np.hypot(1.5, 0.85)) + 0.15, CAM.width)
+    naive = surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), *args)
+    fixed = surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), *args, occluders=[table_outline])
+    assert naive is not None and fixed is not None
+    to_map = np.array([pose[0], pose[1]])
+    c_naive, c_fixed = footprint_centre(naive, 0.55, 0.5), footprint_centre(fixed, 0.55, 0.5)
+    assert np.linalg.norm(c_fixed + to_map - [3.2, 0.05]) < 0.06
+    assert np.linalg.norm(c_naive + to_map - [3.2, 0.05]) > 0.3  # the table's face, a radius behind

@@ -1,0 +1,84 @@
+"""Negative evidence: when a confirmed object should have been seen (frustum, range, occlusion) and the
+unseen-while-expected horizons for dynamic and static classes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from graphmap.semantic.evidence import NegativeEvidence, expected_visible
+from graphmap.semantic.objects import ConfirmedObject
+from graphmap.semantic.projection import planar_to_matrix
+
+from test_semantic_centre import CAM, t_base_optical
+
+NS = 1_000_000_000
+
+
+def visible(xy: list[tuple[float, float]], depth_value: float, base_pose=(0.0, 0.0, 0.0)) -> np.ndarray:
+    depth = np.full((CAM.height, CAM.width), depth_value, np.float32)
+    t_map_optical = planar_to_matrix(np.array(base_pose, float)) @ t_base_optical()
+    return expected_visible(np.array(xy, float), np.full(len(xy), 0.25), t_map_optical, CAM.k, CAM.width,
+                            depth, (1.0, 1.0), 0.3, 5.0, 20.0, 0.3)
+
+
+def test_in_view_not_occluded_is_expected():
+    # 3 m ahead of the camera (at x = 0.3): the depth shows the wall 6 m away, or the object itself
+    assert visible([(3.3, 0.0)], 6.0).tolist() == [True]
+    assert visible([(3.3, 0.0)], 3.0 - 0.25).tolist() == [True]
+
+
+def test_occluded_is_not_expected():
+    assert visible([(3.3, 0.0)], 1.0).tolist() == [False]  # something 1 m ahead hides it
+
+
+def test_outside_frustum_or_range_is_not_expected():
+    pts = [(3.3, 3.0), (-3.0, 0.0), (7.0, 0.0), (0.45, 0.0)]  # beside, behind, beyond 5 m, too close
+    assert visible(pts, 6.0).tolist() == [False, False, False, False]
+
+
+def test_no_valid_depth_is_unknown():
+    assert visible([(3.3, 0.0)], 0.0).tolist() == [False]
+
+
+def obj(oid: int, dynamic: bool, x: float = 3.3, y: float = 0.0, last_ns: int = 0) -> ConfirmedObject:
+    return ConfirmedObject(oid, "person" if dynamic else "chair", x, y, 0.0, 0.8, 10, 0, last_ns,
+                           dynamic=dynamic)
+
+
+def test_horizons_for_dynamic_and_static_objects():
+    ev = NegativeEvidence(dynamic_horizon_s=2.0, static_horizon_s=30.0, max_frame_gap_s=0.2, moving_m=1.0,
+                          moving_unseen_s=2.0)
+    objects = [obj(1, True), obj(2, False), obj(3, True)]
+    removed_at: dict[int, float] = {}
+    for i in range(1, 15 * 40):
+        t = i / 15
+        alive = [o for o in objects if o.id not in removed_at]
+        expected = np.array([o.id != 3 for o in alive])  # 3 is occluded / outside the view all along
+        for oid, reason in ev.update(alive, set(), expected, round(t * NS)):
+            removed_at[oid] = t
+            assert reason == "not seen while in view"
+    assert 2.0 < removed_at[1] < 2.2
+    assert 30.0 < removed_at[2] < 30.2
+    assert 3 not in removed_at
+
+
+def test_a_detection_resets_the_unseen_time():
+    ev = NegativeEvidence(2.0, 30.0, 0.2, 1.0, 2.0)
+    person = obj(1, True)
+    for i in range(1, 15 * 10):
+        detected = {1} if i % 20 == 0 else set()  # seen every 1.33 s
+        assert ev.update([person], detected, np.array([True]), round(i / 15 * NS)) == []
+
+
+def test_a_tracked_walker_is_dropped_when_lost_even_out_of_view():
+    ev = NegativeEvidence(2.0, 30.0, 0.2, moving_m=1.0, moving_unseen_s=2.0)
+    walker = obj(1, True, x=0.0)
+    ev.update([walker], {1}, np.array([True]), 0)
+    walker = obj(1, True, x=1.5, last_ns=NS)  # it walked 1.5 m while tracked
+    ev.update([walker], {1}, np.array([True]), NS)
+    out = []
+    for i in range(1, 60):
+        out = ev.update([walker], set(), np.array([False]), NS + round(i / 15 * NS))
+        if out:
+            break
+    assert out == [(1, "moving object lost")] and 2.0 < i / 15 < 2.2

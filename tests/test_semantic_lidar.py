@@ -1,0 +1,94 @@
+"""LiDAR range correction: beam lookup at a bearing, the fusion gate, the outline's scale correction,
+the running depth scale and the silhouette cluster."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graphmap.records import Scan
+from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, depth_sigma, fuse_ranges,
+                                     lidar_scale, returns_at)
+
+N = 360
+
+
+def scan(ranges: np.ndarray, stamp_ns: int = 0) -> Scan:
+    return Scan("/scan", stamp_ns, "laser", -np.pi, 2 * np.pi / N, 0.1, 20.0, np.asarray(ranges, np.float32))
+
+
+def beam(angle: float) -> int:
+    return int(round((angle + np.pi) / (2 * np.pi / N))) % N
+
+
+def test_returns_at_looks_up_the_beam_at_the_bearing():
+    r = np.full(N, 8.0)
+    r[beam(0.5)] = 3.0
+    laser = np.array([1.0, 2.0, 0.25])  # laser pose in the map
+    p = laser[:2] + 3.0 * np.array([np.cos(0.75), np.sin(0.75)])  # bearing 0.5 in the laser frame
+    rho, got, _ = returns_at(p[None, :], laser, scan(r), beams=0)
+    assert rho[0] == pytest.approx(3.0) and got[0] == pytest.approx(3.0)
+    r2 = r.copy()
+    r2[beam(0.5)] = np.nan  # a dropout: a neighbour beam within the window is taken
+    _, got, _ = returns_at(p[None, :], laser, scan(r2), beams=1)
+    assert got[0] == pytest.approx(8.0)
+
+
+def test_fusion_gate_fuses_an_agreeing_return_and_ignores_a_disagreeing_one():
+    depth = np.array([3.05, 3.05, 3.05])
+    lidar = np.array([3.00, 3.50, np.nan])  # agrees, the wall behind a low object, no return
+    sd = depth_sigma(depth, 0.002, 0.01)
+    fused, agree = fuse_ranges(depth, lidar, sd, 0.02, gate_m=0.3, gate_sigma=3.0)
+    assert agree.tolist() == [True, False, False]
+    wd, wl = 1 / sd[0] ** 2, 1 / 0.02 ** 2
+    assert fused[0] == pytest.approx((wd * 3.05 + wl * 3.0) / (wd + wl))
+    assert 3.0 < fused[0] < 3.025  # the LiDAR (2 cm) outweighs the depth (~4 cm at 3 m)
+    assert fused[1:].tolist() == depth[1:].tolist()
+
+
+def test_gate_grows_with_the_depth_noise():
+    far = np.array([9.0])
+    sd = depth_sigma(far, 0.002, 0.01)  # ~0.18 m at 9 m
+    _, agree = fuse_ranges(far, far - 0.4, sd, 0.02, gate_m=0.3, gate_sigma=3.0)
+    assert agree[0]
+
+
+def test_lidar_scale_removes_a_depth_scale_bias():
+    # an object face 3 m ahead (laser at the base origin, camera 0.3 m ahead of it); depth reads 1.5 % long
+    ys = np.linspace(-0.2, 0.2, 9)
+    cam = np.array([0.3, 0.0])
+    true_pts = np.stack([np.full_like(ys, 3.3), ys], axis=1)
+    biased = cam + 1.015 * (true_pts - cam)
+    r = np.full(N, 10.0)
+    for p in true_pts:
+        r[beam(float(np.arctan2(p[1], p[0])))] = float(np.hypot(*p))
+    factor, raw, agreeing = lidar_scale(biased, cam, np.zeros(3), np.zeros(3), scan(r), 0.002, 0.01, 0.005,
+                                        0.3, 3.0, 1)
+    assert len(agreeing) >= 5
+    assert raw == pytest.approx(1 / 1.015, abs=0.003)
+    assert factor == pytest.approx(1 / 1.015, abs=0.004)
+    # a low object the LiDAR passes over: only the wall 10 m away -> no correction
+    factor, raw, agreeing = lidar_scale(biased, cam, np.zeros(3), np.zeros(3), scan(np.full(N, 10.0)), 0.002,
+                                        0.01, 0.005, 0.3, 3.0, 1)
+    assert factor is None and raw is None and len(agreeing) == 0
+
+
+def test_depth_scale_is_a_running_median():
+    s = DepthScale(keep=50, min_samples=5)
+    for v in (0.985, 0.986, 0.984):
+        s.add(v)
+    assert s.factor == 1.0  # not enough evidence yet
+    for v in (0.985, 0.985, 2.0):
+        s.add(v)
+    assert s.factor == pytest.approx(0.985, abs=1e-3)
+
+
+def test_beam_cluster_follows_the_object_and_stops_at_range_jumps():
+    r = np.full(N, 9.0)
+    obj = [beam(a) for a in np.deg2rad(np.arange(-6, 7))]  # an object 13 beams wide at ~3 m
+    r[obj] = 3.0 + 0.01 * np.arange(len(obj))
+    r[obj[4]] = np.nan  # one dropout is bridged
+    idx = beam_cluster(scan(r), np.array(obj[6:8]))
+    assert set(idx.tolist()) == set(obj) - {obj[4]}
+    pts = beam_points(scan(r), idx)
+    assert np.all(np.abs(np.hypot(pts[:, 0], pts[:, 1]) - 3.06) < 0.07)

@@ -1,0 +1,112 @@
+"""The composed mapper in graphmap mode: footprint centres end in the map, refinement keeps working through
+re-anchoring, modes switch the parts, removed objects are reported."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graphmap.config import load_config
+from graphmap.records import Detections
+from graphmap.semantic.mapper import SemanticMapper
+from graphmap.semantic.objects import objects_to_json, removed_to_json
+
+from test_semantic_centre import camera_frame, prism, t_base_optical
+
+NS = 1_000_000_000
+CHAIR = prism("chair", 3.0, 0.5, 0.0, "circle", 0.5, 0.5, 0.9)
+
+
+def run_frames(mapper: SemanticMapper, poses: list[np.ndarray], t0: float = 0.0, keyframe: int = 0,
+               keyframe_pose: np.ndarray | None = None, objects: list | None = None,
+               believed: list[np.ndarray] | None = None) -> None:
+    """Frames at 15 Hz rendered from the true `poses`; the mapper is told `believed` poses (default true)."""
+    kf_pose = np.zeros(3) if keyframe_pose is None else keyframe_pose
+    for i, pose in enumerate(poses):
+        stamp = round((t0 + i / 15) * NS)
+        dets, depth, info = camera_frame(objects if objects is not None else [CHAIR], pose, stamp)
+        told = pose if believed is None else believed[i]
+        mapper.add_frame(dets, depth, info, t_base_optical(), told, keyframe, kf_pose)
+
+
+def test_graphmap_mode_maps_the_footprint_centre():
+    mapper = SemanticMapper(load_config().semantic)
+    run_frames(mapper, [np.array([0.0, 0.0, 0.1])] * 12)
+    (obj,) = mapper.objects()
+    assert np.hypot(obj.x - 3.0, obj.y - 0.5) < 0.05
+    assert obj.confirmed_ns == round(9 / 15 * NS)  # the 10th sighting
+    paper = SemanticMapper(load_config(overrides=["semantic.mode=paper"]).semantic)
+    run_frames(paper, [np.array([0.0, 0.0, 0.1])] * 12)
+    (p,) = paper.objects()
+    assert np.hypot(p.x - 3.0, p.y - 0.5) > 0.2  # the visible surface, a radius short
+    assert p.anchor is None  # paper: frozen anchoring
+
+
+def test_refined_pose_survives_reanchoring():
+    cfg = load_config().semantic
+    assert cfg.refine_positions and cfg.anchoring == "anchored"
+    mapper = SemanticMapper(cfg)
+    kf = np.array([0.5, -0.2, 0.05])
+    true = np.array([0.0, 0.0, 0.1])
+    # promoted from 10 frames whose believed pose is 0.3 m off, then 40 frames with the right pose
+    run_frames(mapper, [true] * 10, keyframe=3, keyframe_pose=kf, believed=[true + [0.0, 0.3, 0.0]] * 10)
+    promoted = mapper.objects()[0]
+    assert promoted.y > 0.7
+    run_frames(mapper, [true] * 40, t0=10 / 15, keyframe=3, keyframe_pose=kf)
+    refined = mapper.objects()[0]
+    assert abs(refined.y - 0.5) < abs(promoted.y - 0.5) - 0.15  # the running mean moved it
+    poses = np.zeros((5, 3))
+    poses[3] = kf
+    mapper.reanchor(poses)  # the graph did not move: the refined pose must stay
+    again = mapper.objects()[0]
+    assert (again.x, again.y) == pytest.approx((refined.x, refined.y), abs=1e-9)
+    assert again.anchor is not None and again.anchor.keyframe == 3
+    moved = poses.copy()
+    moved[3] = kf + [1.0, 0.0, 0.0]
+    mapper.reanchor(moved)  # a loop closure moved the keyframe by 1 m: the object rides along
+    after = mapper.objects()[0]
+    assert (after.x, after.y) == pytest.approx((refined.x + 1.0, refined.y), abs=1e-9)
+
+
+def test_mode_switch_and_individual_overrides():
+    paper = load_config(overrides=["semantic.mode=paper"]).semantic
+    assert not paper.refine_positions and paper.anchoring == "frozen"
+    assert not (paper.centre.enabled or paper.lidar.enabled or paper.evidence.enabled
+                or paper.revisit.enabled)
+    assert paper.confusion_ratio == 0
+    mixed = load_config(overrides=["semantic.mode=paper", "semantic.centre.enabled=true"]).semantic
+    assert mixed.centre.enabled and not mixed.refine_positions
+    gm = load_config(overrides=["semantic.evidence.enabled=false"]).semantic
+    assert gm.mode == "graphmap" and gm.refine_positions and not gm.evidence.enabled
+
+
+def test_a_person_who_left_is_removed_and_reported():
+    mapper = SemanticMapper(load_config().semantic)
+    person = prism("person", 3.0, 0.0, 0.0, "circle", 0.5, 0.5, 1.75)
+    pose = np.array([0.0, 0.0, 0.0])
+    run_frames(mapper, [pose] * 12, objects=[person])
+    (obj,) = mapper.objects()
+    assert obj.dynamic and obj.class_id == "person"
+    run_frames(mapper, [pose] * 45, t0=12 / 15, objects=[])  # 3 s of an empty view (the wall behind)
+    assert mapper.objects() == []
+    (gone,) = mapper.removed()
+    assert gone.obj.id == obj.id and gone.reason == "not seen while in view"
+    assert 2.0 < (gone.removed_ns - round(11 / 15 * NS)) / NS < 2.5  # the 2 s dynamic horizon
+    doc = objects_to_json(mapper.objects(), 0, mapper.removed())
+    assert doc["removed"] == removed_to_json(mapper.removed())
+    assert doc["removed"][0]["removed_ns"] == gone.removed_ns and doc["removed"][0]["class"] == "person"
+
+
+def test_a_chair_out_of_view_is_kept():
+    mapper = SemanticMapper(load_config(overrides=["semantic.evidence.static_horizon_s=1.0"]).semantic)
+    run_frames(mapper, [np.array([0.0, 0.0, 0.0])] * 12)
+    run_frames(mapper, [np.array([0.0, 0.0, np.pi])] * 45, t0=1.0)  # turned away
+    assert len(mapper.objects()) == 1 and mapper.removed() == []
+
+
+def test_no_detections_frame_is_harmless():
+    mapper = SemanticMapper(load_config().semantic)
+    dets, depth, info = camera_frame([], np.zeros(3))
+    up = mapper.add_frame(Detections("/det", 0, "camera_color_optical_frame", ()), depth, info,
+                          t_base_optical(), np.zeros(3), 0, np.zeros(3))
+    assert up.object_ids == () and mapper.objects() == []
