@@ -50,3 +50,19 @@ def test_bad_model_is_a_one_line_error(sim_dir: Path, tmp_path: Path, capsys):
                  f"detector.model={junk}"]) == 2
     err = capsys.readouterr().err
     assert "junk.onnx" in err and len(err.strip().splitlines()) == 1
+
+
+def test_end_to_end_objects_against_ground_truth(sim_dir: Path, tmp_path: Path):
+    """Graphmap mode places the objects it confirms on their true footprint centres; paper mode does not."""
+    from graphmap.evaluation.objects import evaluate_objects, load_estimates, load_ground_truth
+
+    scores = {}
+    for mode in ("graphmap", "paper"):
+        run = tmp_path / mode
+        assert main(["run", str(sim_dir / "sample.mcap"), "--out", str(run), "--no-progress",
+                     "--set", f"semantic.mode={mode}"]) == 0
+        scores[mode] = evaluate_objects(load_estimates(run), load_ground_truth(sim_dir))["static"]["overall"]
+    ours, paper = scores["graphmap"], scores["paper"]
+    assert ours["tp"] >= 3 and ours["precision"] >= 0.9 and ours["duplicates"] == 0
+    assert ours["rmse_m"] <= 0.12
+    assert paper["rmse_m"] > ours["rmse_m"]
