@@ -11,7 +11,6 @@ sampling + np.unique per scan, kept below as `render_occupancy_halfcell`), and h
 from __future__ import annotations
 
 import argparse
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from graphmap.io.carmen import read_laser_poses
 from graphmap.io.source import open_source
 from graphmap.occupancy import OccupancyGrid, OccupancyParams, ScanRays, render_occupancy, scan_rays
 from graphmap.records import Scan
+from timing import median_ms  # bench/timing.py
 
 LOG = Path(__file__).resolve().parents[2] / "shared" / "data" / "slam" / "intel_kf910_gmapping.clf"
 
@@ -90,13 +90,6 @@ def render_occupancy_halfcell(scans: Sequence[ScanRays], params: OccupancyParams
     return OccupancyGrid(log_odds.reshape(shape).astype(np.float64), origin, params.resolution)
 
 
-def median_ms(fn, runs: int) -> float:
-    times = []
-    for _ in range(runs):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return 1e3 * float(np.median(times))
 
 
 def main() -> None:

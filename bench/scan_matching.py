@@ -30,6 +30,7 @@ from graphmap.factors.scan_matching import LocalMap, MatchParams, match_scan, sc
 from graphmap.geometry import se2_between, se2_compose
 from graphmap.io.source import open_source
 from graphmap.records import Odometry, Scan
+from timing import median_ms  # bench/timing.py
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "slam"
 LOG, RELATIONS = DATA / "intel_kf910_rawodom.clf", DATA / "intel.relations"
@@ -49,14 +50,6 @@ def load_intel(path: Path = LOG) -> tuple[list[Scan], np.ndarray]:
     return scans, o[idx, 1:].astype(float)
 
 
-def median_ms(fn, runs: int) -> float:
-    fn()
-    times = []
-    for _ in range(runs):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return 1e3 * float(np.median(times))
 
 
 def chain(
