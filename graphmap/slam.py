@@ -262,7 +262,6 @@ class Slam:
         if not candidates:
             return 0
         self.stats.loop_searches += 1
-        points = self.keyframes[current].points
         window = min(cfg.max_window_m, 0.5 + drift)
         accepted = sum(self._try_loop(j, current, poses, window) for j in candidates)
         if accepted:
@@ -300,23 +299,10 @@ class Slam:
         joined = {(c.i, c.j) for c in self.graph.constraints if c.kind == "loop"}
         added = 0
         for current in range(len(self.keyframes)):
-            last = current - cfg.min_separation_keyframes
-            if last < 0:
-                continue
-            dist = np.hypot(*(poses[: last + 1, :2] - poses[current, :2]).T)
-            path = self.keyframes[current].path_m - np.array([k.path_m for k in self.keyframes[: last + 1]])
-            near = np.nonzero((dist <= cfg.search_radius_m) & (path >= cfg.min_separation_m))[0]
-            tried: list[int] = []
-            for j in near[np.argsort(dist[near], kind="stable")]:
-                if len(tried) == cfg.max_candidates:
-                    break
-                if any(abs(int(j) - t) <= cfg.submap_keyframes for t in tried):
+            for j in self._candidates(current, poses, cfg.search_radius_m):
+                if any((k, current) in joined for k in range(j - cfg.submap_keyframes, j + cfg.submap_keyframes + 1)):
                     continue
-                tried.append(int(j))
-                if any((k, current) in joined for k in range(int(j) - cfg.submap_keyframes,
-                                                              int(j) + cfg.submap_keyframes + 1)):
-                    continue
-                added += self._try_loop(int(j), current, poses, window_m=1.0)
+                added += self._try_loop(j, current, poses, window_m=1.0)
         if added:
             self.stats.loops_accepted += added
             self.graph.update(refresh_all=True, extra_iterations=2)
