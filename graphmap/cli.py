@@ -99,11 +99,14 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    from graphmap.sim.simulate import simulate
+    from graphmap.sim.sensors import LIDARS
+    from graphmap.sim.simulate import SimParams, simulate
 
     config = _config(args)
     start = time.perf_counter()
-    result = simulate(args.out, seed=args.seed, duration_s=args.duration, config=config, world=args.world)
+    params = SimParams(lidar=LIDARS[args.lidar])
+    result = simulate(args.out, seed=args.seed, duration_s=args.duration, config=config, world=args.world,
+                      params=params)
     print(f"simulated {args.duration:g} s (seed {args.seed}, world {args.world}) in {time.perf_counter() - start:.1f} s")
     print(f"bag: {result.bag_path}")
     for topic, count in sorted(result.message_counts.items()):
@@ -238,7 +241,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=Path, required=True, help="output directory (must not exist or be empty)")
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--duration", type=float, default=120.0, help="seconds of simulated time")
-    sim.add_argument("--world", default="default", help="world to simulate (default, twin_rooms)")
+    sim.add_argument("--lidar", default="360", choices=["360", "ust-10lx"],
+                     help="LiDAR model: 360 (360 deg, 20 m) or ust-10lx (270 deg, 10 m)")
+    sim.add_argument("--world", default="default", help="world to simulate: default, twin_rooms; procedural (a new floor per seed): office, corridor_loop")
     _add_config_options(sim)
     sim.set_defaults(func=cmd_sim)
 

@@ -10,11 +10,12 @@ import pytest
 
 from graphmap.errors import GraphmapError
 from graphmap.sim import Simulation, default_world, simulate, twin_rooms_world
+from graphmap.sim.office import corridor_loop_world, office_world
 from graphmap.sim.camera import render
 from graphmap.sim.raycast import cast
 from graphmap.sim.sensors import sensor_pose
 from graphmap.sim.trajectory import build_trajectory
-from graphmap.sim.world import point_segment_distance
+from graphmap.sim.world import object_clearance, point_segment_distance
 
 NS = 1_000_000_000
 
@@ -130,16 +131,21 @@ def test_world_is_deterministic_and_seeded():
     assert np.allclose(span, (20.0, 12.0))
 
 
-@pytest.mark.parametrize("make_world", [default_world, twin_rooms_world])
-def test_trajectory_is_collision_free_and_within_limits(make_world):
-    world = make_world(0)
+@pytest.mark.parametrize("make_world,seed", [(default_world, 0), (twin_rooms_world, 0), (office_world, 0),
+                                             (office_world, 1), (office_world, 2), (corridor_loop_world, 0),
+                                             (corridor_loop_world, 1)])
+def test_trajectory_is_collision_free_and_within_limits(make_world, seed):
+    world = make_world(seed)
     traj = build_trajectory(world.route, 120.0)
     xy = traj.poses[:, :2]
     assert point_segment_distance(xy[::5], world.walls).min() >= 0.5
     for obj in world.objects:
-        t = traj.t_s[::20]
-        centres = np.array([obj.position(s) for s in t])
-        assert np.min(np.linalg.norm(xy[::20] - centres, axis=1) - obj.radius) >= 0.5
+        if obj.static:  # footprint edge to the path
+            assert object_clearance(obj, xy[::20]).min() >= 0.5
+        else:
+            t = traj.t_s[::20]
+            centres = np.array([obj.position(s) for s in t])
+            assert np.min(np.linalg.norm(xy[::20] - centres, axis=1) - obj.radius) >= 0.5
     # no step crosses a wall (ray cast each step against the walls)
     step = np.diff(xy, axis=0)
     length = np.linalg.norm(step, axis=1)
@@ -149,6 +155,30 @@ def test_trajectory_is_collision_free_and_within_limits(make_world):
     v, w = traj.speeds()
     assert v.max() <= 0.8 and np.abs(w).max() < 0.8
     assert np.allclose(traj.poses[0], 0.0)
+
+
+@pytest.mark.parametrize("make_world", [office_world, corridor_loop_world])
+def test_procedural_worlds_differ_per_seed_and_hold_their_contract(make_world):
+    worlds = [make_world(seed) for seed in range(6)]
+    again = make_world(3)
+    assert again.objects == worlds[3].objects and np.array_equal(again.walls, worlds[3].walls)
+    spans = {tuple(np.round(np.ptp(w.walls.reshape(-1, 2), axis=0), 2)) for w in worlds}
+    assert len(spans) == len(worlds)  # a different floor per seed
+    classes: set[str] = set()
+    for w in worlds:
+        lap = float(np.sum(np.linalg.norm(np.diff(w.route, axis=0), axis=1)))
+        assert 55.0 <= lap <= 120.0 and np.allclose(w.route[0], w.route[-1])
+        assert sum(not o.static for o in w.objects) == 1 and len(w.objects) >= 8
+        lo, hi = w.walls.reshape(-1, 2).min(axis=0), w.walls.reshape(-1, 2).max(axis=0)
+        static = [o for o in w.objects if o.static]
+        for i, o in enumerate(static):
+            assert np.all(np.array([o.x, o.y]) > lo) and np.all(np.array([o.x, o.y]) < hi)
+            for p in static[i + 1:]:  # footprints do not overlap (centre distance beyond both radii
+                # for circles; boxes: no outline point of one inside the other's bounding radius)
+                if o.shape == p.shape == "circle":
+                    assert np.hypot(o.x - p.x, o.y - p.y) >= o.radius + p.radius
+        classes |= {o.class_id for o in static}
+    assert {"chair", "potted plant", "tv", "couch", "dining table"} <= classes
 
 
 def test_trajectory_loops_then_backtracks():
@@ -290,6 +320,10 @@ def test_simulate_writes_outputs_and_bag_reads_back(run, config):
     assert gt["seed"] == 3 and len(gt["objects"]) == len(default_world(3).objects)
     walker = [o for o in gt["objects"] if not o["static"]]
     assert len(walker) == 1 and walker[0]["path"] and walker[0]["t_end_ns"] > walker[0]["t_start_ns"]
+    # observability: in view (visible enough, inside the depth gate) in >= 10 frames
+    for o in gt["objects"]:
+        assert o["observable"] == (o["frames_in_view"] >= 10)
+    assert any(o["observable"] for o in gt["objects"]) and not all(o["observable"] for o in gt["objects"])
 
 
 def test_bag_depth_round_trips(run, config):

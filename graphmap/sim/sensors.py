@@ -103,6 +103,13 @@ class LidarModel:
         return self.angle_min + self.angle_increment * np.arange(self.n_beams)
 
 
+LIDARS: dict[str, LidarModel] = {
+    "360": LidarModel(),  # RPLidar S2 / A3-class: 360 degrees, long range
+    "ust-10lx": LidarModel(n_beams=1081, fov_rad=np.deg2rad(270.0), range_max=10.0, sigma_m=0.02),
+    # Hokuyo UST-10LX-class: 270 degrees, 0.25 degree steps, 10 m (published at the default 10 Hz)
+}
+
+
 def laser_ranges_clean(world: World, laser_pose: np.ndarray, laser_z: float, t_s: float,
                        lidar: LidarModel) -> np.ndarray:
     """Noise-free ranges from a laser pose (x, y, yaw) in the map; inf beyond range_max."""

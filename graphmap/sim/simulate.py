@@ -33,10 +33,14 @@ from graphmap.sim.sensors import (
     laser_ranges_clean, mounting_from_config, sensor_pose, stream_stamps,
 )
 from graphmap.sim.trajectory import MotionLimits, build_trajectory
-from graphmap.sim.world import WORLDS, World
+from graphmap.sim.office import corridor_loop_world, office_world
+from graphmap.sim.world import World, default_world, twin_rooms_world
 
 T0_NS = 1_700_000_000 * NS
 BAG_NAME = "sample.mcap"
+MIN_FRAMES_IN_VIEW = 10  # an object in view fewer frames is "observable": false in the ground truth
+WORLDS = {"default": default_world, "twin_rooms": twin_rooms_world, "office": office_world,
+          "corridor_loop": corridor_loop_world}
 
 
 @dataclass(frozen=True)
@@ -236,11 +240,15 @@ def _prepare_out_dir(out_dir: Path) -> None:
 def _ground_truth(sim: Simulation, counts: dict[str, int], truths: list[tuple[int, FrameTruth]]) -> dict:
     w, p, t0 = sim.world, sim.params, sim.params.t0_ns
     end_ns = t0 + int(round(sim.duration_s * NS))
+    depth = sim.config.semantic.depth
+    in_view: Counter[int] = Counter(  # frames with the object in view: visible enough, within the depth gate
+        j for _, t in truths for j, (_, z, _, _) in t.visible.items() if depth.min_m <= z <= depth.max_m)
     objects = []
     for o in w.objects:
         entry = {"id": o.id, "class": o.class_id, "x": o.x, "y": o.y, "z": o.height / 2, "yaw": o.yaw,
                  "shape": o.shape, "size": [o.length, o.width, o.height], "radius": o.radius,
-                 "colour": list(o.colour), "static": o.static}
+                 "colour": list(o.colour), "static": o.static, "frames_in_view": in_view[o.id],
+                 "observable": in_view[o.id] >= MIN_FRAMES_IN_VIEW}
         if not o.static:
             entry.update(path=[list(q) for q in o.path], speed_mps=o.speed_mps, motion="ping-pong",
                          t_start_ns=t0, t_end_ns=end_ns)

@@ -284,5 +284,3 @@ def twin_rooms_world(seed: int = 0) -> World:
     )
     return World("twin_rooms", walls_m, objects, route_m, seed=seed)
 
-
-WORLDS = {"default": default_world, "twin_rooms": twin_rooms_world}
