@@ -249,3 +249,24 @@ def test_simulator_ground_truth_schema(tmp_path, config):
     # perfect map of the static objects from the sim's truth passes the bar
     ests = [est(t.id, t.cls, t.x, t.y) for t in truths if t.static]
     assert evaluate_objects(ests, truths)["bar"]["pass"]
+
+
+def test_unobservable_truths_count_neither_way(tmp_path):
+    """`observable: false` truths: missing them is no FN, an estimate on one is no FP (but a wrong-class or
+    far estimate near one still is); absent key = observable; a non-bool is an error naming the field."""
+    objs = [gt_obj(0, "chair", 0.0, 0.0), gt_obj(1, "chair", 3.0, 0.0, observable=False),
+            gt_obj(2, "tv", 0.0, 3.0, observable=False), gt_obj(3, "tv", 6.0, 3.0, observable=True)]
+    gt = load_ground_truth(write(tmp_path / "ground_truth.json", gt_doc(objs)))
+    assert [t.observable for t in gt] == [True, False, False, True]
+    ests = [est(10, "chair", 0.1, 0.0), est(11, "chair", 3.1, 0.0), est(12, "chair", 0.0, 3.0)]
+    r = evaluate_objects(ests, gt)
+    o = r["static"]["overall"]
+    # chair 0 TP; chair 11 sits on the unobservable chair: ignored; tv 2 missed but unobservable: no FN;
+    # tv 3 missed: FN; chair 12 near the unobservable tv is a chair: FP
+    assert (o["tp"], o["fp"], o["fn"], o["n_true"]) == (1, 1, 1, 2)
+    assert r["static"]["unobservable_true"] == 2 and r["static"]["ignored_estimates"] == 1
+    assert "never in view" in format_eval(r)
+    everything = evaluate_objects(ests, [TrueObject(t.id, t.cls, t.x, t.y) for t in gt])
+    assert everything["static"]["overall"]["fn"] == 2 and everything["static"]["overall"]["tp"] == 2
+    with pytest.raises(InputError, match=r"objects\[0\].*observable"):
+        load_ground_truth(write(tmp_path / "bad.json", gt_doc([gt_obj(0, "chair", 0, 0, observable="no")])))

@@ -22,6 +22,10 @@ Definitions (all positions in the map frame, planar x, y):
   static FPs; with `static_only=False` a `combined` section also counts each dynamic truth as one
   true object (TP if at least one attributed estimate is in the final map, extra ones are duplicates;
   position errors there stay those of the static pairs).
+- Observability: a static truth marked `observable: false` (the simulator marks objects never in the
+  camera's view within the depth gate for 10 frames) is matched like any other, but neither it nor an
+  estimate paired with it counts (no FN, no TP, no FP); their numbers are reported. Truths without the
+  key count.
 """
 
 from __future__ import annotations
@@ -58,6 +62,7 @@ class TrueObject:
     speed_mps: float = 0.0
     t_start_ns: int | None = None
     t_end_ns: int | None = None
+    observable: bool = True
 
     def positions(self, t_ns: np.ndarray) -> np.ndarray:
         """(N, 2) positions at stamps (no bounds check against the time span)."""
@@ -202,8 +207,11 @@ def load_ground_truth(path: str | Path) -> list[TrueObject]:
         x, y = f.num("x", required=True), f.num("y", required=True)
         assert x is not None and y is not None
         ident, cls, yaw = f.ident(), f.cls(), f.num("yaw", 0.0) or 0.0
+        observable = item.get("observable", True)
+        if not isinstance(observable, bool):
+            raise f.fail("observable", "expected true or false")
         if static:
-            out.append(TrueObject(ident, cls, x, y, yaw))
+            out.append(TrueObject(ident, cls, x, y, yaw, observable=observable))
             continue
         raw_path = item.get("path") or []
         if not isinstance(raw_path, list) or not all(
@@ -407,7 +415,12 @@ def evaluate_objects(estimates: Sequence[EstimatedObject], truths: Sequence[True
             if d <= match_radius:
                 attributed[id(e)] = (dynamic_t[i], d)
 
-    static_e = [e for e in in_map if id(e) not in attributed]
+    ignored = {k for k, (t, _) in matched.items() if not t.observable}  # paired with a never-seen truth
+    unobservable = [t for t in static_t if not t.observable]
+    static_t = [t for t in static_t if t.observable]
+    for k in ignored:
+        del matched[k]
+    static_e = [e for e in in_map if id(e) not in attributed and id(e) not in ignored]
     matched_truth_ids = {id(t) for t, _ in matched.values()}
 
     def section(cls_list: list[str], with_dynamic: bool) -> dict[str, Any]:
@@ -445,6 +458,8 @@ def evaluate_objects(estimates: Sequence[EstimatedObject], truths: Sequence[True
     static["unmatched_true"] = [{"true_id": t.id, "class": t.cls} for t in static_t
                                 if id(t) not in matched_truth_ids]
     static["unmatched_est"] = [{"est_id": e.id, "class": e.cls} for e in static_e if id(e) not in matched]
+    static["unobservable_true"] = len(unobservable)
+    static["ignored_estimates"] = len(ignored)
 
     dyn_objects = []
     for t in dynamic_t:
@@ -524,6 +539,10 @@ def format_eval(result: dict[str, Any]) -> str:
     out = [f"Static objects (match <= {p['match_radius_m']:.2f} m, "
            f"duplicate <= {p['duplicate_radius_m']:.2f} m, conf s = median confirmation latency)",
            *_table(result["static"])]
+    st = result["static"]
+    if st.get("unobservable_true"):
+        out.append(f"not counted: {st['unobservable_true']} true objects never in view (observable: false), "
+                   f"{st['ignored_estimates']} estimates paired with them")
     bar = result["bar"]
     out.append(f"Bar (F1 >= {bar['f1_min']}, RMSE <= {bar['rmse_max_m']} m, "
                f"duplicates <= {bar['duplicates_max']}): "
