@@ -11,6 +11,7 @@ from graphmap.factors.scan_matching import (
     LocalMap,
     _make_search,
     branch_and_bound,
+    keep_prediction_along_degenerate,
     match_scan,
     scan_points,
     transform_points,
@@ -160,6 +161,36 @@ def test_corridor_covariance_larger_along_than_across():
     res2 = match_scan(pts, LocalMap.from_points(dense_map(segs)), se2_compose(rot, truth))
     w, v = np.linalg.eigh(res2.covariance[:2, :2])
     assert w[1] > 10 * w[0] and abs(abs(v[:, 1] @ [np.sqrt(0.5), np.sqrt(0.5)]) - 1) < 0.05
+
+
+def test_corridor_match_keeps_the_prediction_along_it_at_the_maps_range_edge():
+    """Walking into the unmapped part of a corridor: the scan reaches past the end of the local map, which
+    pulls a plain matcher back towards the mapped part. Along the corridor the match must keep the
+    predicted position (solution remapping); across it and in yaw the match still corrects."""
+    truth = np.array([0.0, 0.2, 0.0])
+    mapped = [(-30.0, -1.0, 2.0, -1.0), (-30.0, 1.0, 2.0, 1.0)]  # the local map ends 2 m ahead
+    pts = scan_points(raycast(CORRIDOR, truth, n=1081, fov=np.radians(270), max_range=10.0, noise=0.01))
+    predicted = truth + [0.15, 0.04, 0.02]  # odometry's guess, 0.15 m ahead along the corridor
+    res = match_scan(pts, LocalMap.from_points(dense_map(mapped)), predicted)
+    assert res.degenerate
+    assert abs(res.pose[0] - predicted[0]) < 1e-9
+    assert abs(res.pose[1] - truth[1]) < 0.01 and abs(res.pose[2]) < np.radians(0.3)
+
+
+def test_keep_prediction_along_degenerate_directions_only():
+    cov = np.diag([0.5**2, 0.02**2, 1e-4])  # free along x
+    out = keep_prediction_along_degenerate(np.array([1.0, 2.0, 0.1]), np.array([3.0, 5.0, 0.4]), cov, 0.1)
+    np.testing.assert_allclose(out, [3.0, 2.0, 0.1])
+    c, s = np.cos(np.pi / 4), np.sin(np.pi / 4)
+    r = np.array([[c, -s], [s, c]])
+    cov45 = np.eye(3) * 1e-4
+    cov45[:2, :2] = r @ np.diag([0.5**2, 0.02**2]) @ r.T  # free along the diagonal
+    out = keep_prediction_along_degenerate(np.zeros(3), np.array([1.0, 1.0, 0.0]), cov45, 0.1)
+    np.testing.assert_allclose(out, [1.0, 1.0, 0.0], atol=1e-12)
+    out = keep_prediction_along_degenerate(np.zeros(3), np.array([1.0, -1.0, 0.0]), cov45, 0.1)
+    np.testing.assert_allclose(out, [0.0, 0.0, 0.0], atol=1e-12)  # across: the match is kept
+    well = np.diag([0.02**2, 0.02**2, 1e-4])
+    np.testing.assert_allclose(keep_prediction_along_degenerate(np.zeros(3), np.ones(3), well, 0.1), np.zeros(3))
 
 
 def test_few_points_is_invalid():

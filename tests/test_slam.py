@@ -113,6 +113,20 @@ def test_simulated_loops_are_true_and_beat_odometry(world: str, tmp_path: Path, 
     assert loop_err.max() < 0.15  # every accepted closure is a true one
 
 
+def test_short_range_lidar_in_plain_corridors_does_not_stall(tmp_path: Path, config):
+    """A 270-degree, 10 m LiDAR in the corridor-loop world: in the corridors' middles the scans constrain
+    nothing along them. The tracker must then follow odometry there (before, the matcher held the robot
+    back against the local map's range edge: 8 m of error after one corridor)."""
+    sim_dir, run_dir = tmp_path / "sim", tmp_path / "run"
+    assert main(["sim", "--out", str(sim_dir), "--world", "corridor_loop", "--lidar", "ust-10lx",
+                 "--duration", "45", "--seed", "1"]) == 0
+    assert main(["run", str(sim_dir / "sample.mcap"), "--out", str(run_dir), "--no-progress"]) == 0
+    gt = load_series(sim_dir / "ground_truth.tum", config.topics)
+    errors = {name: ate(associate_and_align(load_series(path, config.topics), gt, 1_000_000, "none"))["trans"]
+              for name, path in (("slam", run_dir), ("odometry", run_dir / "odometry.tum"))}
+    assert float(np.max(errors["slam"])) < max(0.3, 1.5 * float(np.max(errors["odometry"])))
+
+
 def test_optimize_cli_on_a_g2o_file(tmp_path: Path, capsys):
     out = tmp_path / "csail-opt.g2o"
     assert main(["optimize", str(SHARED / "data" / "posegraph" / "CSAIL.g2o"), "--out", str(out)]) == 0

@@ -853,6 +853,19 @@ class MatchParams:
     min_std: tuple[float, float, float] = (0.015, 0.015, float(np.radians(0.5)))
 
 
+def keep_prediction_along_degenerate(pose: np.ndarray, predicted: np.ndarray, cov: np.ndarray,
+                                     max_std_m: float) -> np.ndarray:
+    """Solution remapping (Zhang et al., ICRA 2016) in translation: along each eigenvector of the match's
+    translational covariance whose std exceeds `max_std_m` the scan carries no position information, so the
+    matched translation is replaced there by the predicted (odometry) one; the constrained directions and
+    the yaw keep the match. Without it a corridor lets the matcher drift against the map's range edge."""
+    values, vectors = np.linalg.eigh(np.asarray(cov, float)[:2, :2])
+    free = vectors[:, values > max_std_m**2]
+    out = np.asarray(pose, float).copy()
+    out[:2] += free @ (free.T @ (np.asarray(predicted, float)[:2] - out[:2]))
+    return out
+
+
 def match_scan(
     points_base: np.ndarray,
     local_map: LocalMap | np.ndarray,
@@ -923,6 +936,8 @@ def match_scan(
     cov = icp.covariance + olson + np.diag(np.square(params.min_std))
     std_max = float(np.sqrt(np.linalg.eigvalsh(cov[:2, :2])[-1]))
     degenerate = std_max > params.degenerate_std_m
+    if degenerate:  # what the geometry leaves free (along a corridor) stays where the prediction put it
+        pose = keep_prediction_along_degenerate(pose, initial, cov, params.degenerate_std_m)
     valid, reason = True, "ok"
     if score < params.min_score:
         valid, reason = False, f"low score {score:.2f} < {params.min_score:.2f}"
@@ -958,6 +973,7 @@ def match_scan(
 __all__ = [
     "GridPyramid",
     "IcpResult",
+    "keep_prediction_along_degenerate",
     "KeyframeCloud",
     "LikelihoodGrid",
     "LocalMap",
