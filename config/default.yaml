@@ -95,6 +95,7 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
     max_frame_gap_s: 0.2      # a gap between frames counts at most this much unseen time
     moving_m: 1.0             # a dynamic object whose estimate moved this far is tracked, not mapped:
     moving_unseen_s: 2.0      # ... then removed when not detected this long, in view or not
+    moving_speed_mps: 0.3     # ... as is one whose sightings drifted this fast before promotion (walking)
   confusion_ratio: null       # null = by mode (graphmap 3, paper 0 = off): a candidate within the reuse radius
                               # of another class's confirmed object with this many times its hits is that
                               # object misclassified (e.g. chair <-> dining table) and is not promoted

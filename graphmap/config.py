@@ -128,6 +128,7 @@ class Evidence(_Section):
     max_frame_gap_s: float = Field(gt=0)  # an in-view period longer than this between frames counts this much
     moving_m: float = Field(gt=0)  # a dynamic object whose sightings moved this far is tracked, not mapped:
     moving_unseen_s: float = Field(gt=0)  # ... it is removed when unseen this long, in view or not
+    moving_speed_mps: float = Field(gt=0)  # ... as is one whose sightings drifted this fast when promoted
 
 
 class Revisit(_Section):

@@ -3,9 +3,13 @@ unseen-while-expected horizons for dynamic and static classes."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
+import pytest
 
 from graphmap.semantic.evidence import NegativeEvidence, expected_visible
+from graphmap.semantic.memory import sighting_speed
 from graphmap.semantic.objects import ConfirmedObject
 from graphmap.semantic.projection import planar_to_matrix
 
@@ -82,3 +86,32 @@ def test_a_tracked_walker_is_dropped_when_lost_even_out_of_view():
         if out:
             break
     assert out == [(1, "moving object lost")] and 2.0 < i / 15 < 2.2
+
+
+@pytest.mark.parametrize("speed,dynamic,lost", [(1.0, True, True), (0.29, True, False), (None, True, False),
+                                                (1.0, False, False)])
+def test_confirmed_while_walking_is_dropped_when_lost_out_of_view(speed, dynamic, lost):
+    """A person promoted from sightings that drifted at >= moving_speed_mps (0.3) was walking: once not
+    detected for moving_unseen_s it is dropped even out of view; a standing one (or a static class) stays."""
+    ev = NegativeEvidence(2.0, 30.0, 0.2, moving_m=1.0, moving_unseen_s=2.0, moving_speed_mps=0.3)
+    person = replace(obj(1, dynamic, last_ns=0), speed_mps=speed)
+    removed = []
+    for i in range(1, 15 * 10):
+        removed += ev.update([person], set(), np.array([False]), round(i / 15 * NS))
+        if removed:
+            break
+    assert bool(removed) == lost
+    if lost:
+        assert removed == [(1, "moving object lost")] and 2.0 < i / 15 < 2.2
+
+
+def test_sighting_speed_fits_the_drift_not_the_scatter():
+    rng = np.random.default_rng(0)
+    t = np.arange(12) / 15 * NS
+    walk = sighting_speed(t.astype(np.int64), 0.8 * t / NS + rng.normal(0, 0.05, 12),
+                          -0.6 * t / NS + rng.normal(0, 0.05, 12))
+    assert walk == pytest.approx(1.0, abs=0.15)
+    stand = sighting_speed(t.astype(np.int64), rng.normal(0, 0.05, 12), rng.normal(0, 0.05, 12))
+    assert stand < 0.3
+    assert sighting_speed([0, 1, 2][:2], [0.0, 1.0], [0.0, 0.0]) is None
+    assert sighting_speed([5, 5, 5], [0.0, 1.0, 2.0], [0.0, 0.0, 0.0]) is None

@@ -228,3 +228,17 @@ def test_simulated_run_maps_the_objects_it_passes():
         d = min(np.hypot(o.x - w.x, o.y - w.y) - w.radius
                 for w in world.objects if w.class_id == o.class_id and w.static)
         assert d < 0.3, (o, d)
+
+
+def test_promotion_records_the_sightings_drift_speed():
+    """A person promoted from sightings that walk 0.9 m/s carries that speed (both read paths agree); one
+    standing still carries ~0."""
+    mem = memory()
+    for i in range(10):
+        mem.update([obs(i / 15, cls="person", x=0.9 * i / 15)], stamp_ns=round(i / 15 * 1e9))
+        mem.update([obs(i / 15, cls="person", x=0.0, y=5.0)], stamp_ns=round(i / 15 * 1e9))
+    objs = mem.objects()
+    assert len(objs) == 2
+    walker, stander = sorted(objs, key=lambda o: o.y)
+    assert walker.speed_mps == pytest.approx(0.9, abs=1e-6) and stander.speed_mps == pytest.approx(0.0, abs=1e-9)
+    assert [mem.get(o.id) for o in objs] == objs

@@ -14,7 +14,8 @@ The time the object is expected but not detected accumulates (each frame counts 
 one, at most `max_frame_gap_s`); a detection resets it. Past `dynamic_horizon_s` (dynamic classes, e.g.
 person) or `static_horizon_s` (static ones) the object is removed. A dynamic object whose estimate has
 moved more than `moving_m` since it was confirmed is being tracked (a walking person): it is removed once
-not detected for `moving_unseen_s`, in view or not, since its position is unknown once it is not seen.
+not detected for `moving_unseen_s`, in view or not, since its position is unknown once it is not seen; so
+is one whose sightings before promotion drifted at `moving_speed_mps` or more (confirmed while walking).
 """
 
 from __future__ import annotations
@@ -92,6 +93,7 @@ class NegativeEvidence:
     max_frame_gap_s: float
     moving_m: float
     moving_unseen_s: float
+    moving_speed_mps: float = float("inf")
     tracks: dict[int, _Track] = field(default_factory=dict)
 
     def update(self, objects: list[ConfirmedObject], detected: set[int], expected: np.ndarray,
@@ -104,7 +106,9 @@ class NegativeEvidence:
             alive.add(obj.id)
             tr = self.tracks.get(obj.id)
             if tr is None:
-                tr = self.tracks[obj.id] = _Track((obj.x, obj.y), last_detected_ns=obj.last_seen_ns)
+                walking = obj.dynamic and obj.speed_mps is not None and obj.speed_mps >= self.moving_speed_mps
+                tr = self.tracks[obj.id] = _Track((obj.x, obj.y), last_detected_ns=obj.last_seen_ns,
+                                                  moving=walking)
             gap = 0.0 if tr.last_frame_ns is None else min(max(stamp_ns - tr.last_frame_ns, 0) / NS,
                                                             self.max_frame_gap_s)
             tr.last_frame_ns = stamp_ns

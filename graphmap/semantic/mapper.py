@@ -79,7 +79,7 @@ class SemanticMapper:
         self.depth_scale = DepthScale()
         ev = cfg.evidence
         self.evidence = NegativeEvidence(ev.dynamic_horizon_s, ev.static_horizon_s, ev.max_frame_gap_s,
-                                         ev.moving_m, ev.moving_unseen_s)
+                                         ev.moving_m, ev.moving_unseen_s, ev.moving_speed_mps)
         self._removed: list[RemovedObject] = []
         self._poses: deque[tuple[int, np.ndarray]] = deque(maxlen=POSE_HISTORY)
         self._keyframe_poses: dict[int, np.ndarray] = {}

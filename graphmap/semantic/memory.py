@@ -85,6 +85,21 @@ def promotion_gate(xs: Sequence[float], ys: Sequence[float], score_sum: float, m
     return all((x - mx) ** 2 + (y - my) ** 2 <= r2 for x, y in zip(xs, ys))
 
 
+def sighting_speed(stamps_ns: Sequence[int], xs: Sequence[float], ys: Sequence[float]) -> float | None:
+    """Speed [m/s] of the least-squares line through sightings (x, y over time): a walking person drifts,
+    a standing one only scatters. None with fewer than 3 sightings or no time spread."""
+    if len(stamps_ns) < 3:
+        return None
+    t = (np.asarray(stamps_ns, np.int64) - int(stamps_ns[0])) / 1e9
+    t = t - t.mean()
+    var = float(t @ t)
+    if var <= 0:
+        return None
+    vx = float(t @ (np.asarray(xs, float) - np.mean(xs))) / var
+    vy = float(t @ (np.asarray(ys, float) - np.mean(ys))) / var
+    return math.hypot(vx, vy)
+
+
 class ClassGrid(Generic[T]):
     """Spatial hash over (class, cell) with cell = twice the search radius: cell key -> items. A query
     disc lies in 2x2 cells; insert, remove and move are O(1)."""
@@ -135,7 +150,7 @@ class LongTermMemory:
     _COLUMNS = {"ids": np.int64, "cls": np.int64, "x": float, "y": float, "yaw": float, "hits": np.int64,
                 "score_sum": float, "first_ns": np.int64, "last_ns": np.int64, "weight": float,
                 "seen_range": float, "alive": bool, "dynamic": bool, "key": np.int64,
-                "confirmed_ns": np.int64}
+                "confirmed_ns": np.int64, "speed": float}
     ids: np.ndarray  # one entry per slot (slots are never reused; `alive` marks removed ones)
     cls: np.ndarray
     x: np.ndarray
@@ -151,6 +166,7 @@ class LongTermMemory:
     dynamic: np.ndarray
     key: np.ndarray  # grid cell key
     confirmed_ns: np.ndarray  # promotion stamp (-1: unknown, e.g. restored without it)
+    speed: np.ndarray  # speed [m/s] of the sightings' drift when promoted (NaN: unknown)
     seen_from: np.ndarray  # (cap, 3) camera pose of the last sighting
 
     def __init__(self, reuse_radius_m: float, huber_m: float) -> None:
@@ -181,7 +197,8 @@ class LongTermMemory:
 
     def add(self, class_id: str, cls_idx: int, x: float, y: float, yaw: float, hits: int, score_sum: float,
             first_ns: int, last_ns: int, weight: float, dynamic: bool, seen_from: tuple[float, ...] | None,
-            seen_range: float | None, object_id: int | None = None, confirmed_ns: int | None = None) -> int:
+            seen_range: float | None, object_id: int | None = None, confirmed_ns: int | None = None,
+            speed_mps: float | None = None) -> int:
         """Append a confirmed object; returns its id (`object_id` when given, else the next free one)."""
         oid = self.next_id if object_id is None else int(object_id)
         if oid in self.slot_of:
@@ -196,7 +213,8 @@ class LongTermMemory:
                             ("score_sum", score_sum), ("first_ns", first_ns), ("last_ns", last_ns),
                             ("weight", weight), ("alive", True), ("dynamic", dynamic), ("key", key),
                             ("seen_range", np.nan if seen_range is None else seen_range),
-                            ("confirmed_ns", -1 if confirmed_ns is None else confirmed_ns)):
+                            ("confirmed_ns", -1 if confirmed_ns is None else confirmed_ns),
+                            ("speed", np.nan if speed_mps is None else speed_mps)):
             getattr(self, name)[s] = value
         if seen_from is not None:
             self.seen_from[s] = seen_from
@@ -267,7 +285,8 @@ class LongTermMemory:
             anchor=self.anchors.get(oid), dynamic=bool(self.dynamic[s]),
             seen_from=None if np.isnan(seen[0]) else (float(seen[0]), float(seen[1]), float(seen[2])),
             seen_range_m=None if math.isnan(rng) else rng,
-            confirmed_ns=None if self.confirmed_ns[s] < 0 else int(self.confirmed_ns[s]))
+            confirmed_ns=None if self.confirmed_ns[s] < 0 else int(self.confirmed_ns[s]),
+            speed_mps=None if np.isnan(self.speed[s]) else float(self.speed[s]))
 
 
 class ShortTermBuffer:
@@ -491,7 +510,9 @@ class SemanticMemory:
             c.class_id, self.class_index(c.class_id), c.x, c.y, _circular_mean(s.yaw for s in c.sightings),
             hits=c.hits, score_sum=c.score_sum, first_ns=c.first_seen_ns, last_ns=c.last_seen_ns,
             weight=float(len(c.sightings)), dynamic=c.class_id in self._dynamic, seen_from=last.camera_pose,
-            seen_range=last.range_m, confirmed_ns=c.last_seen_ns)
+            seen_range=last.range_m, confirmed_ns=c.last_seen_ns,
+            speed_mps=sighting_speed([o.stamp_ns for o in c.sightings], [o.x for o in c.sightings],
+                                     [o.y for o in c.sightings]))
 
     def insert(self, obj: ConfirmedObject) -> int:
         """Add a confirmed object as is (restoring a saved map); keeps its id."""
@@ -500,7 +521,7 @@ class SemanticMemory:
             score_sum=obj.confidence * obj.hits, first_ns=obj.first_seen_ns, last_ns=obj.last_seen_ns,
             weight=float(max(obj.hits, 1)), dynamic=obj.dynamic or obj.class_id in self._dynamic,
             seen_from=obj.seen_from, seen_range=obj.seen_range_m, object_id=obj.id,
-            confirmed_ns=obj.confirmed_ns)
+            confirmed_ns=obj.confirmed_ns, speed_mps=obj.speed_mps)
         if obj.anchor is not None:
             self.long_term.anchors[oid] = obj.anchor
         return oid
@@ -537,14 +558,15 @@ class SemanticMemory:
         rng = [None if np.isnan(r) else r for r in lt.seen_range[slots].tolist()]
         names, anchors = lt.class_names, lt.anchors
         confirmed = [None if v < 0 else v for v in lt.confirmed_ns[slots].tolist()]
+        speed = [None if np.isnan(v) else v for v in lt.speed[slots].tolist()]
         return [
             ConfirmedObject(id=i, class_id=names[c], x=x, y=y, yaw=yaw, confidence=cf, hits=h,
                             first_seen_ns=f, last_seen_ns=last, anchor=anchors.get(i), dynamic=dyn,
-                            seen_from=sf, seen_range_m=r, confirmed_ns=cn)
-            for i, c, x, y, yaw, cf, h, f, last, dyn, sf, r, cn in zip(
+                            seen_from=sf, seen_range_m=r, confirmed_ns=cn, speed_mps=v)
+            for i, c, x, y, yaw, cf, h, f, last, dyn, sf, r, cn, v in zip(
                 lt.ids[slots].tolist(), lt.cls[slots].tolist(), lt.x[slots].tolist(), lt.y[slots].tolist(),
                 lt.yaw[slots].tolist(), conf, hits.tolist(), lt.first_ns[slots].tolist(),
-                lt.last_ns[slots].tolist(), lt.dynamic[slots].tolist(), seen_list, rng, confirmed)
+                lt.last_ns[slots].tolist(), lt.dynamic[slots].tolist(), seen_list, rng, confirmed, speed)
         ]
 
     @property

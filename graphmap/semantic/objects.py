@@ -82,6 +82,8 @@ class ConfirmedObject:
     seen_from: Pose2 | None = None
     seen_range_m: float | None = None
     confirmed_ns: int | None = None  # stamp of the frame it was promoted in
+    # drift speed of the sightings it was promoted from (walking: > 0.3); internal, not in objects.json
+    speed_mps: float | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True, slots=True)
