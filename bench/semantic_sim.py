@@ -1,10 +1,10 @@
 """Semantic layer on simulated runs: paper mode vs graphmap mode, several seeds.
 
     .venv/bin/python bench/semantic_sim.py [--seeds 1 2 3] [--duration 240] [--world default]
-                                           [--out /tmp/semantic_sim] [--jobs 2] [--reuse]
+                                           [--lidar 360] [--out /tmp/semantic_sim] [--jobs 2] [--reuse]
 
 Per seed: `graphmap sim` (reused with --reuse when OUT/sim-SEED exists), then `graphmap run` in each
-`semantic.mode` (paper, graphmap) and `graphmap eval` against the simulator's ground truth. Prints a
+mode (paper; frozen = graphmap mode with frozen objects; graphmap) and `graphmap eval` against the simulator's ground truth. Prints a
 markdown table: seed, mode, static F1, RMSE, duplicates, person linger (mean / max over the estimates
 attributed to the walking person; ">=" when some are still in the final map, i.e. lower bounds), and
 whether the static bar (F1 >= 0.95, RMSE <= 0.10 m, 0 duplicates) passes.
@@ -23,20 +23,26 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-MODES = ("paper", "graphmap")
+MODES = ("paper", "frozen", "graphmap")
+# each mode's settings: "frozen" is graphmap mode with the paper's frozen objects (anchoring off), so the
+# pair frozen / graphmap measures what anchoring in the pose graph alone changes
+MODE_SETTINGS = {"paper": ["semantic.mode=paper"],
+                 "frozen": ["semantic.mode=graphmap", "semantic.anchoring=frozen"],
+                 "graphmap": ["semantic.mode=graphmap"]}
 
 
-def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool) -> Path:
-    from graphmap.sim.simulate import simulate
+def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool, lidar: str) -> Path:
+    from graphmap.sim.sensors import LIDARS
+    from graphmap.sim.simulate import SimParams, simulate
 
-    sim_dir = out / f"sim-{world}-{seed}-{duration:g}"
+    sim_dir = out / f"sim-{world}-{lidar}-{seed}-{duration:g}"
     if reuse and (sim_dir / "sample.mcap").exists() and (sim_dir / "ground_truth.json").exists():
         return sim_dir
     if sim_dir.exists():
         import shutil
 
         shutil.rmtree(sim_dir)
-    simulate(sim_dir, seed=seed, duration_s=duration, world=world)
+    simulate(sim_dir, seed=seed, duration_s=duration, world=world, params=SimParams(lidar=LIDARS[lidar]))
     return sim_dir
 
 
@@ -58,7 +64,7 @@ def _run(sim_dir: Path, run_dir: Path, mode: str) -> dict[str, Any]:
     original = pipeline.SemanticMapper
     pipeline.SemanticMapper = Captured
     try:
-        cfg = load_config(overrides=[f"semantic.mode={mode}"])
+        cfg = load_config(overrides=MODE_SETTINGS[mode])
         if run_dir.exists():
             import shutil
 
@@ -83,18 +89,39 @@ def _evaluate(sim_dir: Path, run_dir: Path) -> dict[str, Any]:
     return evaluate_objects(load_estimates(run_dir), load_ground_truth(sim_dir / "ground_truth.json"))
 
 
-def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool) -> list[dict[str, Any]]:
-    sim_dir = _simulate(out, seed, duration, world, reuse)
+def before_closure(run_dir: Path, res: dict[str, Any]) -> dict[str, Any]:
+    """Matched static objects confirmed before the run's first accepted loop closure: their final-map
+    RMSE (what anchoring is for), how many, and the largest move of a keyframe by a closure."""
+    report = json.loads((run_dir / "report.json").read_text())
+    closures = report["slam"].get("loop_closures", [])
+    doc = json.loads((run_dir / "objects.json").read_text())
+    confirmed = {o["id"]: o.get("confirmed_ns") for o in doc["objects"]}
+    if not closures:
+        return {"n": 0, "rmse_m": None, "max_moved_m": 0.0}
+    first = min(c["stamp_ns"] for c in closures)
+    errs = [m["error_m"] for m in res["static"]["matches"]
+            if confirmed.get(m["est_id"]) is not None and confirmed[m["est_id"]] < first]
+    rmse = float(sum(e * e for e in errs) / len(errs)) ** 0.5 if errs else None
+    return {"n": len(errs), "rmse_m": rmse, "max_moved_m": max(c["moved_m"] for c in closures)}
+
+
+def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool,
+             lidar: str = "360") -> list[dict[str, Any]]:
+    sim_dir = _simulate(out, seed, duration, world, reuse, lidar)
     rows = []
     for mode in MODES:
-        run_dir = out / f"run-{world}-{seed}-{duration:g}-{mode}"
+        run_dir = out / f"run-{world}-{lidar}-{seed}-{duration:g}-{mode}"
         info = _run(sim_dir, run_dir, mode)
         res = _evaluate(sim_dir, run_dir)
+        early = before_closure(run_dir, res)
         o, dyn = res["static"]["overall"], res["dynamic"]
         rows.append({"seed": seed, "world": world, "mode": mode, "f1": o["f1"], "rmse_m": o["rmse_m"],
                      "duplicates": o["duplicates"], "tp": o["tp"], "fp": o["fp"], "fn": o["fn"],
                      "linger_mean_s": dyn["linger_mean_s"], "linger_max_s": dyn["linger_max_s"],
                      "linger_censored": dyn["n_censored"], "n_linger": dyn["n_linger"],
+                     "unobservable": res["static"].get("unobservable_true", 0),
+                     "early_n": early["n"], "early_rmse_m": early["rmse_m"],
+                     "closure_max_moved_m": early["max_moved_m"],
                      "pass": res["bar"]["pass"], "wall_s": info["wall_s"], "run_dir": str(run_dir),
                      "depth_scale": info["semantic"].get("depth_scale")})
     return rows
@@ -105,14 +132,14 @@ def _f(v: float | None, digits: int = 3) -> str:
 
 
 def table(rows: list[dict[str, Any]]) -> str:
-    out = ["| world | seed | mode | static F1 | RMSE [m] | duplicates | TP/FP/FN "
+    out = ["| world | seed | mode | static F1 | RMSE [m] | duplicates | TP/FP/FN (never in view) "
            "| person linger mean / max [s] | bar |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lb = ">= " if r["linger_censored"] else ""
         linger = "-" if r["linger_mean_s"] is None else \
             f"{lb}{_f(r['linger_mean_s'], 1)} / {lb}{_f(r['linger_max_s'], 1)}"
         out.append(f"| {r['world']} | {r['seed']} | {r['mode']} | {_f(r['f1'])} | {_f(r['rmse_m'])} | "
-                   f"{r['duplicates']} | {r['tp']}/{r['fp']}/{r['fn']} | {linger} | "
+                   f"{r['duplicates']} | {r['tp']}/{r['fp']}/{r['fn']} ({r.get('unobservable', 0)}) | {linger} | "
                    f"{'pass' if r['pass'] else 'FAIL'} |")
     return "\n".join(out)
 
@@ -121,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--duration", type=float, default=240.0)
-    ap.add_argument("--world", default="default")
+    ap.add_argument("--world", default="default", help="default, twin_rooms, office, corridor_loop")
+    ap.add_argument("--lidar", default="360", help="simulated LiDAR: 360 or ust-10lx")
     ap.add_argument("--out", type=Path, default=Path("/tmp/semantic_sim"))
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--reuse", action="store_true", help="reuse simulated bags already in --out")
@@ -129,13 +157,23 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
-        futures = [pool.submit(one_seed, args.out, s, args.duration, args.world, args.reuse)
+        futures = [pool.submit(one_seed, args.out, s, args.duration, args.world, args.reuse, args.lidar)
                    for s in args.seeds]
         for f in futures:
             rows += f.result()
     rows.sort(key=lambda r: (r["world"], r["seed"], MODES.index(r["mode"])))
-    (args.out / f"results-{args.world}.json").write_text(json.dumps(rows, indent=2))
+    (args.out / f"results-{args.world}-{args.lidar}.json").write_text(json.dumps(rows, indent=2))
     print(table(rows))
+    print("\nobjects confirmed before the first loop closure, final-map RMSE [m] (anchored vs frozen):")
+    for r in rows:
+        if r["mode"] != "frozen":
+            continue
+        a = next(x for x in rows if x["mode"] == "graphmap" and x["seed"] == r["seed"])
+        ratio = (f"{a['early_rmse_m'] / r['early_rmse_m']:.2f}"
+                 if a["early_rmse_m"] is not None and r["early_rmse_m"] else "-")
+        print(f"  seed {r['seed']}: {a['early_n']} objects, anchored {_f(a['early_rmse_m'])} / frozen "
+              f"{_f(r['early_rmse_m'])} = {ratio}; all objects {_f(a['rmse_m'])} / {_f(r['rmse_m'])}; "
+              f"largest keyframe move by a closure {a['closure_max_moved_m']:.3f} m")
     return 0
 
 

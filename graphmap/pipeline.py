@@ -417,6 +417,7 @@ def slam_summary(slam: Slam) -> dict[str, Any]:
                 "loop_candidates": st.loop_candidates,
                 "loops_accepted": st.loops_accepted,
                 "loops_rejected": st.loops_rejected,
+                "loop_closures": [{"stamp_ns": t, "keyframe": k, "moved_m": m} for t, k, m in st.loop_closures],
                 "keyframe_latency_ms": {"p50": float(np.percentile(latency, 50) * 1e3),
                                         "p95": float(np.percentile(latency, 95) * 1e3),
                                         "max": float(latency.max() * 1e3)},

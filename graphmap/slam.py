@@ -68,6 +68,8 @@ class SlamStats:
     loops_rejected: dict[str, int] = field(default_factory=dict)
     timings_s: dict[str, float] = field(default_factory=dict)
     keyframe_latency_s: list[float] = field(default_factory=list)
+    # accepted online closures: stamp of the closing keyframe, its index, how far the update moved it [m]
+    loop_closures: list[tuple[int, int, float]] = field(default_factory=list)
 
     def count(self, table: dict[str, int], reason: str) -> None:
         """Count a rejection under its reason with the numbers taken out ("low score 0.31 < 0.35" -> "low score")."""
@@ -199,8 +201,11 @@ class Slam:
             self.stats.time("loop_closure", time.perf_counter() - t0)
             if closed:
                 t0 = time.perf_counter()
+                before = self.graph.pose(index)
                 self.graph.update(refresh_all=True, extra_iterations=2)
                 self.graph_version += 1
+                moved = float(np.hypot(*(self.graph.pose(index)[:2] - before[:2])))
+                self.stats.loop_closures.append((int(scan.stamp_ns), index, moved))
                 self.stats.time("graph", time.perf_counter() - t0)
         self._last_pose, self._last_odom = self.graph.pose(index), odom
         t0 = time.perf_counter()

@@ -51,6 +51,13 @@ def test_intel_relation_error_beats_odometry_by_far(intel_run: Path, config):
     report = json.loads((intel_run / "report.json").read_text())
     assert report["slam"]["loops_accepted"] > 0
     assert report["slam"]["constraints"]["scan"] > 0.9 * report["slam"]["keyframes"]
+    closures = report["slam"]["loop_closures"]  # each accepted closure: when, which keyframe, how far it moved
+    assert 0 < len(closures) <= report["slam"]["loops_accepted"]
+    kf_stamps, _ = read_tum(intel_run / "keyframes.tum")
+    kf_ns = {int(t) for t in kf_stamps}  # read_tum gives int ns
+    assert all(min(abs(c["stamp_ns"] - k) for k in kf_ns) < 1_000_000 for c in closures)
+    assert [c["stamp_ns"] for c in closures] == sorted(c["stamp_ns"] for c in closures)
+    assert all(c["moved_m"] >= 0 for c in closures) and max(c["moved_m"] for c in closures) > 0.001
 
 
 def test_run_outputs_are_standard_files(intel_run: Path):
