@@ -2,6 +2,7 @@
 accepted loop closure is true (its measurement within 0.15 m of the true relative pose).
 
     .venv/bin/python bench/slam_sim.py [--duration 120] [--seeds 1 2] [--worlds default twin_rooms]
+                                       [--lidar 360|ust-10lx] [--set section.key=value ...]
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from graphmap.io.g2o import read_g2o
 from graphmap.io.source import open_source
 from graphmap.io.tum import read_tum
 from graphmap.pipeline import Pipeline
-from graphmap.sim.simulate import simulate
+from graphmap.sim.sensors import LIDARS
+from graphmap.sim.simulate import SimParams, simulate
 from graphmap.trajectory import interpolate_poses
 
 
@@ -37,15 +39,19 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=120.0)
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--worlds", nargs="+", default=["default", "twin_rooms"])
+    parser.add_argument("--lidar", default="360", choices=sorted(LIDARS))
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     args = parser.parse_args()
-    config = load_config()
+    config = load_config(overrides=args.set)
+    print(f"LiDAR {args.lidar}; settings {args.set or 'defaults'}")
     print("| world | seed | odometry ATE rmse [m] | SLAM ATE rmse [m] | ratio | loop closures | false (> 0.15 m) | wall [s] |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for world in args.worlds:
         for seed in args.seeds:
             with tempfile.TemporaryDirectory() as tmp:
                 sim, run = Path(tmp) / "sim", Path(tmp) / "run"
-                simulate(sim, seed=seed, duration_s=args.duration, config=config, world=world)
+                simulate(sim, seed=seed, duration_s=args.duration, config=config, world=world,
+                         params=SimParams(lidar=LIDARS[args.lidar]))
                 result = Pipeline(config).run(open_source(sim / "sample.mcap", config.topics), run)
                 gt = load_series(sim / "ground_truth.tum", config.topics)
                 rmse = {}

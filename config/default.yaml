@@ -149,6 +149,8 @@ slam:                         # SLAM Toolbox-like defaults
     min_score: 0.55
     min_inlier_fraction: 0.6
     max_ambiguity: 0.9        # reject when a distinct second peak scores this close to the best
+    max_std_m: 0.08           # along a direction the match leaves this uncertain (a corridor's axis) the
+                              # closure keeps the graph's estimate and constrains nothing
     kernel: cauchy            # none | huber | cauchy | dcs
     kernel_width: 3.0         # in standard deviations of the closure
   occupancy:

@@ -280,6 +280,7 @@ class LoopClosure(_Section):
     min_score: float = Field(ge=0, le=1)
     min_inlier_fraction: float = Field(ge=0, le=1)
     max_ambiguity: float = Field(gt=0, le=1)
+    max_std_m: float = Field(gt=0)  # a closure constrains only translational directions with std below this
     kernel: Literal["none", "huber", "cauchy", "dcs"]
     kernel_width: float = Field(gt=0)
 

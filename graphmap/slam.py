@@ -21,7 +21,7 @@ import numpy as np
 
 from graphmap.config import Slam as SlamConfig
 from graphmap.errors import InputError
-from graphmap.factors.loop_closure import build_submap, global_match, verify_loop
+from graphmap.factors.loop_closure import build_submap, constrained_closure, global_match, verify_loop
 from graphmap.factors.odometry import OdometryNoiseCalibration, odometry_covariance, odometry_delta
 from graphmap.factors.scan_matching import (
     KeyframeCloud,
@@ -292,8 +292,9 @@ class Slam:
         if not ok:
             self.stats.count(self.stats.loops_rejected, reason)
             return False
-        cov = covariance_to_local(match.covariance, float(match.pose[2]))
-        self.graph.add_constraint(Constraint(j, current, match.pose, cov, "loop", cfg.kernel, cfg.kernel_width))
+        measurement, cov_map = constrained_closure(match.pose, center, match.covariance, cfg.max_std_m)
+        cov = covariance_to_local(cov_map, float(measurement[2]))
+        self.graph.add_constraint(Constraint(j, current, measurement, cov, "loop", cfg.kernel, cfg.kernel_width))
         return True
 
     def global_loop_pass(self) -> int:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from graphmap.factors.loop_closure import build_submap, global_match, verify_loop
+from graphmap.factors.loop_closure import build_submap, constrained_closure, global_match, verify_loop
 from graphmap.factors.scan_matching import (
     LikelihoodGrid,
     LocalMap,
@@ -368,3 +368,18 @@ def test_local_map_from_keyframe_clouds():
     assert len(KeyframeCloud.from_points(scans[0], 0.05).points) <= len(scans[0])
     sub = build_submap(clouds, poses, 0.05)
     np.testing.assert_array_equal(sub.all_points, fast.all_points)
+
+
+def test_constrained_closure_keeps_the_graph_along_a_corridor_only():
+    """A closure whose match leaves its x free (a corridor) takes the graph's relative x and no information
+    along it; y, yaw and their covariance are untouched. A well-constrained closure is unchanged."""
+    corridor = np.diag([0.3**2, 0.02**2, 1e-4])
+    corridor[1, 2] = corridor[2, 1] = 1e-5
+    m, cov = constrained_closure(np.array([1.25, 0.1, 0.02]), np.array([1.0, 0.3, 0.05]), corridor, 0.08)
+    np.testing.assert_allclose(m, [1.0, 0.1, 0.02])
+    assert np.sqrt(cov[0, 0]) >= 10.0 and cov[0, 1] == 0.0 and cov[0, 2] == 0.0
+    np.testing.assert_allclose(cov[1:, 1:], corridor[1:, 1:])
+    room = np.diag([0.03**2, 0.02**2, 1e-4])
+    m2, cov2 = constrained_closure(np.array([1.25, 0.1, 0.02]), np.array([1.0, 0.3, 0.05]), room, 0.08)
+    np.testing.assert_allclose(m2, [1.25, 0.1, 0.02])
+    np.testing.assert_allclose(cov2, room)

@@ -21,7 +21,9 @@ from graphmap.factors.scan_matching import (
     branch_and_bound,
     build_local_map,
     default_angular_step,
+    degenerate_directions,
     icp_refine,
+    keep_prediction_along_degenerate,
     response_covariance,
     search_pyramid,
     transform_points,
@@ -219,4 +221,22 @@ def verify_loop(
     return True, "ok", stats
 
 
-__all__ = ["build_submap", "global_match", "verify_loop"]
+def constrained_closure(measurement: np.ndarray, prior: np.ndarray, cov: np.ndarray, max_std_m: float,
+                        free_std_m: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    """A loop closure that keeps only what the scan constrains: along each translational direction where
+    the match's std exceeds `max_std_m` (a corridor's axis) the measurement takes the graph's current
+    relative pose `prior` and its std becomes `free_std_m` (no information), so a closure slid along a
+    corridor cannot drag the map; elsewhere it is unchanged. Returns (measurement, covariance)."""
+    free = degenerate_directions(cov, max_std_m)
+    out = keep_prediction_along_degenerate(measurement, prior, cov, max_std_m)
+    cov = np.asarray(cov, float).copy()
+    if free.shape[1]:
+        p = free @ free.T  # projector onto the free directions
+        keep = np.eye(2) - p
+        cov[:2, :2] = keep @ cov[:2, :2] @ keep + free_std_m**2 * p
+        cov[:2, 2] = keep @ cov[:2, 2]
+        cov[2, :2] = cov[:2, 2]
+    return out, cov
+
+
+__all__ = ["build_submap", "constrained_closure", "global_match", "verify_loop"]

@@ -859,11 +859,16 @@ def keep_prediction_along_degenerate(pose: np.ndarray, predicted: np.ndarray, co
     translational covariance whose std exceeds `max_std_m` the scan carries no position information, so the
     matched translation is replaced there by the predicted (odometry) one; the constrained directions and
     the yaw keep the match. Without it a corridor lets the matcher drift against the map's range edge."""
-    values, vectors = np.linalg.eigh(np.asarray(cov, float)[:2, :2])
-    free = vectors[:, values > max_std_m**2]
+    free = degenerate_directions(cov, max_std_m)
     out = np.asarray(pose, float).copy()
     out[:2] += free @ (free.T @ (np.asarray(predicted, float)[:2] - out[:2]))
     return out
+
+
+def degenerate_directions(cov: np.ndarray, max_std_m: float) -> np.ndarray:
+    """(2, k) unit vectors: eigenvectors of the translational covariance whose std exceeds `max_std_m`."""
+    values, vectors = np.linalg.eigh(np.asarray(cov, float)[:2, :2])
+    return vectors[:, values > max_std_m**2]
 
 
 def match_scan(
@@ -973,6 +978,7 @@ def match_scan(
 __all__ = [
     "GridPyramid",
     "IcpResult",
+    "degenerate_directions",
     "keep_prediction_along_degenerate",
     "KeyframeCloud",
     "LikelihoodGrid",
