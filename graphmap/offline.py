@@ -2,7 +2,8 @@
 
 Restores the run's SLAM state, searches loop closures between every keyframe and the older keyframes near
 it (not only the candidates the online pass had time for), optimises the whole graph in batch from the
-current and from a chordal-relaxation estimate, and rewrites the trajectory, map, graph and report.
+current and from a chordal-relaxation estimate, and rewrites the trajectory, map, graph and report, and the
+objects (re-expressed from their anchor keyframes) when the run has an objects.json.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from graphmap.config import Config
 from graphmap.errors import InputError
 from graphmap.io.atomic import atomic_write_json
 from graphmap.io.tum import read_tum
-from graphmap.pipeline import STATE_FILE, slam_summary, write_outputs
+from graphmap.pipeline import OBJECTS_FILE, STATE_FILE, slam_summary, write_outputs
+from graphmap.semantic.restored import RestoredObjects
 from graphmap.slam import Slam
 from graphmap.trajectory import Trajectory
 
@@ -35,7 +37,9 @@ def optimize_run(run_dir: Path, out_dir: Path, config: Config) -> str:
     added = slam.global_loop_pass()
     loop_s = time.perf_counter() - t0
     slam.config = slam.config.model_copy(update={"batch_optimize": True})
-    out = write_outputs(out_dir, config, slam, odom, chordal=True)
+    objects_path = run_dir / OBJECTS_FILE
+    layer = RestoredObjects.load(objects_path, config.semantic.dynamic_classes) if objects_path.exists() else None
+    out = write_outputs(out_dir, config, slam, odom, layer, chordal=True)
     if out_dir.resolve() != run_dir.resolve():
         for name in ("odometry.tum", "config.yaml"):
             shutil.copy2(run_dir / name, out_dir / name)

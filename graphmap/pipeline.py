@@ -32,6 +32,7 @@ from graphmap.io.tum import write_tum
 from graphmap.occupancy import OccupancyParams, render_occupancy, scan_rays
 from graphmap.records import RECORD_KINDS, CameraInfo, Depth, Detections, Image, Odometry, Record, Scan, Transform
 from graphmap.semantic.mapper import SemanticMapper
+from graphmap.semantic.restored import RestoredObjects
 from graphmap.semantic.objects import objects_to_json
 from graphmap.slam import Slam
 from graphmap.stats import rate_stats
@@ -242,8 +243,8 @@ class Outputs:
     costs: tuple[float, float] | None  # (initial, final) of the batch optimisation
 
 
-def write_outputs(out_dir: Path, cfg: Config, slam: Slam, odom: Trajectory, mapper: SemanticMapper | None = None,
-                  chordal: bool = False) -> Outputs:
+def write_outputs(out_dir: Path, cfg: Config, slam: Slam, odom: Trajectory,
+                  mapper: SemanticMapper | RestoredObjects | None = None, chordal: bool = False) -> Outputs:
     """Finish the SLAM run (batch optimisation, also from a chordal start with `chordal`), re-anchor the
     objects, and write the trajectory, keyframes, map, graph, state and objects. Shared by `graphmap run`
     and `graphmap optimize RUN_DIR`."""

@@ -133,16 +133,23 @@ def objects_from_json(data: dict[str, Any], dynamic_classes: Sequence[str] = ())
     """Read back `objects_to_json` output; `dynamic` is set from `dynamic_classes` (it is not published)."""
     if data.get("frame_id", "map") != "map":
         raise ValueError(f"objects are in frame {data['frame_id']!r}, expected 'map'")
-    out = []
-    for o in data["objects"]:
-        a = o.get("anchor")
-        anchor = None
-        if a is not None:
-            r = [float(v) for v in a["relative"]]
-            anchor = Anchor(int(a["keyframe"]), (r[0], r[1], r[2]))
-        out.append(ConfirmedObject(
-            id=int(o["id"]), class_id=str(o["class"]), x=float(o["x"]), y=float(o["y"]), yaw=float(o["yaw"]),
-            confidence=float(o["confidence"]), hits=int(o["hits"]), first_seen_ns=int(o["first_seen_ns"]),
-            last_seen_ns=int(o["last_seen_ns"]), anchor=anchor, dynamic=o["class"] in dynamic_classes,
-            confirmed_ns=None if o.get("confirmed_ns") is None else int(o["confirmed_ns"])))
-    return out
+    return [_object_from_json(o, dynamic_classes) for o in data["objects"]]
+
+
+def removed_from_json(data: dict[str, Any], dynamic_classes: Sequence[str] = ()) -> list[RemovedObject]:
+    """Read back the top-level `removed` list of objects.json (empty when there is none)."""
+    return [RemovedObject(_object_from_json(o, dynamic_classes), int(o["removed_ns"]), str(o["reason"]))
+            for o in data.get("removed") or []]
+
+
+def _object_from_json(o: dict[str, Any], dynamic_classes: Sequence[str]) -> ConfirmedObject:
+    a = o.get("anchor")
+    anchor = None
+    if a is not None:
+        r = [float(v) for v in a["relative"]]
+        anchor = Anchor(int(a["keyframe"]), (r[0], r[1], r[2]))
+    return ConfirmedObject(
+        id=int(o["id"]), class_id=str(o["class"]), x=float(o["x"]), y=float(o["y"]), yaw=float(o["yaw"]),
+        confidence=float(o["confidence"]), hits=int(o["hits"]), first_seen_ns=int(o["first_seen_ns"]),
+        last_seen_ns=int(o["last_seen_ns"]), anchor=anchor, dynamic=o["class"] in dynamic_classes,
+        confirmed_ns=None if o.get("confirmed_ns") is None else int(o["confirmed_ns"]))
