@@ -172,3 +172,14 @@ def test_chair_behind_a_table_is_not_placed_on_the_table():
     c_naive, c_fixed = footprint_centre(naive, 0.55, 0.5), footprint_centre(fixed, 0.55, 0.5)
     assert np.linalg.norm(c_fixed + to_map - [3.2, 0.05]) < 0.06
     assert np.linalg.norm(c_naive + to_map - [3.2, 0.05]) > 0.3  # the table's face, a radius behind
+
+
+def test_oblique_view_of_a_long_object_anchors_at_its_near_end():
+    """A couch against a wall seen from 40 deg off its axis: the near end (the end face is visible) is a real
+    end, the far one is trimmed by the box core, so the middle of the visible span is not the centre (it was
+    0.2 m off); placing the prior's length from the near end is."""
+    walls = np.concatenate([WALLS, np.array([[[-10, 2.0], [10, 2.0]]])])
+    couch = prism("couch", 0.0, 2.0 - 0.06 - 0.45, 0.0, "box", 2.0, 0.9, 0.9)
+    for bearing in (-np.pi / 2 + 0.7, -np.pi / 2 - 0.7):
+        c = centre_in_map([couch], looking_at((couch.x, couch.y), 2.8, bearing), 2.0, 0.9, walls=walls)
+        assert np.hypot(c[0] - couch.x, c[1] - couch.y) < 0.03

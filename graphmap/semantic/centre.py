@@ -17,10 +17,11 @@ Per detection:
    fits a circle of the prior's mean radius to the visible arc (`circle_fit`). Elongated priors (table,
    tv, couch, bed) use a rectangle of the prior's size (`rect_centre`): for every yaw hypothesis (2.5 deg
    steps, both ways round) it is placed against the outline -- along each axis, if the outline spans
-   >= 75 % of the extent the centre is the middle of the span, otherwise the near face (median of the
-   points near the nearest) plus half the extent behind it -- and costs the RMS distance of the outline
-   points to its boundary plus the mismatch of its angular extent with the box's (on a border-cut side it
-   only has to reach beyond the border). The cheapest placement wins.
+   >= 75 % of the extent and the camera is in front of the span the centre is its middle, otherwise the
+   near face or, seen obliquely, the near end plus half the extent (or of the span, if longer) -- and
+   costs the RMS distance of the outline points to its boundary plus the mismatch of its angular extent
+   with the box's (on a border-cut side it only has to reach beyond the border). The cheapest placement
+   wins.
 
 Geometry is planar in base_link (x forward, y left), rays from the optical centre. Errors left: the prior
 size vs the true size on the hidden side (a 1.2 x 0.7 table with the 1.5 x 0.85 prior: up to 0.15 m),
@@ -230,12 +231,12 @@ def _rect_cost(pts: np.ndarray, origin: np.ndarray, yaw: float, ext: tuple[float
     for a in range(2):
         lo, hi = float(local[:, a].min()), float(local[:, a].max())
         e = ext[a]
-        if full[a]:
+        if full[a] and lo <= cam[a] <= hi:  # seen from in front of this span: its middle
             centre_local[a] = 0.5 * (lo + hi)
-        elif cam[a] < lo:  # the near face
-            centre_local[a] = lo + 0.5 * e
+        elif cam[a] < lo:  # the near face (or, seen obliquely, the near end); a longer span is all of it
+            centre_local[a] = lo + 0.5 * max(e, hi - lo)
         elif cam[a] > hi:
-            centre_local[a] = hi - 0.5 * e
+            centre_local[a] = hi - 0.5 * max(e, hi - lo)
         else:
             centre_local[a] = 0.5 * (lo + hi)
     d = np.abs(local - centre_local) - 0.5 * np.array(ext)  # per axis: distance outside (+) / inside (-)
