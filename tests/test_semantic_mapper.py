@@ -110,3 +110,18 @@ def test_no_detections_frame_is_harmless():
     up = mapper.add_frame(Detections("/det", 0, "camera_color_optical_frame", ()), depth, info,
                           t_base_optical(), np.zeros(3), 0, np.zeros(3))
     assert up.object_ids == () and mapper.objects() == []
+
+
+def test_a_plant_in_front_of_a_tv_places_both():
+    """A potted plant stands in front of a wider TV: at the TV box's centre the depth is the plant's. The
+    plant's outline fills its own box, so it is the TV's occluder (smaller box or not) and the TV is looked
+    for behind it; the plant itself is not pushed back onto the TV (the TV's first outline does not fill
+    the TV's box, so it occludes nothing)."""
+    tv = prism("tv", 4.4, 0.0, np.pi / 2, "box", 1.4, 0.25, 1.15, oid=0)
+    plant = prism("potted plant", 3.3, 0.0, 0.0, "circle", 0.5, 0.5, 1.25, oid=1)
+    mapper = SemanticMapper(load_config().semantic)
+    run_frames(mapper, [np.array([0.0, 0.0, 0.0])] * 12, objects=[tv, plant])
+    got = {o.class_id: o for o in mapper.objects()}
+    assert set(got) == {"tv", "potted plant"}
+    assert np.hypot(got["tv"].x - tv.x, got["tv"].y - tv.y) < 0.12
+    assert np.hypot(got["potted plant"].x - plant.x, got["potted plant"].y - plant.y) < 0.08

@@ -40,11 +40,20 @@ from graphmap.trajectory import interpolate_poses
 EDGE_PX = 1.5  # a box this close to the left/right image border is truncated: its extent is unknown
 POSE_HISTORY = 32  # base poses kept to place the LiDAR scan in time
 MAX_POSE_EXTRAPOLATION_NS = 200_000_000
+FILLS_BOX = 0.6  # an outline over this fraction of its box's core columns is the detection's own surface
 
 
 def _overlap(a: Detection, b: Detection) -> bool:
     """Boxes intersect."""
     return abs(a.cx - b.cx) * 2 < a.w + b.w and abs(a.cy - b.cy) * 2 < a.h + b.h
+
+
+def _fills_box(outline: Outline, det: Detection, scale_u: float, core: float) -> bool:
+    """The outline spans most of its box's core columns: the surface is that detection's own (a plant in
+    front of a TV), not something in front of it, so a smaller box may occlude a larger one with it."""
+    if outline.columns is None:
+        return False
+    return len(np.unique(outline.columns)) >= FILLS_BOX * core * det.w * scale_u
 
 
 @dataclass
@@ -185,8 +194,8 @@ class SemanticMapper:
         for i, d in enumerate(kept):
             outline = first[i]
             occluders = [first[j] for j, e in enumerate(kept)
-                         if j != i and first[j] is not None and e.class_id != d.class_id
-                         and e.w * e.h > d.w * d.h and _overlap(d, e)]
+                         if j != i and first[j] is not None and e.class_id != d.class_id and _overlap(d, e)
+                         and (e.w * e.h > d.w * d.h or _fills_box(first[j], e, scale_uv[0], cfg.centre.box_core))]
             if outline is not None and occluders:
                 outline = self._outline(d, depth, k, scale_uv, t_base_optical, info.width, occluders)
             prior = cfg.prior(d.class_id)
