@@ -125,3 +125,17 @@ def test_a_plant_in_front_of_a_tv_places_both():
     assert set(got) == {"tv", "potted plant"}
     assert np.hypot(got["tv"].x - tv.x, got["tv"].y - tv.y) < 0.12
     assert np.hypot(got["potted plant"].x - plant.x, got["potted plant"].y - plant.y) < 0.08
+
+
+def test_depth_too_near_for_the_box_is_an_occluder():
+    """A chair box 12 deg wide: at 2.4 m it is 0.5 m wide (a chair), at 1.3 m (a door jamb in front of it)
+    only 0.27 m — not this object's surface. A box cut by the image border is never judged."""
+    from graphmap.semantic.centre import Outline
+    from graphmap.semantic.mapper import too_near_for_its_box
+
+    half = np.radians(6.0)
+    box = Outline(np.zeros((3, 2)), np.zeros(2), half, -half, 0.0)
+    assert not too_near_for_its_box(box, 2.4, 0.5)
+    assert too_near_for_its_box(box, 1.3, 0.5)
+    cut = Outline(np.zeros((3, 2)), np.zeros(2), half, -half, 0.0, truncated_left=True)
+    assert not too_near_for_its_box(cut, 1.3, 0.5)

@@ -41,11 +41,22 @@ EDGE_PX = 1.5  # a box this close to the left/right image border is truncated: i
 POSE_HISTORY = 32  # base poses kept to place the LiDAR scan in time
 MAX_POSE_EXTRAPOLATION_NS = 200_000_000
 FILLS_BOX = 0.6  # an outline over this fraction of its box's core columns is the detection's own surface
+MIN_SIZE_RATIO = 0.6  # box width at the measured depth below this x the prior's smaller side: occluded
 
 
 def _overlap(a: Detection, b: Detection) -> bool:
     """Boxes intersect."""
     return abs(a.cx - b.cx) * 2 < a.w + b.w and abs(a.cy - b.cy) * 2 < a.h + b.h
+
+
+def too_near_for_its_box(outline: Outline, range_m: float, min_size_m: float) -> bool:
+    """At the measured range the box's angular width would make the object narrower than MIN_SIZE_RATIO of
+    its prior's smaller side: the depth is of something in front of it (a door jamb it is seen past). Boxes
+    cut by the image border are not judged (their width is not the object's)."""
+    if outline.truncated_left or outline.truncated_right:
+        return False
+    width = 2.0 * range_m * float(np.tan(0.5 * abs(outline.bearing_left - outline.bearing_right)))
+    return width < MIN_SIZE_RATIO * min_size_m
 
 
 def _fills_box(outline: Outline, det: Detection, scale_u: float, core: float) -> bool:
@@ -205,6 +216,9 @@ class SemanticMapper:
             r_surface = surface_range(outline)
             if not cfg.depth.min_m - 1e-6 <= r_surface <= cfg.depth.max_m + 1e-6:
                 self.stats.skip("outside the depth gate")
+                continue
+            if too_near_for_its_box(outline, r_surface, min(prior.length, prior.width)):
+                self.stats.skip("depth too near for the box's size (occluded)")
                 continue
             self.stats.projected += 1
             global_factor = self.depth_scale.factor if lc.enabled else 1.0
