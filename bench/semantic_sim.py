@@ -9,8 +9,7 @@ markdown table: seed, mode, static F1, RMSE, duplicates, person linger (mean / m
 attributed to the walking person; ">=" when some are still in the final map, i.e. lower bounds), and
 whether the static bar (F1 >= 0.95, RMSE <= 0.10 m, 0 duplicates) passes.
 
-The run is in-process (the Pipeline of `graphmap run`); until pipeline.py writes the mapper's `removed()`
-into objects.json, this script adds it (top-level "removed") so that linger times are measured.
+The run is in-process (the Pipeline of `graphmap run`); objects.json's "removed" list gives the linger times.
 """
 
 from __future__ import annotations
@@ -47,40 +46,20 @@ def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool, li
 
 
 def _run(sim_dir: Path, run_dir: Path, mode: str) -> dict[str, Any]:
-    """`graphmap run` in one mode; objects.json gets the removed objects if the pipeline did not add them."""
-    import graphmap.pipeline as pipeline
+    """`graphmap run` in one mode (in-process: the Pipeline of the CLI); objects.json carries the removed list."""
+    import shutil
+
     from graphmap.config import load_config
-    from graphmap.io.atomic import atomic_write_json
     from graphmap.io.source import open_source
-    from graphmap.semantic.objects import removed_to_json
+    from graphmap.pipeline import Pipeline
 
-    mappers = []
-
-    class Captured(pipeline.SemanticMapper):  # type: ignore[misc, valid-type]
-        def __init__(self, cfg):  # noqa: ANN001
-            super().__init__(cfg)
-            mappers.append(self)
-
-    original = pipeline.SemanticMapper
-    pipeline.SemanticMapper = Captured
-    try:
-        cfg = load_config(overrides=MODE_SETTINGS[mode])
-        if run_dir.exists():
-            import shutil
-
-            shutil.rmtree(run_dir)
-        source = open_source(sim_dir / "sample.mcap", cfg.topics, cfg.run.reorder_window_s)
-        t0 = time.perf_counter()
-        result = pipeline.Pipeline(cfg).run(source, run_dir)
-        wall = time.perf_counter() - t0
-    finally:
-        pipeline.SemanticMapper = original
-    path = run_dir / "objects.json"
-    doc = json.loads(path.read_text())
-    if "removed" not in doc and mappers:
-        doc["removed"] = removed_to_json(mappers[-1].removed())
-        atomic_write_json(path, doc)
-    return {"wall_s": wall, "semantic": result.report.get("semantic", {})}
+    cfg = load_config(overrides=MODE_SETTINGS[mode])
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    source = open_source(sim_dir / "sample.mcap", cfg.topics, cfg.run.reorder_window_s)
+    t0 = time.perf_counter()
+    result = Pipeline(cfg).run(source, run_dir)
+    return {"wall_s": time.perf_counter() - t0, "semantic": result.report.get("semantic", {})}
 
 
 def _evaluate(sim_dir: Path, run_dir: Path) -> dict[str, Any]:
