@@ -16,8 +16,8 @@ import numpy as np
 
 from graphmap.sim.trajectory import MotionLimits, smooth_path
 from graphmap.sim.world import (
-    CLASS_COLOURS, DOOR_WIDTH_M, WALKER_SPEED_MPS, World, WorldObject, _placement_ok, _route_segments,
-    _wall_with_doors, object_clearance, point_segment_distance,
+    CLASS_COLOURS, WALKER_SPEED_MPS, World, WorldObject, _placement_ok, _route_segments, _wall_with_doors,
+    footprint_samples, object_clearance, point_segment_distance,
 )
 
 MAX_LAP_M = 115.0  # route length cap: one lap must close within a few minutes of walking
@@ -212,7 +212,7 @@ def _clear(obj: WorldObject, objects: list[WorldObject], walls: np.ndarray, rout
     """Clear of walls and route by the world's margins, of other furniture and of walkers' lanes."""
     if not _placement_ok(obj, walls, route_segs):
         return False
-    pts = _outline_points(obj)
+    pts = footprint_samples(obj, per_edge=6, around=16)
     for o in objects:
         if o.static:
             gap = object_clearance(o, pts).min()
@@ -222,15 +222,6 @@ def _clear(obj: WorldObject, objects: list[WorldObject], walls: np.ndarray, rout
         if gap < OBJECT_GAP_M:
             return False
     return True
-
-
-def _outline_points(obj: WorldObject) -> np.ndarray:
-    if obj.shape == "box":
-        seg = obj.footprint_segments()
-        s = np.linspace(0, 1, 6)[None, :, None]
-        return (seg[:, 0, None, :] * (1 - s) + seg[:, 1, None, :] * s).reshape(-1, 2)
-    ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
-    return np.stack([obj.x + obj.radius * np.cos(ang), obj.y + obj.radius * np.sin(ang)], axis=1)
 
 
 def _furnish(rng: np.random.Generator, box: tuple[float, float, float, float], walls: np.ndarray,
@@ -302,9 +293,6 @@ def _walker(box: tuple[float, float, float, float], south: bool, oid: int) -> Wo
     path = ((x0 + 0.6, y), (x1 - 0.6, y))
     return WorldObject(oid, "person", *path[0], 0.0, "circle", 0.25, 0.5, 0.5, 1.75, CLASS_COLOURS["person"],
                        static=False, path=path, speed_mps=WALKER_SPEED_MPS)
-
-
-__all__ = ["CATALOGUE", "DOOR_WIDTH_M", "office_world"]
 
 
 def _step_inside(door: tuple[float, float], centre: np.ndarray, depth: float = 1.0) -> tuple[float, float]:
@@ -380,3 +368,6 @@ def corridor_loop_world(seed: int = 0) -> World:
                 break
     boxes["corridor"] = (-start[0], -start[1], width - start[0], height - start[1])
     return World("corridor_loop", walls_a, tuple(objects), route_a, seed=seed, rooms=boxes)
+
+
+__all__ = ["CATALOGUE", "corridor_loop_world", "office_world"]

@@ -240,15 +240,20 @@ def default_world(seed: int = 0) -> World:
     return World("default", walls, tuple(objects), route, seed=seed, rooms=rooms)
 
 
-def _placement_ok(obj: WorldObject, walls: np.ndarray, route_segs: np.ndarray) -> bool:
-    """Footprint clear of walls and of the route by the margins."""
+def footprint_samples(obj: WorldObject, per_edge: int = 8, around: int = 24) -> np.ndarray:
+    """(P, 2) points on a static object's footprint outline: `per_edge` along each box edge (corners
+    included), `around` on a circle."""
     if obj.shape == "box":
         outline = obj.footprint_segments()
-        samples = (outline[:, 0, :][:, None, :] * np.linspace(1, 0, 8)[None, :, None]
-                   + outline[:, 1, :][:, None, :] * np.linspace(0, 1, 8)[None, :, None]).reshape(-1, 2)
-    else:
-        ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
-        samples = np.stack([obj.x + obj.radius * np.cos(ang), obj.y + obj.radius * np.sin(ang)], axis=1)
+        s = np.linspace(0, 1, per_edge)[None, :, None]
+        return (outline[:, 0, None, :] * (1 - s) + outline[:, 1, None, :] * s).reshape(-1, 2)
+    ang = np.linspace(0, 2 * np.pi, around, endpoint=False)
+    return np.stack([obj.x + obj.radius * np.cos(ang), obj.y + obj.radius * np.sin(ang)], axis=1)
+
+
+def _placement_ok(obj: WorldObject, walls: np.ndarray, route_segs: np.ndarray) -> bool:
+    """Footprint clear of walls and of the route by the margins."""
+    samples = footprint_samples(obj)
     wall_d = point_segment_distance(samples, walls).min()
     route_d = point_segment_distance(samples, route_segs).min()
     return bool(wall_d >= MIN_WALL_CLEARANCE_M and route_d >= MIN_ROUTE_CLEARANCE_M)
