@@ -32,8 +32,8 @@ from graphmap.io.tum import write_tum
 from graphmap.occupancy import OccupancyParams, render_occupancy, scan_rays
 from graphmap.records import RECORD_KINDS, CameraInfo, Depth, Detections, Image, Odometry, Record, Scan, Transform
 from graphmap.semantic.mapper import SemanticMapper
-from graphmap.semantic.restored import RestoredObjects
 from graphmap.semantic.objects import objects_to_json
+from graphmap.semantic.restored import RestoredObjects
 from graphmap.slam import Slam
 from graphmap.stats import rate_stats
 from graphmap.tf_buffer import TfBuffer, TfLookupError

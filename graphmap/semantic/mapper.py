@@ -319,8 +319,7 @@ class SemanticMapper:
         for obj in self.memory.objects():
             if obj.anchor is None or obj.anchor.keyframe >= len(keyframe_poses):
                 continue
-            x, y, yaw = se2_compose(keyframe_poses[obj.anchor.keyframe],
-                                    np.asarray(obj.anchor.relative, float))
+            x, y, yaw = obj.anchor.map_pose(keyframe_poses[obj.anchor.keyframe])
             self.memory.move(obj.id, float(x), float(y), float(yaw))
             self.stats.reanchored += 1
 

@@ -9,6 +9,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
+from graphmap.geometry import se2_compose
+
 Pose2 = tuple[float, float, float]
 Box = tuple[float, float, float, float]  # centre u, centre v, width, height [px]
 
@@ -58,6 +62,10 @@ class Anchor:
 
     keyframe: int
     relative: Pose2
+
+    def map_pose(self, keyframe_pose: np.ndarray) -> np.ndarray:
+        """The object's (x, y, yaw) in the map when its keyframe is at `keyframe_pose`."""
+        return se2_compose(np.asarray(keyframe_pose, float), np.asarray(self.relative, float))
 
 
 @dataclass(frozen=True, slots=True)

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 
 from graphmap.errors import InputError
-from graphmap.geometry import se2_compose
 from graphmap.semantic.objects import ConfirmedObject, RemovedObject, objects_from_json, removed_from_json
 
 
@@ -40,7 +39,7 @@ class RestoredObjects:
                 if not 0 <= o.anchor.keyframe < len(poses):
                     raise InputError(f"object {o.id}: anchor keyframe {o.anchor.keyframe} is not in the graph "
                                      f"({len(poses)} keyframes)")
-                x, y, yaw = se2_compose(poses[o.anchor.keyframe], np.asarray(o.anchor.relative, float))
+                x, y, yaw = o.anchor.map_pose(poses[o.anchor.keyframe])
                 o = replace(o, x=float(x), y=float(y), yaw=float(yaw))
             out.append(o)
         self._objects = out
