@@ -23,7 +23,6 @@ from graphmap.factors.scan_matching import (
     default_angular_step,
     degenerate_directions,
     icp_refine,
-    keep_prediction_along_degenerate,
     response_covariance,
     search_pyramid,
     transform_points,
@@ -228,10 +227,11 @@ def constrained_closure(measurement: np.ndarray, prior: np.ndarray, cov: np.ndar
     relative pose `prior` and its std becomes `free_std_m` (no information), so a closure slid along a
     corridor cannot drag the map; elsewhere it is unchanged. Returns (measurement, covariance)."""
     free = degenerate_directions(cov, max_std_m)
-    out = keep_prediction_along_degenerate(measurement, prior, cov, max_std_m)
+    out = np.asarray(measurement, float).copy()
     cov = np.asarray(cov, float).copy()
     if free.shape[1]:
         p = free @ free.T  # projector onto the free directions
+        out[:2] += p @ (np.asarray(prior, float)[:2] - out[:2])  # as keep_prediction_along_degenerate
         keep = np.eye(2) - p
         cov[:2, :2] = keep @ cov[:2, :2] @ keep + free_std_m**2 * p
         cov[:2, 2] = keep @ cov[:2, 2]
