@@ -3,11 +3,12 @@
     .venv/bin/python bench/semantic_sim.py [--seeds 1 2 3] [--duration 240] [--world default]
                                            [--lidar 360] [--out /tmp/semantic_sim] [--jobs 2] [--reuse]
 
-Per seed: `graphmap sim` (reused with --reuse when OUT/sim-SEED exists), then `graphmap run` in each
-mode (paper; frozen = graphmap mode with frozen objects; graphmap) and `graphmap eval` against the simulator's ground truth. Prints a
-markdown table: seed, mode, static F1, RMSE, duplicates, person linger (mean / max over the estimates
-attributed to the walking person; ">=" when some are still in the final map, i.e. lower bounds), and
-whether the static bar (F1 >= 0.95, RMSE <= 0.10 m, 0 duplicates) passes.
+Per seed: `graphmap sim` (reused with --reuse when OUT/sim-WORLD-LIDAR-SEED-DURATION exists), then
+`graphmap run` in each mode (paper; frozen = graphmap mode with frozen objects; graphmap) and `graphmap eval`
+against the simulator's ground truth. Prints a markdown table: seed, mode, static F1, RMSE, duplicates,
+person linger (mean / max over the estimates attributed to the walking person; ">=" when some are still in
+the final map, i.e. lower bounds), and whether the static bar (F1 >= 0.95, RMSE <= 0.10 m, 0 duplicates)
+passes; then the final-map RMSE of the objects confirmed before the first loop closure, anchored vs frozen.
 
 The run is in-process (the Pipeline of `graphmap run`); objects.json's "removed" list gives the linger times.
 """
@@ -46,7 +47,7 @@ def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool, li
 
 
 def _run(sim_dir: Path, run_dir: Path, mode: str) -> dict[str, Any]:
-    """`graphmap run` in one mode (in-process: the Pipeline of the CLI); objects.json carries the removed list."""
+    """`graphmap run` in one mode, in-process (the CLI's Pipeline); objects.json has the removed list."""
     import shutil
 
     from graphmap.config import load_config
@@ -118,7 +119,8 @@ def table(rows: list[dict[str, Any]]) -> str:
         linger = "-" if r["linger_mean_s"] is None else \
             f"{lb}{_f(r['linger_mean_s'], 1)} / {lb}{_f(r['linger_max_s'], 1)}"
         out.append(f"| {r['world']} | {r['seed']} | {r['mode']} | {_f(r['f1'])} | {_f(r['rmse_m'])} | "
-                   f"{r['duplicates']} | {r['tp']}/{r['fp']}/{r['fn']} ({r.get('unobservable', 0)}) | {linger} | "
+                   f"{r['duplicates']} | {r['tp']}/{r['fp']}/{r['fn']} ({r.get('unobservable', 0)}) | "
+                   f"{linger} | "
                    f"{'pass' if r['pass'] else 'FAIL'} |")
     return "\n".join(out)
 

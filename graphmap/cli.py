@@ -243,7 +243,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=float, default=120.0, help="seconds of simulated time")
     sim.add_argument("--lidar", default="360", choices=["360", "ust-10lx"],
                      help="LiDAR model: 360 (360 deg, 20 m) or ust-10lx (270 deg, 10 m)")
-    sim.add_argument("--world", default="default", help="world to simulate: default, twin_rooms; procedural (a new floor per seed): office, corridor_loop")
+    sim.add_argument("--world", default="default",
+                     help="default, twin_rooms; procedural, a new floor per seed: office, corridor_loop")
     _add_config_options(sim)
     sim.set_defaults(func=cmd_sim)
 

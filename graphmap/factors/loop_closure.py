@@ -231,7 +231,8 @@ def constrained_closure(measurement: np.ndarray, prior: np.ndarray, cov: np.ndar
     cov = np.asarray(cov, float).copy()
     if free.shape[1]:
         p = free @ free.T  # projector onto the free directions
-        out[:2] += free @ (free.T @ (np.asarray(prior, float)[:2] - out[:2]))  # as keep_prediction_along_degenerate
+        # as keep_prediction_along_degenerate (same evaluation order: same rounding)
+        out[:2] += free @ (free.T @ (np.asarray(prior, float)[:2] - out[:2]))
         keep = np.eye(2) - p
         cov[:2, :2] = keep @ cov[:2, :2] @ keep + free_std_m**2 * p
         cov[:2, 2] = keep @ cov[:2, 2]
