@@ -129,6 +129,15 @@ slam:                         # SLAM Toolbox-like defaults
     sigma_yaw_min_rad: 0.01
     kernel: huber             # odometry slips and bumps: heavy-tailed errors (calibrated online, see README)
     kernel_width: 1.345
+  odometry_scale:             # the odometry's distance scale, calibrated online against scan matches
+    enabled: true
+    window_m: 100.0
+    min_distance_m: 10.0
+    min_step_m: 0.2
+    max_std_m: 0.05
+    max_ratio_error: 0.2
+    min_scale: 0.8
+    max_scale: 1.25
   scan_matching:              # every scan against a local map of the last keyframes
     resolution_m: 0.05
     voxel_m: 0.05

@@ -254,6 +254,19 @@ class OdometryNoise(_Section):
     kernel_width: float = Field(gt=0)
 
 
+class OdometryScale(_Section):
+    """Online calibration of the odometry's linear scale against well-constrained scan matches."""
+
+    enabled: bool
+    window_m: float = Field(gt=0)  # forgetting length of the estimate
+    min_distance_m: float = Field(ge=0)  # well-matched motion needed before the scale is applied
+    min_step_m: float = Field(gt=0)  # shorter keyframe steps (turns on the spot) are not used
+    max_std_m: float = Field(gt=0)  # steps whose match std along the motion exceeds this are not used
+    max_ratio_error: float = Field(gt=0)  # steps whose matched/odometry distance is off by more: slips
+    min_scale: float = Field(gt=0)  # the estimate is clamped to [min_scale, max_scale]
+    max_scale: float = Field(gt=0)
+
+
 class ScanMatching(_Section):
     """Scan-to-local-map matching of every scan against the recent keyframes."""
 
@@ -302,6 +315,7 @@ class Slam(_Section):
     max_laser_range_m: float = Field(gt=0)
     keyframes: Keyframes
     odometry_noise: OdometryNoise
+    odometry_scale: OdometryScale
     scan_matching: ScanMatching
     loop_closure: LoopClosure
     occupancy: Occupancy

@@ -419,6 +419,7 @@ def slam_summary(slam: Slam) -> dict[str, Any]:
                 "loops_accepted": st.loops_accepted,
                 "loops_rejected": st.loops_rejected,
                 "loop_closures": [{"stamp_ns": t, "keyframe": k, "moved_m": m} for t, k, m in st.loop_closures],
+                "odometry_scale": slam.odometry_scale.summary(),
                 "keyframe_latency_ms": {"p50": float(np.percentile(latency, 50) * 1e3),
                                         "p95": float(np.percentile(latency, 95) * 1e3),
                                         "max": float(latency.max() * 1e3)},

@@ -22,7 +22,9 @@ import numpy as np
 from graphmap.config import Slam as SlamConfig
 from graphmap.errors import InputError
 from graphmap.factors.loop_closure import build_submap, constrained_closure, global_match, verify_loop
-from graphmap.factors.odometry import OdometryNoiseCalibration, odometry_covariance, odometry_delta
+from graphmap.factors.odometry import (
+    OdometryNoiseCalibration, OdometryScaleCalibration, odometry_covariance, odometry_delta,
+)
 from graphmap.factors.scan_matching import (
     KeyframeCloud,
     LocalMap,
@@ -105,6 +107,7 @@ class Slam:
         self._path_since_closure = 0.0
         self._cooldown = 0
         self.odometry_calibration = OdometryNoiseCalibration()
+        self.odometry_scale = OdometryScaleCalibration(config.odometry_scale)
         self.graph_version = 0  # bumped whenever optimisation may have moved old keyframes
         self.latest_scan: tuple[Scan, np.ndarray] | None = None  # last processed scan and laser pose in base_link
         # every processed scan: stamp, keyframe it hangs off, pose relative to that keyframe, odometry
@@ -128,7 +131,7 @@ class Slam:
             self._record_scan(scan.stamp_ns, odom)
             self.stats.keyframe_latency_s.append(time.perf_counter() - start)
             return
-        predicted = se2_compose(self._last_pose, odometry_delta(self._last_odom, odom))
+        predicted = se2_compose(self._last_pose, self.odometry_scale.apply(odometry_delta(self._last_odom, odom)))
         t0 = time.perf_counter()
         match = match_scan(points, self._local_map, predicted, self._params) if self._local_map else None
         self.stats.time("scan_matching", time.perf_counter() - t0)
@@ -181,12 +184,14 @@ class Slam:
         if index > 0:
             prev = self.keyframes[-1]
             self._path_since_closure += self._path_m - prev.path_m
-            delta = odometry_delta(prev.odom, odom)
+            raw_delta = odometry_delta(prev.odom, odom)
+            delta = self.odometry_scale.apply(raw_delta)
             noise = self.config.odometry_noise
             cov = odometry_covariance(prev.odom, odom, prev.odom_cov, odom_cov, noise)
             if match is not None and match.valid:
                 measurement, local_cov = relative_measurement(self.graph.pose(index - 1), match.pose,
                                                               match.covariance)
+                self.odometry_scale.observe(raw_delta, measurement, local_cov, match.degenerate)
                 self.odometry_calibration.observe(delta, measurement, cov)
                 self.graph.add_constraint(Constraint(index - 1, index, measurement, local_cov, "scan"))
             self.graph.add_constraint(Constraint(index - 1, index, delta, self.odometry_calibration.apply(cov),

@@ -4,11 +4,14 @@ import numpy as np
 import pytest
 
 from graphmap.config import load_config
-from graphmap.factors.odometry import message_covariance, odometry_covariance, odometry_delta, scaled_covariance
+from graphmap.factors.odometry import (
+    OdometryScaleCalibration, message_covariance, odometry_covariance, odometry_delta, scaled_covariance,
+)
 from graphmap.geometry import se2_compose
 from graphmap.graph import Constraint, PoseGraph
 
 NOISE = load_config().slam.odometry_noise
+SCALE = load_config().slam.odometry_scale
 
 
 def _square(n_side: int = 5, step: float = 1.0) -> np.ndarray:
@@ -107,3 +110,58 @@ def test_edge_to_missing_keyframe_is_rejected():
     graph.add_keyframe(np.zeros(3))
     with pytest.raises(IndexError, match="does not exist"):
         graph.add_constraint(Constraint(0, 1, np.zeros(3), np.eye(3), "odometry"))
+
+
+def _steps(n: int, scale_error: float, rng: np.random.Generator, noise_m: float = 0.02):
+    """n keyframe steps of ~0.5 m: (odometry motion, matched motion); odometry over-reads by scale_error."""
+    for _ in range(n):
+        true = np.array([rng.uniform(0.3, 0.6), rng.normal(0, 0.05), rng.normal(0, 0.1)])
+        odom = true.copy()
+        odom[:2] *= 1 + scale_error
+        matched = true + np.r_[rng.normal(0, noise_m, 2), 0.0]
+        yield odom, matched
+
+
+def test_odometry_scale_is_recovered_from_well_matched_steps():
+    rng = np.random.default_rng(4)
+    cal = OdometryScaleCalibration(SCALE)
+    cov = np.diag([0.02**2, 0.02**2, 1e-4])
+    for odom, matched in _steps(20, 0.03, rng):  # ~9 m: not yet enough motion, the scale stays 1
+        cal.observe(odom, matched, cov, degenerate=False)
+    assert cal.scale() == 1.0
+    for odom, matched in _steps(200, 0.03, rng):
+        cal.observe(odom, matched, cov, degenerate=False)
+    assert cal.scale() == pytest.approx(1 / 1.03, abs=0.005)
+    np.testing.assert_allclose(cal.apply(np.array([1.0, -2.0, 0.3])), [cal.scale(), -2 * cal.scale(), 0.3])
+
+
+def test_odometry_scale_ignores_steps_the_scans_do_not_pin():
+    rng = np.random.default_rng(5)
+    cal = OdometryScaleCalibration(SCALE)
+    good, loose = np.diag([0.02**2, 0.02**2, 1e-4]), np.diag([0.2**2, 0.02**2, 1e-4])  # loose along x
+    for odom, matched in _steps(100, 0.03, rng):
+        assert cal.observe(odom, matched, good, degenerate=True) is False  # a corridor: match = prediction
+        assert cal.observe(odom, matched, loose, degenerate=False) is False  # motion along x is not pinned
+        assert cal.observe(odom, matched * 0.5, good, degenerate=False) is False  # a slip, not a scale
+        assert cal.observe(odom * 0.05, matched * 0.05, good, degenerate=False) is False  # a turn on the spot
+    assert cal.scale() == 1.0 and cal.summary()["steps_used"] == 0
+
+
+def test_odometry_scale_is_clamped_and_follows_a_change():
+    rng = np.random.default_rng(6)
+    cal = OdometryScaleCalibration(SCALE.model_copy(update={"max_ratio_error": 0.9}))
+    cov = np.diag([0.02**2, 0.02**2, 1e-4])
+    for odom, matched in _steps(300, -0.4, rng):  # odometry reads 40 % short: beyond max_scale
+        cal.observe(odom, matched, cov, degenerate=False)
+    assert cal.scale() == SCALE.max_scale
+    for odom, matched in _steps(600, 0.02, rng):  # 270 m at a new scale: the old one is forgotten
+        cal.observe(odom, matched, cov, degenerate=False)
+    assert cal.scale() == pytest.approx(1 / 1.02, abs=0.01)
+
+
+def test_odometry_scale_calibration_can_be_switched_off():
+    cal = OdometryScaleCalibration(SCALE.model_copy(update={"enabled": False}))
+    rng = np.random.default_rng(7)
+    for odom, matched in _steps(100, 0.03, rng):
+        cal.observe(odom, matched, np.diag([4e-4, 4e-4, 1e-4]), degenerate=False)
+    assert cal.scale() == 1.0

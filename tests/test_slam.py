@@ -118,6 +118,10 @@ def test_simulated_loops_are_true_and_beat_odometry(world: str, tmp_path: Path, 
     loop_err = _loop_errors(sim_dir, run_dir)
     assert len(loop_err) > 0
     assert loop_err.max() < 0.15  # every accepted closure is a true one
+    # the odometry's drawn scale error (1.5-2.5 %) is calibrated online against the scans
+    true_error = json.loads((sim_dir / "ground_truth.json").read_text())["sensors"]["odometry"]["scale_error"]
+    scale = json.loads((run_dir / "report.json").read_text())["slam"]["odometry_scale"]
+    assert scale["scale"] == pytest.approx(1 / (1 + true_error), abs=0.004)
 
 
 def test_short_range_lidar_in_plain_corridors_does_not_stall(tmp_path: Path, config):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from graphmap.config import OdometryNoise
+from graphmap.config import OdometryNoise, OdometryScale
 from graphmap.geometry import se2_between
 
 
@@ -84,3 +84,61 @@ class OdometryNoiseCalibration:
         """The covariance with every component's standard deviation scaled by sqrt(scale)."""
         s = np.sqrt(self.scale())
         return covariance * np.outer(s, s)
+
+
+class OdometryScaleCalibration:
+    """Online estimate of the odometry's linear scale against scan matching.
+
+    A T265 (like wheel odometry) measures distance with a scale error of a few percent. Where the scans
+    constrain the motion the graph corrects it, but along a corridor the tracker keeps the odometry's
+    prediction and the error goes straight into the map. Each keyframe step whose scan match pins the
+    direction of motion (std along it ≤ `max_std_m`, not degenerate, within `max_ratio_error` of the odometry)
+    contributes its odometry distance d and the matched distance m along the same direction; the scale is
+    the least-squares ratio Σ m·d / Σ d² over the last ~`window_m` of such motion (exponential forgetting),
+    used once `min_distance_m` has been seen and clamped to [min_scale, max_scale]. Odometry deltas are multiplied by it
+    before prediction and before they become between-factors.
+    """
+
+    def __init__(self, config: OdometryScale) -> None:
+        self.config = config
+        self._md = 0.0  # Σ m·d, forgotten with the distance travelled
+        self._dd = 0.0  # Σ d²
+        self._distance = 0.0  # Σ d (forgotten the same way)
+        self._steps = 0
+
+    def observe(self, odom_motion: np.ndarray, matched_motion: np.ndarray, matched_cov: np.ndarray,
+                degenerate: bool) -> bool:
+        """One keyframe step: raw odometry motion vs the scan-matched one (same frame); True if it was used."""
+        cfg = self.config
+        d = float(np.hypot(odom_motion[0], odom_motion[1]))
+        if not cfg.enabled or degenerate or d < cfg.min_step_m:
+            return False
+        u = np.asarray(odom_motion[:2], float) / d
+        std_along = float(np.sqrt(max(u @ np.asarray(matched_cov, float)[:2, :2] @ u, 0.0)))
+        m = float(u @ np.asarray(matched_motion[:2], float))
+        if std_along > cfg.max_std_m or abs(m / d - 1.0) > cfg.max_ratio_error:
+            return False
+        keep = float(np.exp(-d / cfg.window_m))
+        self._md = keep * self._md + m * d
+        self._dd = keep * self._dd + d * d
+        self._distance = keep * self._distance + d
+        self._steps += 1
+        return True
+
+    def scale(self) -> float:
+        """The current linear scale (1 until enough motion has been seen)."""
+        if not self.config.enabled or self._distance < self.config.min_distance_m or self._dd <= 0:
+            return 1.0
+        return float(np.clip(self._md / self._dd, self.config.min_scale, self.config.max_scale))
+
+    def summary(self) -> dict[str, float | int | bool]:
+        """For report.json: the scale in use, the raw estimate and the (forgotten) motion behind it."""
+        raw = self._md / self._dd if self._dd > 0 else 1.0
+        return {"enabled": self.config.enabled, "scale": self.scale(), "estimate": float(raw),
+                "distance_m": float(self._distance), "steps_used": self._steps}
+
+    def apply(self, motion: np.ndarray) -> np.ndarray:
+        """The motion (x, y, yaw) with its translation scaled."""
+        out = np.asarray(motion, float).copy()
+        out[:2] *= self.scale()
+        return out
