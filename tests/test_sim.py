@@ -15,7 +15,7 @@ from graphmap.sim.camera import render
 from graphmap.sim.raycast import cast
 from graphmap.sim.sensors import sensor_pose
 from graphmap.sim.trajectory import build_trajectory
-from graphmap.sim.world import object_clearance, point_segment_distance
+from graphmap.sim.world import object_clearance, point_segment_distance, segments_cross
 
 NS = 1_000_000_000
 
@@ -173,6 +173,10 @@ def test_procedural_worlds_differ_per_seed_and_hold_their_contract(make_world):
         static = [o for o in w.objects if o.static]
         for i, o in enumerate(static):
             assert np.all(np.array([o.x, o.y]) > lo) and np.all(np.array([o.x, o.y]) < hi)
+            if o.shape == "box":  # no piece straddles a wall (a couch half inside one was generated before)
+                assert not segments_cross(o.footprint_segments(), w.walls).any(), (w.seed, o)
+            else:
+                assert point_segment_distance(np.array([[o.x, o.y]]), w.walls).min() >= o.radius, (w.seed, o)
             for p in static[i + 1:]:  # footprints do not overlap (centre distance beyond both radii
                 # for circles; boxes: no outline point of one inside the other's bounding radius)
                 if o.shape == p.shape == "circle":

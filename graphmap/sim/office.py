@@ -250,8 +250,11 @@ def _draw_group(rng: np.random.Generator, piece: Piece, box: tuple[float, float,
         gap = 0.06 + width / 2
         yaw = (0.0, np.pi / 2, 0.0, np.pi / 2)[side] + rng.uniform(-0.05, 0.05)
         along = rng.uniform(0.0, 1.0)
-        x, y = ((x0 + along * (x1 - x0), y0 + gap), (x1 - gap, y0 + along * (y1 - y0)),
-                (x0 + along * (x1 - x0), y1 - gap), (x0 + gap, y0 + along * (y1 - y0)))[side]
+        end = 0.06 + length / 2  # the whole piece along the wall, clear of the room's corners
+        if (x1 - x0 if side in (0, 2) else y1 - y0) <= 2 * end:
+            return []
+        ax, ay = x0 + end + along * (x1 - x0 - 2 * end), y0 + end + along * (y1 - y0 - 2 * end)
+        x, y = ((ax, y0 + gap), (x1 - gap, ay), (ax, y1 - gap), (x0 + gap, ay))[side]
     else:  # free-standing: the whole group inside the room
         chair_d = float(rng.uniform(*CATALOGUE[0].length))
         yaw = rng.uniform(-np.pi, np.pi) if piece.shape == "circle" else \

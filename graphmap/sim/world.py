@@ -199,6 +199,18 @@ def point_segment_distance(points: np.ndarray, segments: np.ndarray) -> np.ndarr
     return np.linalg.norm(p - (a + u[..., None] * ab), axis=-1)
 
 
+def segments_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(A, B) bool: segment a_i properly crosses segment b_j (segments (N, 2, 2); touching ends do not)."""
+    a, b = np.asarray(a, float)[:, None], np.asarray(b, float)[None, :]
+
+    def side(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+        return np.sign((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
+                       - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+
+    a0, a1, b0, b1 = a[..., 0, :], a[..., 1, :], b[..., 0, :], b[..., 1, :]
+    return (side(a0, a1, b0) * side(a0, a1, b1) < 0) & (side(b0, b1, a0) * side(b0, b1, a1) < 0)
+
+
 def object_clearance(obj: WorldObject, points: np.ndarray, t_s: float = 0.0) -> np.ndarray:
     """Distance from points (P, 2) to the object's footprint edge (negative inside a circle)."""
     if obj.shape == "box":
@@ -252,9 +264,14 @@ def footprint_samples(obj: WorldObject, per_edge: int = 8, around: int = 24) -> 
 
 
 def _placement_ok(obj: WorldObject, walls: np.ndarray, route_segs: np.ndarray) -> bool:
-    """Footprint clear of walls and of the route by the margins."""
+    """Footprint clear of walls and of the route by the margins (and crossing no wall: the outline samples
+    alone let a long box straddle a wall between two of them)."""
+    if obj.shape == "box" and segments_cross(obj.footprint_segments(), walls).any():
+        return False
     samples = footprint_samples(obj)
     wall_d = point_segment_distance(samples, walls).min()
+    if obj.shape == "circle":
+        wall_d = min(wall_d, float(point_segment_distance(np.array([[obj.x, obj.y]]), walls).min()) - obj.radius)
     route_d = point_segment_distance(samples, route_segs).min()
     return bool(wall_d >= MIN_WALL_CLEARANCE_M and route_d >= MIN_ROUTE_CLEARANCE_M)
 
