@@ -174,6 +174,28 @@ def test_chair_behind_a_table_is_not_placed_on_the_table():
     assert np.linalg.norm(c_naive + to_map - [3.2, 0.05]) > 0.3  # the table's face, a radius behind
 
 
+def test_chair_behind_an_obliquely_seen_refrigerator_is_not_placed_on_its_side():
+    # office seed 6: the refrigerator's side recedes smoothly from its front face (no depth jump), so beyond
+    # the occluder's depth tolerance the chair's box still holds the refrigerator's side, not the chair
+    fridge = prism("refrigerator", -0.87, -4.47, 1.55, "box", 0.76, 0.71, 1.84, oid=0)
+    chair = prism("chair", -0.73, -5.38, 2.96, "circle", 0.47, 0.47, 0.98, oid=1)
+    pose = np.array([0.0, 0.0, -np.pi / 2])
+    dets, depth, info = camera_frame([fridge, chair], pose)
+    by_class = {d.class_id: d for d in dets.detections}
+    d, f = by_class["chair"], by_class["refrigerator"]
+    args = (CAM.k, (1.0, 1.0), t_base_optical(), 0.8, 0.2, float(np.hypot(0.55, 0.5)) + 0.15, CAM.width)
+    fridge_outline = surface_outline(depth.depth_m, (f.cx, f.cy, f.w, f.h), *args[:-2],
+                                     float(np.hypot(0.75, 0.7)) + 0.15, CAM.width)
+    naive = surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), *args)
+    fixed = surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), *args, occluders=[fridge_outline])
+    assert naive is not None and fixed is not None
+    rot = np.array([[0.0, 1.0], [-1.0, 0.0]])  # base_link -> map at yaw -pi/2
+    c_naive = rot @ footprint_centre(naive, 0.55, 0.5)
+    c_fixed = rot @ footprint_centre(fixed, 0.55, 0.5)
+    assert np.linalg.norm(c_naive - [-0.73, -5.38]) > 0.4  # on the refrigerator
+    assert np.linalg.norm(c_fixed - [-0.73, -5.38]) < 0.1
+
+
 def test_oblique_view_of_a_long_object_anchors_at_its_near_end():
     """A couch against a wall seen from 40 deg off its axis: the near end (the end face is visible) is a real
     end, the far one is trimmed by the box core, so the middle of the visible span is not the centre (it was

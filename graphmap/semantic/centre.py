@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 OCCLUDER_TOL_M = 0.2  # a surface run this close to an occluder's range is the occluder
+SAME_SURFACE_M = 0.03  # a column depth this close to its unmasked value is the same surface
 ROUND_RATIO = 1.25  # priors closer to square than this are treated as round
 YAW_STEPS = 36  # rectangle yaw hypotheses over [0, pi/2) x 2 orientations (2.5 deg)
 ROWS_TOP, ROWS_BOTTOM = 0.05, 0.55  # rows of the box used (fractions from its top): floor pixels lie lower
@@ -118,6 +119,24 @@ def _surface_run(depth_m: np.ndarray, window: tuple[float, float, float, float],
     return cols[seg], z[seg]
 
 
+def _behind_occluder(depth_m: np.ndarray, window: tuple[float, float, float, float], near_quantile: float,
+                     centre_col: float, jump_m: float, occluder_depth: float, run_cols: np.ndarray,
+                     run_z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The surface run behind an occluder: pixels not farther than its depth (+ tolerance) masked, and the
+    columns where what is left is still the occluder's run (`run_cols`, `run_z`: e.g. its side, receding
+    continuously beyond the tolerance when seen obliquely) dropped too."""
+    cols, z = column_depths(depth_m, *window, near_quantile, occluder_depth)
+    good = np.isfinite(z)
+    cols, z = cols[good], z[good]
+    pos = np.searchsorted(run_cols, cols).clip(0, max(len(run_cols) - 1, 0))
+    own = (len(run_cols) > 0) & (run_cols[pos] == cols) & (np.abs(z - run_z[pos]) <= SAME_SURFACE_M)
+    cols, z = cols[~own], z[~own]
+    if len(z) == 0:
+        return cols, z
+    seg = centre_segment(cols, z, centre_col, jump_m)
+    return cols[seg], z[seg]
+
+
 def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float], k: np.ndarray,
                     scale_uv: tuple[float, float], t_base_optical: np.ndarray, core: float,
                     near_quantile: float, band_m: float, image_width: int | None = None,
@@ -144,7 +163,7 @@ def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float],
     cols, z = _surface_run(depth_m, window, near_quantile, centre_col, jump_m, None)
     hit = [b for b in (_covers(o, cols, z) for o in occluders or []) if b is not None]
     if hit:  # the run at the centre is another detection's surface, in front: look behind it
-        behind = _surface_run(depth_m, window, near_quantile, centre_col, jump_m, max(hit))
+        behind = _behind_occluder(depth_m, window, near_quantile, centre_col, jump_m, max(hit), cols, z)
         if len(behind[1]) >= 3:
             cols, z = behind
     if len(z) == 0:
