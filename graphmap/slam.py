@@ -14,7 +14,7 @@ import io
 import re
 import time
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -108,6 +108,7 @@ class Slam:
         self._cooldown = 0
         self.odometry_calibration = OdometryNoiseCalibration()
         self.odometry_scale = OdometryScaleCalibration(config.odometry_scale)
+        self._odometry_raw: dict[int, np.ndarray] = {}  # constraint index -> unscaled odometry motion
         self.graph_version = 0  # bumped whenever optimisation may have moved old keyframes
         self.latest_scan: tuple[Scan, np.ndarray] | None = None  # last processed scan and laser pose in base_link
         # every processed scan: stamp, keyframe it hangs off, pose relative to that keyframe, odometry
@@ -194,6 +195,7 @@ class Slam:
                 self.odometry_scale.observe(raw_delta, measurement, local_cov, match.degenerate)
                 self.odometry_calibration.observe(delta, measurement, cov)
                 self.graph.add_constraint(Constraint(index - 1, index, measurement, local_cov, "scan"))
+            self._odometry_raw[len(self.graph.constraints)] = raw_delta
             self.graph.add_constraint(Constraint(index - 1, index, delta, self.odometry_calibration.apply(cov),
                                                  "odometry", noise.kernel, noise.kernel_width))
         self.keyframes.append(Keyframe(scan.stamp_ns, odom, odom_cov, points, scan,
@@ -328,10 +330,21 @@ class Slam:
         if not (self.config.batch_optimize and len(self.graph) > 1):
             return None
         t0 = time.perf_counter()
+        self._rescale_odometry()
         costs = self.graph.optimize_batch(chordal=chordal)
         self.graph_version += 1
         self.stats.time("batch_optimize", time.perf_counter() - t0)
         return costs
+
+    def _rescale_odometry(self) -> None:
+        """Odometry factors with the final scale estimate: those added before the scale was known (or while
+        it was still converging) carry the odometry's raw error, e.g. along the first corridor."""
+        scale = self.odometry_scale.scale()
+        for k, raw in self._odometry_raw.items():
+            c = self.graph.constraints[k]
+            z = np.array([raw[0] * scale, raw[1] * scale, raw[2]])
+            if np.abs(z[:2] - c.measurement[:2]).max() > 1e-9:
+                self.graph.constraints[k] = replace(c, measurement=z)
 
     # ------------------------------------------------------------------ persistence
 

@@ -122,6 +122,14 @@ def test_simulated_loops_are_true_and_beat_odometry(world: str, tmp_path: Path, 
     true_error = json.loads((sim_dir / "ground_truth.json").read_text())["sensors"]["odometry"]["scale_error"]
     scale = json.loads((run_dir / "report.json").read_text())["slam"]["odometry_scale"]
     assert scale["scale"] == pytest.approx(1 / (1 + true_error), abs=0.004)
+    # ... and the final graph's odometry factors all carry it, also those added before it was known
+    state = np.load(run_dir / "slam_state.npz")
+    odo = state["c_kind"][:, 0] == "odometry"
+    i, j = state["c_ij"][odo].T
+    raw = np.hypot(*se2_between(state["kf_odom"][i], state["kf_odom"][j])[:, :2].T)
+    used = np.hypot(*state["c_measurement"][odo][:, :2].T)
+    moving = raw > 0.05
+    np.testing.assert_allclose(used[moving] / raw[moving], scale["scale"], rtol=1e-9)
 
 
 def test_short_range_lidar_in_plain_corridors_does_not_stall(tmp_path: Path, config):
