@@ -263,6 +263,7 @@ class OdometryScale(_Section):
     min_step_m: float = Field(gt=0)  # shorter keyframe steps (turns on the spot) are not used
     max_std_m: float = Field(gt=0)  # steps whose match std along the motion exceeds this are not used
     max_ratio_error: float = Field(gt=0)  # steps whose matched/odometry distance is off by more: slips
+    rescale_batch: bool  # the final batch re-scales every odometry factor with the final estimate
     min_scale: float = Field(gt=0)  # the estimate is clamped to [min_scale, max_scale]
     max_scale: float = Field(gt=0)
 

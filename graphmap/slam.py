@@ -330,7 +330,8 @@ class Slam:
         if not (self.config.batch_optimize and len(self.graph) > 1):
             return None
         t0 = time.perf_counter()
-        self._rescale_odometry()
+        if self.config.odometry_scale.rescale_batch:
+            self._rescale_odometry()
         costs = self.graph.optimize_batch(chordal=chordal)
         self.graph_version += 1
         self.stats.time("batch_optimize", time.perf_counter() - t0)

@@ -122,14 +122,27 @@ def test_simulated_loops_are_true_and_beat_odometry(world: str, tmp_path: Path, 
     true_error = json.loads((sim_dir / "ground_truth.json").read_text())["sensors"]["odometry"]["scale_error"]
     scale = json.loads((run_dir / "report.json").read_text())["slam"]["odometry_scale"]
     assert scale["scale"] == pytest.approx(1 / (1 + true_error), abs=0.004)
-    # ... and the final graph's odometry factors all carry it, also those added before it was known
+
+
+def test_batch_rescales_every_odometry_factor_when_asked(tmp_path: Path, config):
+    """`slam.odometry_scale.rescale_batch`: the final graph's odometry factors all carry the final scale
+    estimate, also those added before it was known (the first 10 m)."""
+    sim_dir, run_dir = tmp_path / "sim", tmp_path / "run"
+    assert main(["sim", "--out", str(sim_dir), "--duration", "45", "--seed", "2"]) == 0
+    assert main(["run", str(sim_dir / "sample.mcap"), "--out", str(run_dir), "--no-progress",
+                 "--set", "slam.odometry_scale.rescale_batch=true"]) == 0
+    scale = json.loads((run_dir / "report.json").read_text())["slam"]["odometry_scale"]["scale"]
+    assert scale != 1.0
     state = np.load(run_dir / "slam_state.npz")
     odo = state["c_kind"][:, 0] == "odometry"
     i, j = state["c_ij"][odo].T
     raw = np.hypot(*se2_between(state["kf_odom"][i], state["kf_odom"][j])[:, :2].T)
     used = np.hypot(*state["c_measurement"][odo][:, :2].T)
     moving = raw > 0.05
-    np.testing.assert_allclose(used[moving] / raw[moving], scale["scale"], rtol=1e-9)
+    np.testing.assert_allclose(used[moving] / raw[moving], scale, rtol=1e-9)
+    gt = load_series(sim_dir / "ground_truth.tum", config.topics)
+    err = ate(associate_and_align(load_series(run_dir, config.topics), gt, 1_000_000, "none"))["trans"]
+    assert float(np.sqrt(np.mean(err**2))) < 0.05
 
 
 def test_short_range_lidar_in_plain_corridors_does_not_stall(tmp_path: Path, config):
