@@ -136,8 +136,8 @@ slam:                         # SLAM Toolbox-like defaults
     min_step_m: 0.2
     max_std_m: 0.05
     max_ratio_error: 0.2
-    rescale_batch: false      # the final batch uses the final estimate for every odometry factor
-                              # (10 m LiDAR: ATE 0.077 -> 0.042 m; 360 deg: worse on 3 of 8: BENCHMARKS.md)
+    rescale_batch: true       # the final batch uses the final estimate for every odometry factor
+                              # (10 m LiDAR: 2-5x lower ATE; 360 deg: worse on 3 of 8 floors: BENCHMARKS.md)
     min_scale: 0.8
     max_scale: 1.25
   scan_matching:              # every scan against a local map of the last keyframes
