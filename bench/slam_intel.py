@@ -62,7 +62,8 @@ def main() -> None:
     print("stages [s]:  " + ", ".join(f"{k} {v:.2f}" for k, v in rep["timings_s"].items()))
     print(f"loops rejected: {rep['slam']['loops_rejected']}; matches rejected: {rep['slam']['matches_rejected']}")
     scale = rep["slam"]["odometry_scale"]
-    print(f"odometry scale: {scale['scale']:.4f} in use (estimate {scale['estimate']:.4f}, {scale['steps_used']} steps)")
+    print(f"odometry scale: {scale['scale']:.4f} in use "
+          f"(estimate {scale['estimate']:.4f}, {scale['steps_used']} steps)")
 
 
 if __name__ == "__main__":

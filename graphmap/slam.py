@@ -132,7 +132,8 @@ class Slam:
             self._record_scan(scan.stamp_ns, odom)
             self.stats.keyframe_latency_s.append(time.perf_counter() - start)
             return
-        predicted = se2_compose(self._last_pose, self.odometry_scale.apply(odometry_delta(self._last_odom, odom)))
+        odom_motion = self.odometry_scale.apply(odometry_delta(self._last_odom, odom))
+        predicted = se2_compose(self._last_pose, odom_motion)
         t0 = time.perf_counter()
         match = match_scan(points, self._local_map, predicted, self._params) if self._local_map else None
         self.stats.time("scan_matching", time.perf_counter() - t0)

@@ -154,24 +154,32 @@ def test_face_on_table_is_pushed_back_by_its_hidden_side():
     assert c[0] == pytest.approx(2.75, abs=0.03)
 
 
+def _centres_behind(front: WorldObject, chair: WorldObject, pose: np.ndarray,
+                    front_prior: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Map centres of a chair behind `front` seen from `pose`: without and with `front`'s outline as an
+    occluder (the chair's prior 0.55 x 0.5 m)."""
+    dets, depth, info = camera_frame([front, chair], pose)
+    by_class = {d.class_id: d for d in dets.detections}
+    d, f = by_class[chair.class_id], by_class[front.class_id]
+    args = (CAM.k, (1.0, 1.0), t_base_optical(), 0.8, 0.2, float(np.hypot(0.55, 0.5)) + 0.15, CAM.width)
+    front_outline = surface_outline(depth.depth_m, (f.cx, f.cy, f.w, f.h), *args[:-2],
+                                    float(np.hypot(*front_prior)) + 0.15, CAM.width)
+    naive = surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), *args)
+    fixed = surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), *args, occluders=[front_outline])
+    assert naive is not None and fixed is not None
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    rot = np.array([[c, -s], [s, c]])  # base_link -> map
+    naive_c, fixed_c = (rot @ footprint_centre(o, 0.55, 0.5) + pose[:2] for o in (naive, fixed))
+    return naive_c, fixed_c
+
+
 def test_chair_behind_a_table_is_not_placed_on_the_table():
     # seen from the west, the table (lower, larger box) hides the chair's lower part
     table = prism("dining table", 2.0, 0.0, 0.0, "box", 1.4, 0.8, 0.75, oid=0)
     chair = prism("chair", 3.2, 0.05, 0.0, "circle", 0.5, 0.5, 0.9, oid=1)
-    pose = np.array([-2.5, 0.0, 0.0])
-    dets, depth, info = camera_frame([table, chair], pose)
-    by_class = {d.class_id: d for d in dets.detections}
-    d, t = by_class["chair"], by_class["dining table"]
-    args = (CAM.k, (1.0, 1.0), t_base_optical(), 0.8, 0.2, float(np.hypot(0.55, 0.5)) + 0.15, CAM.width)
-    table_outline = surface_outline(depth.depth_m, (t.cx, t.cy, t.w, t.h), *args[:-2],
-                                    float(np.hypot(1.5, 0.85)) + 0.15, CAM.width)
-    naive = surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), *args)
-    fixed = surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), *args, occluders=[table_outline])
-    assert naive is not None and fixed is not None
-    to_map = np.array([pose[0], pose[1]])
-    c_naive, c_fixed = footprint_centre(naive, 0.55, 0.5), footprint_centre(fixed, 0.55, 0.5)
-    assert np.linalg.norm(c_fixed + to_map - [3.2, 0.05]) < 0.06
-    assert np.linalg.norm(c_naive + to_map - [3.2, 0.05]) > 0.3  # the table's face, a radius behind
+    naive, fixed = _centres_behind(table, chair, np.array([-2.5, 0.0, 0.0]), (1.5, 0.85))
+    assert np.linalg.norm(fixed - [3.2, 0.05]) < 0.06
+    assert np.linalg.norm(naive - [3.2, 0.05]) > 0.3  # the table's face, a radius behind
 
 
 def test_chair_behind_an_obliquely_seen_refrigerator_is_not_placed_on_its_side():
@@ -179,21 +187,9 @@ def test_chair_behind_an_obliquely_seen_refrigerator_is_not_placed_on_its_side()
     # the occluder's depth tolerance the chair's box still holds the refrigerator's side, not the chair
     fridge = prism("refrigerator", -0.87, -4.47, 1.55, "box", 0.76, 0.71, 1.84, oid=0)
     chair = prism("chair", -0.73, -5.38, 2.96, "circle", 0.47, 0.47, 0.98, oid=1)
-    pose = np.array([0.0, 0.0, -np.pi / 2])
-    dets, depth, info = camera_frame([fridge, chair], pose)
-    by_class = {d.class_id: d for d in dets.detections}
-    d, f = by_class["chair"], by_class["refrigerator"]
-    args = (CAM.k, (1.0, 1.0), t_base_optical(), 0.8, 0.2, float(np.hypot(0.55, 0.5)) + 0.15, CAM.width)
-    fridge_outline = surface_outline(depth.depth_m, (f.cx, f.cy, f.w, f.h), *args[:-2],
-                                     float(np.hypot(0.75, 0.7)) + 0.15, CAM.width)
-    naive = surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), *args)
-    fixed = surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), *args, occluders=[fridge_outline])
-    assert naive is not None and fixed is not None
-    rot = np.array([[0.0, 1.0], [-1.0, 0.0]])  # base_link -> map at yaw -pi/2
-    c_naive = rot @ footprint_centre(naive, 0.55, 0.5)
-    c_fixed = rot @ footprint_centre(fixed, 0.55, 0.5)
-    assert np.linalg.norm(c_naive - [-0.73, -5.38]) > 0.4  # on the refrigerator
-    assert np.linalg.norm(c_fixed - [-0.73, -5.38]) < 0.1
+    naive, fixed = _centres_behind(fridge, chair, np.array([0.0, 0.0, -np.pi / 2]), (0.75, 0.7))
+    assert np.linalg.norm(naive - [-0.73, -5.38]) > 0.4  # on the refrigerator
+    assert np.linalg.norm(fixed - [-0.73, -5.38]) < 0.1
 
 
 def test_oblique_view_of_a_long_object_anchors_at_its_near_end():

@@ -92,11 +92,11 @@ class OdometryScaleCalibration:
     A T265 (like wheel odometry) measures distance with a scale error of a few percent. Where the scans
     constrain the motion the graph corrects it, but along a corridor the tracker keeps the odometry's
     prediction and the error goes straight into the map. Each keyframe step whose scan match pins the
-    direction of motion (std along it ≤ `max_std_m`, not degenerate, within `max_ratio_error` of the odometry)
-    contributes its odometry distance d and the matched distance m along the same direction; the scale is
-    the least-squares ratio Σ m·d / Σ d² over the last ~`window_m` of such motion (exponential forgetting),
-    used once `min_distance_m` has been seen and clamped to [min_scale, max_scale]. Odometry deltas are multiplied by it
-    before prediction and before they become between-factors.
+    direction of motion (std along it ≤ `max_std_m`, not degenerate, within `max_ratio_error` of the
+    odometry) contributes its odometry distance d and the matched distance m along the same direction; the
+    scale is the least-squares ratio Σ m·d / Σ d² over the last ~`window_m` of such motion (exponential
+    forgetting), used once `min_distance_m` has been seen and clamped to [min_scale, max_scale]. Odometry
+    deltas are multiplied by it before prediction and before they become between-factors.
     """
 
     def __init__(self, config: OdometryScale) -> None:
@@ -108,7 +108,7 @@ class OdometryScaleCalibration:
 
     def observe(self, odom_motion: np.ndarray, matched_motion: np.ndarray, matched_cov: np.ndarray,
                 degenerate: bool) -> bool:
-        """One keyframe step: raw odometry motion vs the scan-matched one (same frame); True if it was used."""
+        """One keyframe step: raw odometry motion vs the scan-matched one (same frame); True if used."""
         cfg = self.config
         d = float(np.hypot(odom_motion[0], odom_motion[1]))
         if not cfg.enabled or degenerate or d < cfg.min_step_m:

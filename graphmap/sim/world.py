@@ -271,7 +271,8 @@ def _placement_ok(obj: WorldObject, walls: np.ndarray, route_segs: np.ndarray) -
     samples = footprint_samples(obj)
     wall_d = point_segment_distance(samples, walls).min()
     if obj.shape == "circle":
-        wall_d = min(wall_d, float(point_segment_distance(np.array([[obj.x, obj.y]]), walls).min()) - obj.radius)
+        centre_d = float(point_segment_distance(np.array([[obj.x, obj.y]]), walls).min())
+        wall_d = min(wall_d, centre_d - obj.radius)
     route_d = point_segment_distance(samples, route_segs).min()
     return bool(wall_d >= MIN_WALL_CLEARANCE_M and route_d >= MIN_ROUTE_CLEARANCE_M)
 
