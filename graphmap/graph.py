@@ -7,7 +7,7 @@ whole graph can be written to g2o, re-optimised in batch, or inspected in tests.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import gtsam
 import numpy as np
@@ -75,6 +75,11 @@ class PoseGraph:
         self.constraints.append(edge)
         kernel = robust_kernel(edge.robust, edge.robust_width)
         self._pending.add(between_factor(X(edge.i), X(edge.j), edge.measurement, edge.covariance, kernel))
+
+    def replace_measurement(self, index: int, measurement: np.ndarray) -> None:
+        """Give constraint `index` a new measurement for the batch pass and the written graph (the online
+        iSAM2 solution keeps the factor it was given)."""
+        self.constraints[index] = replace(self.constraints[index], measurement=np.asarray(measurement, float))
 
     def update(self, refresh_all: bool = False, extra_iterations: int = 0) -> None:
         """Run iSAM2 on what was queued. Refreshes the latest pose, or every pose when asked (after a loop

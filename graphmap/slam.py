@@ -14,7 +14,7 @@ import io
 import re
 import time
 import zipfile
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -343,10 +343,9 @@ class Slam:
         it was still converging) carry the odometry's raw error, e.g. along the first corridor."""
         scale = self.odometry_scale.scale()
         for k, raw in self._odometry_raw.items():
-            c = self.graph.constraints[k]
             z = np.array([raw[0] * scale, raw[1] * scale, raw[2]])
-            if np.abs(z[:2] - c.measurement[:2]).max() > 1e-9:
-                self.graph.constraints[k] = replace(c, measurement=z)
+            if np.abs(z[:2] - self.graph.constraints[k].measurement[:2]).max() > 1e-9:
+                self.graph.replace_measurement(k, z)
 
     # ------------------------------------------------------------------ persistence
 
