@@ -341,9 +341,8 @@ class Slam:
     def _rescale_odometry(self) -> None:
         """Odometry factors with the final scale estimate: those added before the scale was known (or while
         it was still converging) carry the odometry's raw error, e.g. along the first corridor."""
-        scale = self.odometry_scale.scale()
         for k, raw in self._odometry_raw.items():
-            z = np.array([raw[0] * scale, raw[1] * scale, raw[2]])
+            z = self.odometry_scale.apply(raw)
             if np.abs(z[:2] - self.graph.constraints[k].measurement[:2]).max() > 1e-9:
                 self.graph.replace_measurement(k, z)
 

@@ -125,16 +125,19 @@ class OdometryScaleCalibration:
         self._steps += 1
         return True
 
+    def _estimate(self) -> float:
+        """The least-squares ratio, unclamped (1 before any step was used)."""
+        return self._md / self._dd if self._dd > 0 else 1.0
+
     def scale(self) -> float:
         """The current linear scale (1 until enough motion has been seen)."""
         if not self.config.enabled or self._distance < self.config.min_distance_m or self._dd <= 0:
             return 1.0
-        return float(np.clip(self._md / self._dd, self.config.min_scale, self.config.max_scale))
+        return float(np.clip(self._estimate(), self.config.min_scale, self.config.max_scale))
 
     def summary(self) -> dict[str, float | int | bool]:
         """For report.json: the scale in use, the raw estimate and the (forgotten) motion behind it."""
-        raw = self._md / self._dd if self._dd > 0 else 1.0
-        return {"enabled": self.config.enabled, "scale": self.scale(), "estimate": float(raw),
+        return {"enabled": self.config.enabled, "scale": self.scale(), "estimate": float(self._estimate()),
                 "distance_m": float(self._distance), "steps_used": self._steps}
 
     def apply(self, motion: np.ndarray) -> np.ndarray:
