@@ -52,6 +52,8 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
     box_core: 0.8             # central fraction of the box used for the surface outline
     near_quantile: 0.2        # per image column: this quantile of the depths in the box's upper half
     surface_band_m: 0.15      # nearest-surface cluster: depths within (prior diagonal + band) of the nearest
+    partial_weight: 0.01      # an elongated object cut by the image border (no LiDAR silhouette) is placed
+                              # with the prior's length beyond the border: a hit, at this position weight
     # Typical horizontal footprints [m] (length >= width) of COCO classes, from common furniture and
     # anthropometric dimensions (e.g. Neufert; dining table 4-6 seats 1.2-1.8 x 0.75-1.0 m).
     default_prior: {length: 0.4, width: 0.4}

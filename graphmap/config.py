@@ -101,6 +101,10 @@ class Centre(_Section):
     box_core: float = Field(gt=0, le=1)  # central fraction of the box (each axis) whose depths are used
     surface_band_m: float = Field(ge=0)  # surface: depths within prior diagonal + band of the nearest
     near_quantile: float = Field(ge=0, le=1)
+    # an elongated object cut by the image border, with no LiDAR silhouette, is placed with the prior's
+    # length on its hidden side: it counts as a sighting (hits) but pulls positions with this weight
+    # (0: such sightings are skipped)
+    partial_weight: float = Field(ge=0, le=1)
 
 
 class LidarFusion(_Section):

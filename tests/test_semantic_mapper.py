@@ -139,3 +139,23 @@ def test_depth_too_near_for_the_box_is_an_occluder():
     assert too_near_for_its_box(box, 1.3, 0.5)
     cut = Outline(np.zeros((3, 2)), np.zeros(2), half, -half, 0.0, truncated_left=True)
     assert not too_near_for_its_box(cut, 1.3, 0.5)
+
+
+def test_border_cut_couch_counts_as_a_partial_view():
+    """A couch seen in full for 5 frames, then cut by the image border (no LiDAR scan: no silhouette):
+    the cut views are partial sightings -- they complete the 10-hit gate but barely move the position;
+    with `partial_weight` 0 they are skipped and the couch stays a candidate."""
+    couch = prism("couch", 3.0, 0.0, np.pi / 2, "box", 2.0, 0.9, 0.9)
+    poses = [np.array([0.0, 0.0, 0.0])] * 5 + [np.array([0.0, 0.0, -0.55])] * 7
+    mapper = SemanticMapper(load_config().semantic)
+    run_frames(mapper, poses, objects=[couch])
+    (obj,) = mapper.objects()
+    assert mapper.stats.partial_views == 7 and obj.hits == 12
+    assert np.hypot(obj.x - couch.x, obj.y - couch.y) < 0.08
+    skipping = SemanticMapper(load_config(overrides=["semantic.centre.partial_weight=0"]).semantic)
+    run_frames(skipping, poses, objects=[couch])
+    assert skipping.objects() == [] and skipping.stats.partial_views == 0
+    assert skipping.stats.skipped["elongated object cut by the image border, no LiDAR silhouette"] == 7
+    alone = SemanticMapper(load_config().semantic)  # only ever seen cut: nothing is placed
+    run_frames(alone, poses[5:] * 2, objects=[couch])
+    assert alone.objects() == [] and alone.stats.partial_views == 14

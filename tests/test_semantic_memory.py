@@ -242,3 +242,30 @@ def test_promotion_records_the_sightings_drift_speed():
     walker, stander = sorted(objs, key=lambda o: o.y)
     assert walker.speed_mps == pytest.approx(0.9, abs=1e-6) and stander.speed_mps == pytest.approx(0.0, abs=1e-9)
     assert [mem.get(o.id) for o in objs] == objs
+
+
+def test_partial_views_add_hits_but_do_not_place_objects():
+    """A partial view (weight < 1: an elongated object cut by the image border) counts as a sighting of a
+    candidate or object seen in full, pulls its position with its weight only, and places nothing alone."""
+    mem = memory("semantic.mode=graphmap")
+    alone = [mem.update([replace(obs(i / 15, "couch", x=1.0), weight=0.01)]) for i in range(15)]
+    assert all(u.object_ids == (-1,) for u in alone) and len(mem.short_term) == 0
+    full = [obs(1.0 + i / 15, "couch") for i in range(5)]
+    partial = [replace(obs(1.4 + i / 15, "couch", x=0.5), weight=0.01) for i in range(5)]
+    for o in full + partial:
+        up = mem.update([o])
+    (obj,) = mem.objects()  # 5 full + 5 partial sightings: 10 hits in the window
+    assert up.promoted == (obj.id,) and obj.hits == 10
+    assert abs(obj.x - 0.5 * 0.05 / 5.05) < 1e-9  # the weighted mean: the full views' position
+    mem.update([replace(obs(2.0, "couch", x=0.05), weight=0.01)])  # refinement: weighted too
+    assert 0.0 < mem.objects()[0].x - obj.x < 0.001
+
+
+def test_weighted_mean_and_weighted_gate():
+    from graphmap.semantic.memory import weighted_mean
+    assert weighted_mean([0.0, 1.0], [0.0, 2.0]) == (0.5, 1.0)
+    assert weighted_mean([0.0, 1.0], [0.0, 2.0], [3.0, 1.0]) == (0.25, 0.5)
+    xs = [0.0] * 9 + [0.9]
+    # plain mean 0.09: the far sighting is 0.81 from it (outside 0.8); weighted towards it, all are within
+    assert not promotion_gate(xs, [0.0] * 10, 8.0, 10, 0.5, 0.8)
+    assert promotion_gate(xs, [0.0] * 10, 8.0, 10, 0.5, 0.8, [1.0] * 9 + [2.0])

@@ -21,7 +21,9 @@ Per detection:
    near face or, seen obliquely, the near end plus half the extent (or of the span, if longer) -- and
    costs the RMS distance of the outline points to its boundary plus the mismatch of its angular extent
    with the box's (on a border-cut side it only has to reach beyond the border). The cheapest placement
-   wins.
+   wins. Cut by the border on one side, the box's other edge is a real end of the object: the outline is
+   extended to it (`_box_edge_point`), and an axis the outline only partly spans may end at either end
+   of the span (both are tried).
 
 Geometry is planar in base_link (x forward, y left), rays from the optical centre. Errors left: the prior
 size vs the true size on the hidden side (a 1.2 x 0.7 table with the 1.5 x 0.85 prior: up to 0.15 m),
@@ -239,25 +241,43 @@ def _rect_cost(pts: np.ndarray, origin: np.ndarray, yaw: float, ext: tuple[float
                bearings: tuple[float, float], trunc: tuple[bool, bool] = (False, False)
                ) -> tuple[float, np.ndarray]:
     """Place a rectangle of extents `ext` (along yaw, across) at `yaw` against the outline; returns
-    (cost [m], centre)."""
+    (cost [m], centre). Cut by the image border, an axis the outline only partly spans may end at either
+    end of the span (the other end is hidden): both are tried, the cheaper wins."""
     c, s = np.cos(yaw), np.sin(yaw)
     axes = np.array([[c, s], [-s, c]])
     local = pts @ axes.T  # (n, 2) coordinates along the rectangle axes
     cam = axes @ origin
     span = local.max(axis=0) - local.min(axis=0)
     full = span >= 0.75 * np.asarray(ext)
-    centre_local = np.zeros(2)
+    options: list[list[float]] = []
     for a in range(2):
         lo, hi = float(local[:, a].min()), float(local[:, a].max())
         e = ext[a]
         if full[a] and lo <= cam[a] <= hi:  # seen from in front of this span: its middle
-            centre_local[a] = 0.5 * (lo + hi)
+            options.append([0.5 * (lo + hi)])
         elif cam[a] < lo:  # the near face (or, seen obliquely, the near end); a longer span is all of it
-            centre_local[a] = lo + 0.5 * max(e, hi - lo)
+            options.append([lo + 0.5 * max(e, hi - lo)])
         elif cam[a] > hi:
-            centre_local[a] = hi - 0.5 * max(e, hi - lo)
+            options.append([hi - 0.5 * max(e, hi - lo)])
+        elif trunc[0] or trunc[1]:  # partly seen from within: the span's middle, or either end is real
+            options.append([0.5 * (lo + hi), lo + 0.5 * e, hi - 0.5 * e])
         else:
-            centre_local[a] = 0.5 * (lo + hi)
+            options.append([0.5 * (lo + hi)])
+    best: tuple[float, np.ndarray] | None = None
+    for u in options[0]:
+        for v in options[1]:
+            cost = _placement_cost(local, np.array([u, v]), axes, origin, ext, bearings, trunc)
+            if best is None or cost < best[0]:
+                best = (cost, np.array([u, v]) @ axes)
+    assert best is not None
+    return best
+
+
+def _placement_cost(local: np.ndarray, centre_local: np.ndarray, axes: np.ndarray, origin: np.ndarray,
+                    ext: tuple[float, float], bearings: tuple[float, float], trunc: tuple[bool, bool]
+                    ) -> float:
+    """RMS distance of the outline points (rectangle axes) to the boundary of the rectangle centred at
+    `centre_local`, plus its angular-extent mismatch with the box times the range."""
     d = np.abs(local - centre_local) - 0.5 * np.array(ext)  # per axis: distance outside (+) / inside (-)
     outside = np.linalg.norm(np.maximum(d, 0.0), axis=1)
     inside = np.minimum(np.max(d, axis=1), 0.0)
@@ -273,18 +293,30 @@ def _rect_cost(pts: np.ndarray, origin: np.ndarray, yaw: float, ext: tuple[float
     # the rectangle must project onto the box; where the box is cut by the image border, beyond it
     left_err = max(bearings[0] - float(ang.max()), 0.0) if trunc[0] else abs(float(ang.max()) - bearings[0])
     right_err = max(float(ang.min()) - bearings[1], 0.0) if trunc[1] else abs(float(ang.min()) - bearings[1])
-    extent_err = left_err + right_err
-    return fit + rng * extent_err, centre_local @ axes
+    return fit + rng * (left_err + right_err)
+
+
+def _box_edge_point(outline: Outline) -> np.ndarray:
+    """Where the box's uncut side edge meets the object: the outline point nearest that bearing moved
+    onto it at the same range (the box core leaves the object's real end out of the outline)."""
+    edge = outline.bearing_right if outline.truncated_left else outline.bearing_left
+    rel = outline.points - outline.origin
+    ang = np.arctan2(rel[:, 1], rel[:, 0])
+    i = int(np.argmin(np.abs(_wrap(ang - edge))))
+    return outline.origin + float(np.hypot(*rel[i])) * np.array([np.cos(edge), np.sin(edge)])
 
 
 def rect_centre(outline: Outline, length: float, width: float) -> np.ndarray:
     """Centre of an elongated object: the best-fitting placement of the prior rectangle (see module doc)."""
     left, right = outline.bearing_left, outline.bearing_right  # left > right (y left)
+    pts = outline.points
+    if outline.truncated_left != outline.truncated_right:
+        pts = np.vstack([pts, _box_edge_point(outline)])
     best_cost, best = np.inf, None
     for i in range(YAW_STEPS):
         yaw = 0.5 * np.pi * i / YAW_STEPS
         for ext in ((length, width), (width, length)):
-            cost, centre = _rect_cost(outline.points, outline.origin, yaw, ext, (left, right),
+            cost, centre = _rect_cost(pts, outline.origin, yaw, ext, (left, right),
                                       (outline.truncated_left, outline.truncated_right))
             if cost < best_cost:
                 best_cost, best = cost, centre

@@ -11,7 +11,9 @@ re-expressed from its anchor, so a loop closure moves it with the map.
 - `paper` (Table I only): box-centre depth (`projection`), pose frozen at promotion, frozen anchoring,
   no LiDAR, no negative evidence.
 - `graphmap`: the footprint centre from the visible outline and the class size prior (`centre`), the
-  outline's range corrected by the LiDAR (`lidar`), confirmed objects refined by a robust running mean
+  outline's range corrected by the LiDAR (`lidar`; an elongated object cut by the image border is placed
+  from its LiDAR silhouette, or else is a partial view: a hit that moves positions with the small
+  `centre.partial_weight` and places no object alone), confirmed objects refined by a robust running mean
   of their sightings (`memory.refine_positions`; the anchor is updated with the refined pose, so a
   re-anchoring keeps it), and negative evidence removing objects that should have been seen but were not
   (`evidence`; `removed()` lists them).
@@ -81,6 +83,7 @@ class SemanticStats:
     reanchored: int = 0
     lidar_fused: int = 0
     lidar_silhouettes: int = 0
+    partial_views: int = 0  # elongated objects cut by the image border placed without a silhouette
     removed: int = 0
     depth_scale: float = 1.0
     skipped: dict[str, int] = field(default_factory=dict)
@@ -234,12 +237,18 @@ class SemanticMapper:
                     self.depth_scale.add(raw * global_factor)
                     self.stats.lidar_fused += 1
             elongated = prior.length >= ROUND_RATIO * prior.width
+            weight = 1.0
             if elongated and (outline.truncated_left or outline.truncated_right):
                 # the camera sees part of it: take its silhouette in the LiDAR plane, which the border
-                # does not cut; without one the placement is unknown
-                outline = self._lidar_outline(scan, beams_agree, laser_map, base_pose, outline,
-                                              float(np.hypot(prior.length, prior.width)))
-                if outline is None:
+                # does not cut; without one only the border constrains the hidden side (a partial view)
+                silhouette = self._lidar_outline(scan, beams_agree, laser_map, base_pose, outline,
+                                                 float(np.hypot(prior.length, prior.width)))
+                if silhouette is not None:
+                    outline = silhouette
+                elif cfg.centre.partial_weight > 0:
+                    weight = cfg.centre.partial_weight
+                    self.stats.partial_views += 1
+                else:
                     self.stats.skip("elongated object cut by the image border, no LiDAR silhouette")
                     continue
             centre_b = footprint_centre(outline, prior.length, prior.width)
@@ -251,7 +260,7 @@ class SemanticMapper:
                 stamp_ns=detections.stamp_ns, class_id=d.class_id, score=float(d.score),
                 x=float(centre_m[0]), y=float(centre_m[1]), yaw=yaw, range_m=float(surface_range(outline)),
                 bearing_rad=float(np.arctan2(centre_b[1], centre_b[0])), box=(d.cx, d.cy, d.w, d.h),
-                camera_pose=cam, base_pose=base))
+                camera_pose=cam, base_pose=base, weight=weight))
         self.stats.depth_scale = self.depth_scale.factor
         return out
 

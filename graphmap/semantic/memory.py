@@ -11,7 +11,9 @@ candidate passing `promotion_gate` is promoted to the long-term list. Candidates
 Graphmap-mode extensions (off in paper mode): `refine_positions` (Huber running mean of the sightings;
 a dynamic-class object follows its latest sighting instead), `revisit` (a candidate with enough hits is
 kept across visits and its earlier hits count towards the gate), `confusion_ratio` (class vote: a
-candidate on top of a much better supported confirmed object of another class is not promoted).
+candidate on top of a much better supported confirmed object of another class is not promoted), and
+sighting weights (`ObjectObservation.weight`: a partial view of an object counts as a hit but pulls the
+candidate mean and the running mean only by its weight, and starts no candidate).
 
 The long-term NNS is a per-class spatial hash grid with cell = 2 x reuse radius (dict cell key -> slots;
 O(1) insert, move, remove): any object within the radius of a query lies in the 2x2 cells towards the
@@ -74,15 +76,24 @@ def nearest_within(qx: np.ndarray, qy: np.ndarray, owner: np.ndarray, slot: np.n
 
 
 def promotion_gate(xs: Sequence[float], ys: Sequence[float], score_sum: float, min_hits: int,
-                   min_mean_score: float, radius_m: float) -> bool:
+                   min_mean_score: float, radius_m: float, weights: Sequence[float] | None = None) -> bool:
     """Sightings inside the window (given) promote when there are >= `min_hits`, their mean score is
-    >= `min_mean_score` and all lie within `radius_m` of their mean position."""
+    >= `min_mean_score` and all lie within `radius_m` of their mean position (weighted by `weights`)."""
     n = len(xs)
     if n < min_hits or score_sum / n < min_mean_score - SCORE_TOL:
         return False
-    mx, my = sum(xs) / n, sum(ys) / n
+    mx, my = weighted_mean(xs, ys, weights)
     r2 = (radius_m + RADIUS_TOL_M) ** 2
     return all((x - mx) ** 2 + (y - my) ** 2 <= r2 for x, y in zip(xs, ys))
+
+
+def weighted_mean(xs: Sequence[float], ys: Sequence[float],
+                  weights: Sequence[float] | None = None) -> tuple[float, float]:
+    """Mean position of sightings, each weighted by how much of the object it saw (None: equally)."""
+    if weights is None:
+        return sum(xs) / len(xs), sum(ys) / len(ys)
+    w = sum(weights)
+    return (sum(wi * x for wi, x in zip(weights, xs)) / w, sum(wi * y for wi, y in zip(weights, ys)) / w)
 
 
 def sighting_speed(stamps_ns: Sequence[int], xs: Sequence[float], ys: Sequence[float]) -> float | None:
@@ -238,17 +249,17 @@ class LongTermMemory:
         self.seen_range[slots] = [o.range_m for o in obs]
         if refine:
             for s, o in zip(slots.tolist(), obs):
-                self._refine(s, o.x, o.y)
+                self._refine(s, o.x, o.y, o.weight)
 
-    def _refine(self, s: int, x: float, y: float) -> None:
-        """Huber-weighted running mean of the sightings: far sightings pull with weight huber / r. A
-        dynamic object (it may walk) follows its latest sighting instead."""
+    def _refine(self, s: int, x: float, y: float, weight: float = 1.0) -> None:
+        """Huber-weighted running mean of the sightings: far sightings pull with weight huber / r (times
+        the sighting's own weight). A dynamic object (it may walk) follows its latest sighting instead."""
         if self.dynamic[s]:
             self.move_slot(s, x, y)
             return
         dx, dy = x - self.x[s], y - self.y[s]
         r = math.hypot(dx, dy)
-        w = 1.0 if r <= self.huber_m else self.huber_m / r
+        w = weight * (1.0 if r <= self.huber_m else self.huber_m / r)
         self.weight[s] += w
         a = w / self.weight[s]
         self.move_slot(s, self.x[s] + a * dx, self.y[s] + a * dy)
@@ -350,9 +361,8 @@ class ShortTermBuffer:
         start = c.last_seen_ns - self.window_ns
         if min(s.stamp_ns for s in c.sightings) < start:  # arrival order need not be stamp order
             c.sightings = [s for s in c.sightings if s.stamp_ns >= start]
-        n = len(c.sightings)
-        c.x = sum(s.x for s in c.sightings) / n
-        c.y = sum(s.y for s in c.sightings) / n
+        c.x, c.y = weighted_mean([s.x for s in c.sightings], [s.y for s in c.sightings],
+                                 [s.weight for s in c.sightings])
         cls_idx, key = self._where[id(c)]
         new = self.grid.key(cls_idx, c.x, c.y)
         if new != key:
@@ -435,6 +445,8 @@ class SemanticMemory:
                 ids[i] = int(lt.ids[fresh])
                 continue
             c = self.short_term.nearest(int(cls[i]), o)
+            if c is None and o.weight < 1.0:
+                continue  # a partial view adds hits to an object seen in full, it does not place one
             if c is None:
                 c = self.short_term.start(int(cls[i]), o)
             else:
@@ -468,12 +480,12 @@ class SemanticMemory:
             if not (rv.enabled and c.hits >= p.min_hits and len(c.sightings) >= rv.min_hits_this_visit
                     and c.score_sum / c.hits >= p.min_mean_score - SCORE_TOL):
                 return False
-            return promotion_gate([s.x for s in c.sightings], [s.y for s in c.sightings],
-                                  sum(s.score for s in c.sightings), 1, p.min_mean_score,
-                                  self.cfg.reuse_radius_m)
+            min_hits = 1
+        else:
+            min_hits = p.min_hits
         return promotion_gate([s.x for s in c.sightings], [s.y for s in c.sightings],
-                              sum(s.score for s in c.sightings), p.min_hits, p.min_mean_score,
-                              self.cfg.reuse_radius_m)
+                              sum(s.score for s in c.sightings), min_hits, p.min_mean_score,
+                              self.cfg.reuse_radius_m, [s.weight for s in c.sightings])
 
     def _confused(self, c: Candidate) -> bool:
         """Class vote (`confusion_ratio` > 0): a candidate within the reuse radius of a confirmed object of
@@ -509,8 +521,8 @@ class SemanticMemory:
         return self.long_term.add(
             c.class_id, self.class_index(c.class_id), c.x, c.y, _circular_mean(s.yaw for s in c.sightings),
             hits=c.hits, score_sum=c.score_sum, first_ns=c.first_seen_ns, last_ns=c.last_seen_ns,
-            weight=float(len(c.sightings)), dynamic=c.class_id in self._dynamic, seen_from=last.camera_pose,
-            seen_range=last.range_m, confirmed_ns=c.last_seen_ns,
+            weight=float(sum(s.weight for s in c.sightings)), dynamic=c.class_id in self._dynamic,
+            seen_from=last.camera_pose, seen_range=last.range_m, confirmed_ns=c.last_seen_ns,
             speed_mps=sighting_speed([o.stamp_ns for o in c.sightings], [o.x for o in c.sightings],
                                      [o.y for o in c.sightings]))
 

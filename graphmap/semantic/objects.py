@@ -37,6 +37,7 @@ class ObjectObservation:
     box: Box
     camera_pose: Pose2
     base_pose: Pose2
+    weight: float = 1.0  # how much the sighting pulls positions (a partial view of the object: < 1)
 
 
 @dataclass(slots=True, eq=False)  # identity: candidates are removed from lists by `is`
