@@ -4,7 +4,8 @@
                                            [--lidar 360] [--out /tmp/semantic_sim] [--jobs 2] [--reuse]
 
 Per seed: `graphmap sim` (reused with --reuse when OUT/sim-WORLD-LIDAR-SEED-DURATION exists), then
-`graphmap run` in each mode (paper; frozen = graphmap mode with frozen objects; graphmap) and `graphmap eval`
+`graphmap run` in each mode (paper; frozen = graphmap mode with the paper's frozen objects; graphmap) and
+`graphmap eval`
 against the simulator's ground truth. Prints a markdown table: seed, mode, static F1, RMSE, duplicates,
 person linger (mean / max over the estimates attributed to the walking person; ">=" when some are still in
 the final map, i.e. lower bounds), and whether the static bar (F1 >= 0.95, RMSE <= 0.10 m, 0 duplicates)
@@ -17,17 +18,23 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-MODES = ("paper", "frozen", "graphmap")
-# each mode's settings: "frozen" is graphmap mode with the paper's frozen objects (anchoring off), so the
-# pair frozen / graphmap measures what anchoring in the pose graph alone changes
+MODES = ("paper", "frozen", "refined", "graphmap")
+DEFAULT_MODES = ("paper", "frozen", "graphmap")
+# each mode's settings: "frozen" is graphmap mode (same detections, centres, LiDAR, memory) with the paper's
+# frozen objects: the map-frame pose never changes after promotion (no anchoring, no refinement), so the
+# pair frozen / graphmap measures what objects gain from living in the pose graph; "refined" (on request)
+# keeps the refinement and drops only the anchoring
 MODE_SETTINGS = {"paper": ["semantic.mode=paper"],
-                 "frozen": ["semantic.mode=graphmap", "semantic.anchoring=frozen"],
+                 "frozen": ["semantic.mode=graphmap", "semantic.anchoring=frozen",
+                            "semantic.refine_positions=false"],
+                 "refined": ["semantic.mode=graphmap", "semantic.anchoring=frozen"],
                  "graphmap": ["semantic.mode=graphmap"]}
 
 
@@ -71,25 +78,31 @@ def _evaluate(sim_dir: Path, run_dir: Path) -> dict[str, Any]:
 
 def before_closure(run_dir: Path, res: dict[str, Any]) -> dict[str, Any]:
     """Matched static objects confirmed before the run's first accepted loop closure: their final-map
-    RMSE (what anchoring is for), how many, and the largest move of a keyframe by a closure."""
+    RMSE and median error (what anchoring is for), how many, and the largest move of a keyframe by a
+    closure."""
     report = json.loads((run_dir / "report.json").read_text())
     closures = report["slam"].get("loop_closures", [])
     doc = json.loads((run_dir / "objects.json").read_text())
     confirmed = {o["id"]: o.get("confirmed_ns") for o in doc["objects"]}
     if not closures:
-        return {"n": 0, "rmse_m": None, "max_moved_m": 0.0}
+        return {"n": 0, "rmse_m": None, "median_m": None, "max_moved_m": 0.0}
     first = min(c["stamp_ns"] for c in closures)
     errs = [m["error_m"] for m in res["static"]["matches"]
             if confirmed.get(m["est_id"]) is not None and confirmed[m["est_id"]] < first]
     rmse = float(sum(e * e for e in errs) / len(errs)) ** 0.5 if errs else None
-    return {"n": len(errs), "rmse_m": rmse, "max_moved_m": max(c["moved_m"] for c in closures)}
+    return {"n": len(errs), "rmse_m": rmse, "median_m": _median(errs),
+            "max_moved_m": max(c["moved_m"] for c in closures)}
+
+
+def _median(values: list[float]) -> float | None:
+    return float(statistics.median(values)) if values else None
 
 
 def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool,
-             lidar: str = "360") -> list[dict[str, Any]]:
+             lidar: str = "360", modes: tuple[str, ...] = DEFAULT_MODES) -> list[dict[str, Any]]:
     sim_dir = _simulate(out, seed, duration, world, reuse, lidar)
     rows = []
-    for mode in MODES:
+    for mode in modes:
         run_dir = out / f"run-{world}-{lidar}-{seed}-{duration:g}-{mode}"
         info = _run(sim_dir, run_dir, mode)
         res = _evaluate(sim_dir, run_dir)
@@ -100,7 +113,9 @@ def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool,
                      "linger_mean_s": dyn["linger_mean_s"], "linger_max_s": dyn["linger_max_s"],
                      "linger_censored": dyn["n_censored"], "n_linger": dyn["n_linger"],
                      "unobservable": res["static"].get("unobservable_true", 0),
+                     "median_m": _median([m["error_m"] for m in res["static"]["matches"]]),
                      "early_n": early["n"], "early_rmse_m": early["rmse_m"],
+                     "early_median_m": early["median_m"],
                      "closure_max_moved_m": early["max_moved_m"],
                      "pass": res["bar"]["pass"], "wall_s": info["wall_s"], "run_dir": str(run_dir),
                      "depth_scale": info["semantic"].get("depth_scale")})
@@ -109,6 +124,12 @@ def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool,
 
 def _f(v: float | None, digits: int = 3) -> str:
     return "-" if v is None else f"{v:.{digits}f}"
+
+
+def _pair(anchored: float | None, frozen: float | None) -> str:
+    """'anchored / frozen = ratio'."""
+    ratio = f" = {anchored / frozen:.2f}" if anchored is not None and frozen else ""
+    return f"{_f(anchored)} / {_f(frozen)}{ratio}"
 
 
 def table(rows: list[dict[str, Any]]) -> str:
@@ -134,26 +155,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("/tmp/semantic_sim"))
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--reuse", action="store_true", help="reuse simulated bags already in --out")
+    ap.add_argument("--modes", nargs="+", choices=MODES, default=list(DEFAULT_MODES),
+                    help="refined = frozen objects that are still refined (anchoring alone)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
-        futures = [pool.submit(one_seed, args.out, s, args.duration, args.world, args.reuse, args.lidar)
-                   for s in args.seeds]
+        futures = [pool.submit(one_seed, args.out, s, args.duration, args.world, args.reuse, args.lidar,
+                               tuple(args.modes)) for s in args.seeds]
         for f in futures:
             rows += f.result()
     rows.sort(key=lambda r: (r["world"], r["seed"], MODES.index(r["mode"])))
     (args.out / f"results-{args.world}-{args.lidar}.json").write_text(json.dumps(rows, indent=2))
     print(table(rows))
-    print("\nobjects confirmed before the first loop closure, final-map RMSE [m] (anchored vs frozen):")
+    print("\nobjects confirmed before the first loop closure, final-map RMSE and median error [m] "
+          "(anchored vs frozen):")
     for r in rows:
-        if r["mode"] != "frozen":
+        a = next((x for x in rows if x["mode"] == "graphmap" and x["seed"] == r["seed"]), None)
+        if r["mode"] not in ("frozen", "refined") or a is None:
             continue
-        a = next(x for x in rows if x["mode"] == "graphmap" and x["seed"] == r["seed"])
-        ratio = (f"{a['early_rmse_m'] / r['early_rmse_m']:.2f}"
-                 if a["early_rmse_m"] is not None and r["early_rmse_m"] else "-")
-        print(f"  seed {r['seed']}: {a['early_n']} objects, anchored {_f(a['early_rmse_m'])} / frozen "
-              f"{_f(r['early_rmse_m'])} = {ratio}; all objects {_f(a['rmse_m'])} / {_f(r['rmse_m'])}; "
+        early = _pair(a["early_rmse_m"], r["early_rmse_m"]), _pair(a["early_median_m"], r["early_median_m"])
+        every = _pair(a["rmse_m"], r["rmse_m"]), _pair(a["median_m"], r["median_m"])
+        print(f"  seed {r['seed']} vs {r['mode']}: {a['early_n']} objects confirmed before it: RMSE {early[0]}, "
+              f"median {early[1]}; all objects: RMSE {every[0]}, median {every[1]}; "
               f"largest keyframe move by a closure {a['closure_max_moved_m']:.3f} m")
     return 0
 
