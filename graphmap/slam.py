@@ -374,6 +374,9 @@ class Slam:
             "s_keyframe": np.array(self.scan_keyframe, np.int64),
             "s_relative": np.array(self.scan_relative).reshape(-1, 3),
             "s_odom": np.array(self.scan_odom).reshape(-1, 3),
+            "odom_scale_state": self.odometry_scale.state(),
+            "c_odom_raw": np.array([self._odometry_raw.get(k, np.full(3, np.nan)) for k in range(len(cons))]
+                                   ).reshape(-1, 3),
         }
         buffer = io.BytesIO()
         np.savez_compressed(buffer, **arrays)
@@ -404,6 +407,10 @@ class Slam:
             slam.scan_keyframe = [int(v) for v in data["s_keyframe"]]
             slam.scan_relative = list(data["s_relative"])
             slam.scan_odom = list(data["s_odom"])
+            if "odom_scale_state" in data:  # states saved before the calibration have neither
+                slam.odometry_scale.restore(data["odom_scale_state"])
+                slam._odometry_raw = {k: raw for k, raw in enumerate(data["c_odom_raw"])
+                                      if not np.isnan(raw).any()}
         except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
             raise InputError(f"{path}: not a readable SLAM state ({exc})") from None
         return slam

@@ -14,6 +14,7 @@ from graphmap.geometry import se2_between
 from graphmap.io.g2o import read_g2o
 from graphmap.io.map_files import read_map_server
 from graphmap.io.tum import read_tum
+from graphmap.slam import Slam
 from graphmap.trajectory import interpolate_poses
 
 from conftest import SHARED
@@ -140,6 +141,11 @@ def test_batch_rescales_every_odometry_factor_when_asked(tmp_path: Path, config)
     used = np.hypot(*state["c_measurement"][odo][:, :2].T)
     moving = raw > 0.05
     np.testing.assert_allclose(used[moving] / raw[moving], scale, rtol=1e-9)
+    restored = Slam.load(run_dir / "slam_state.npz", config.slam)  # what `graphmap optimize` resumes from
+    assert restored.odometry_scale.scale() == scale
+    assert sorted(restored._odometry_raw) == np.flatnonzero(odo).tolist()
+    restored._rescale_odometry()  # the same scale again: no factor changes
+    np.testing.assert_array_equal([c.measurement for c in restored.graph.constraints], state["c_measurement"])
     gt = load_series(sim_dir / "ground_truth.tum", config.topics)
     err = ate(associate_and_align(load_series(run_dir, config.topics), gt, 1_000_000, "none"))["trans"]
     assert float(np.sqrt(np.mean(err**2))) < 0.05

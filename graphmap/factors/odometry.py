@@ -140,6 +140,15 @@ class OdometryScaleCalibration:
         return {"enabled": self.config.enabled, "scale": self.scale(), "estimate": float(self._estimate()),
                 "distance_m": float(self._distance), "steps_used": self._steps}
 
+    def state(self) -> np.ndarray:
+        """The running sums (Σ m·d, Σ d², Σ d, steps), to save with the SLAM state."""
+        return np.array([self._md, self._dd, self._distance, self._steps], float)
+
+    def restore(self, state: np.ndarray) -> None:
+        """Resume from `state()`."""
+        md, dd, distance, steps = (float(v) for v in np.asarray(state, float).reshape(4))
+        self._md, self._dd, self._distance, self._steps = md, dd, distance, int(steps)
+
     def apply(self, motion: np.ndarray) -> np.ndarray:
         """The motion (x, y, yaw) with its translation scaled."""
         out = np.asarray(motion, float).copy()
