@@ -142,6 +142,8 @@ slam:                         # SLAM Toolbox-like defaults
                               # (10 m LiDAR: 2-5x lower ATE; 360 deg: worse on 3 of 8 floors: BENCHMARKS.md)
     min_scale: 0.8
     max_scale: 1.25
+    prior_std: 0.2            # until calibrated, an odometry distance d has a std of prior_std x d along the
+                              # motion (else the scan factors of the first metres absorb its scale error)
   scan_matching:              # every scan against a local map of the last keyframes
     resolution_m: 0.05
     voxel_m: 0.05

@@ -270,6 +270,7 @@ class OdometryScale(_Section):
     rescale_batch: bool  # the final batch re-scales every odometry factor with the final estimate
     min_scale: float = Field(gt=0)  # the estimate is clamped to [min_scale, max_scale]
     max_scale: float = Field(gt=0)
+    prior_std: float = Field(ge=0)  # scale uncertainty until calibrated: added to the factors along the motion
 
 
 class ScanMatching(_Section):

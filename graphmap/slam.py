@@ -197,7 +197,8 @@ class Slam:
                 self.odometry_calibration.observe(delta, measurement, cov)
                 self.graph.add_constraint(Constraint(index - 1, index, measurement, local_cov, "scan"))
             self._odometry_raw[len(self.graph.constraints)] = raw_delta
-            self.graph.add_constraint(Constraint(index - 1, index, delta, self.odometry_calibration.apply(cov),
+            cov_factor = self.odometry_scale.covariance(raw_delta, self.odometry_calibration.apply(cov))
+            self.graph.add_constraint(Constraint(index - 1, index, delta, cov_factor,
                                                  "odometry", noise.kernel, noise.kernel_width))
         self.keyframes.append(Keyframe(scan.stamp_ns, odom, odom_cov, points, scan,
                                        np.asarray(laser_in_base, float), self._path_m))

@@ -165,3 +165,23 @@ def test_odometry_scale_calibration_can_be_switched_off():
     for odom, matched in _steps(100, 0.03, rng):
         cal.observe(odom, matched, np.diag([4e-4, 4e-4, 1e-4]), degenerate=False)
     assert cal.scale() == 1.0
+
+
+def test_odometry_distance_is_uncertain_until_the_scale_is_calibrated():
+    """Before calibration a factor's covariance gets (prior_std d)^2 along the motion, nothing across it
+    or in yaw; once calibrated (or with the calibration off) the covariance is left as it is."""
+    rng = np.random.default_rng(8)
+    cal = OdometryScaleCalibration(SCALE)
+    cov = np.diag([0.02**2, 0.03**2, 1e-4])
+    motion = np.array([0.3, 0.4, 0.2])  # 0.5 m along (0.6, 0.8)
+    out = cal.covariance(motion, cov)
+    u = np.array([0.6, 0.8])
+    assert u @ (out - cov)[:2, :2] @ u == pytest.approx((SCALE.prior_std * 0.5) ** 2)
+    assert np.array([-0.8, 0.6]) @ (out - cov)[:2, :2] @ np.array([-0.8, 0.6]) == pytest.approx(0.0, abs=1e-15)
+    assert out[2, 2] == cov[2, 2] and np.all(np.linalg.eigvalsh(out) > 0)
+    assert np.array_equal(cal.covariance(np.zeros(3), cov), cov)  # a turn on the spot
+    for odom, matched in _steps(200, 0.03, rng):
+        cal.observe(odom, matched, cov, degenerate=False)
+    assert cal.calibrated() and np.array_equal(cal.covariance(motion, cov), cov)
+    off = OdometryScaleCalibration(SCALE.model_copy(update={"enabled": False}))
+    assert np.array_equal(off.covariance(motion, cov), cov)

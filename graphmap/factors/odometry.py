@@ -129,11 +129,27 @@ class OdometryScaleCalibration:
         """The least-squares ratio, unclamped (1 before any step was used)."""
         return self._md / self._dd if self._dd > 0 else 1.0
 
+    def calibrated(self) -> bool:
+        """Whether enough motion has been seen for the estimate to be used."""
+        return self.config.enabled and self._distance >= self.config.min_distance_m and self._dd > 0
+
     def scale(self) -> float:
         """The current linear scale (1 until enough motion has been seen)."""
-        if not self.config.enabled or self._distance < self.config.min_distance_m or self._dd <= 0:
+        if not self.calibrated():
             return 1.0
         return float(np.clip(self._estimate(), self.config.min_scale, self.config.max_scale))
+
+    def covariance(self, motion: np.ndarray, cov: np.ndarray) -> np.ndarray:
+        """An odometry factor's covariance (body frame) with the scale's uncertainty while it is not yet
+        calibrated: + (prior_std d)^2 along the direction of the motion d. Without it, the tracker's scan
+        factors of the first metres (measured from a keyframe the raw odometry has pulled along) take up
+        the scale error, and re-scaling the odometry later cannot undo it."""
+        out = np.array(cov, float)
+        d = float(np.hypot(motion[0], motion[1]))
+        if self.config.enabled and not self.calibrated() and d > 1e-9:
+            u = np.asarray(motion[:2], float) / d
+            out[:2, :2] += (self.config.prior_std * d) ** 2 * np.outer(u, u)
+        return out
 
     def summary(self) -> dict[str, float | int | bool]:
         """For report.json: the scale in use, the raw estimate and the (forgotten) motion behind it."""
