@@ -101,6 +101,9 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
   confusion_ratio: null       # null = by mode (graphmap 3, paper 0 = off): a candidate within the reuse radius
                               # of another class's confirmed object with this many times its hits is that
                               # object misclassified (e.g. chair <-> dining table) and is not promoted
+  footprint_merge: null       # null = by mode (graphmap on, paper off): a candidate whose mean lies closer than its
+                              # class prior's width to a confirmed same-class object is that object (two
+                              # footprints cannot overlap), not a second copy of a large object
   revisit:                    # promotion over several visits (graphmap): hits of earlier visits count
     enabled: null             # null = by mode
     min_hits_per_visit: 5     # a candidate with this many hits is kept for keep_s (else candidate_expiry_s)

@@ -151,9 +151,9 @@ class Revisit(_Section):
 _MODE_DEFAULTS: dict[str, dict[str, Any]] = {
     # paper: Table I behaviour only
     "paper": {"refine_positions": False, "anchoring": "frozen", "centre": False, "lidar": False,
-              "evidence": False, "revisit": False, "confusion_ratio": 0.0},
+              "evidence": False, "revisit": False, "confusion_ratio": 0.0, "footprint_merge": False},
     "graphmap": {"refine_positions": True, "anchoring": "anchored", "centre": True, "lidar": True,
-                 "evidence": True, "revisit": True, "confusion_ratio": 3.0},
+                 "evidence": True, "revisit": True, "confusion_ratio": 3.0, "footprint_merge": True},
 }
 
 
@@ -183,6 +183,7 @@ class Semantic(_Section):
     evidence: Evidence
     revisit: Revisit
     confusion_ratio: float = Field(ge=0)  # class vote; 0 = off (paper)
+    footprint_merge: bool  # a candidate closer than its class prior's width to a same-class object is that object
 
     def cutoff(self, class_id: str) -> float:
         """Confidence cutoff of one class (its override, else the global cutoff)."""
@@ -202,7 +203,7 @@ class Semantic(_Section):
         if defaults is None:
             return data  # invalid mode: reported by field validation
         out = dict(data)
-        for key in ("refine_positions", "anchoring", "confusion_ratio"):
+        for key in ("refine_positions", "anchoring", "confusion_ratio", "footprint_merge"):
             if out.get(key) is None:
                 out[key] = defaults[key]
         for key in ("centre", "lidar", "evidence", "revisit"):

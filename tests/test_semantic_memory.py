@@ -269,3 +269,20 @@ def test_weighted_mean_and_weighted_gate():
     # plain mean 0.09: the far sighting is 0.81 from it (outside 0.8); weighted towards it, all are within
     assert not promotion_gate(xs, [0.0] * 10, 8.0, 10, 0.5, 0.8)
     assert promotion_gate(xs, [0.0] * 10, 8.0, 10, 0.5, 0.8, [1.0] * 9 + [2.0])
+
+
+@pytest.mark.parametrize(("cls", "mode", "merged"), [("bed", "graphmap", True), ("chair", "graphmap", False),
+                                                     ("bed", "paper", False)])
+def test_candidate_inside_a_confirmed_footprint_is_that_object(cls: str, mode: str, merged: bool):
+    """graphmap: 10 sightings 1.1 m from a confirmed bed (beyond the 0.8 m reuse radius, within the bed
+    prior's 1.5 m width) are that bed seen off along its length -- hits, no move, no second bed; a chair's
+    prior is 0.5 m wide, so a chair 1.1 m away is another chair; paper mode keeps Table I."""
+    mem = memory(f"semantic.mode={mode}")
+    confirmed(mem, cls, 0.0, 0.0)
+    feed(mem, 10, 1.0, cls=cls, x=1.1)
+    objs = mem.objects()
+    if merged:
+        (obj,) = objs
+        assert obj.hits == 20 and (obj.x, obj.y) == (0.0, 0.0)
+    else:
+        assert len(objs) == 2

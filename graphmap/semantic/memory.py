@@ -11,7 +11,9 @@ candidate passing `promotion_gate` is promoted to the long-term list. Candidates
 Graphmap-mode extensions (off in paper mode): `refine_positions` (Huber running mean of the sightings;
 a dynamic-class object follows its latest sighting instead), `revisit` (a candidate with enough hits is
 kept across visits and its earlier hits count towards the gate), `confusion_ratio` (class vote: a
-candidate on top of a much better supported confirmed object of another class is not promoted), and
+candidate on top of a much better supported confirmed object of another class is not promoted),
+`footprint_merge` (a candidate closer than its class prior's width to a same-class confirmed object is merged
+into it: two footprints cannot overlap, so it is that object seen ~1 m off along its length), and
 sighting weights (`ObjectObservation.weight`: a partial view of an object counts as a hit but pulls the
 candidate mean and the running mean only by its weight, and starts no candidate).
 
@@ -238,6 +240,17 @@ class LongTermMemory:
         owner, slot = self.grid.near_many(cls_idx, x, y)
         return nearest_within(x, y, owner, np.array(slot, dtype=np.int64), self.x, self.y, self.radius_m,
                               len(cls_idx))
+
+    def nearest_within(self, cls_idx: int, x: float, y: float, radius_m: float) -> int:
+        """Slot of the nearest live same-class object within any `radius_m` (brute force: for the rare
+        promotion-time check), else -1."""
+        n = self.n
+        cand = np.flatnonzero(self.alive[:n] & (self.cls[:n] == cls_idx))
+        if not len(cand):
+            return -1
+        d = np.hypot(self.x[cand] - x, self.y[cand] - y)
+        k = int(np.argmin(d))
+        return int(cand[k]) if d[k] <= radius_m + RADIUS_TOL_M else -1
 
     def seen_again(self, slots: np.ndarray, obs: Sequence[ObjectObservation], refine: bool) -> None:
         """Count one hit per observation on its object; last seen, confidence, where it was seen from."""
@@ -503,13 +516,19 @@ class SemanticMemory:
 
     def _merge_into_confirmed(self, c: Candidate) -> int | None:
         """A candidate whose mean lies within the reuse radius of a same-class confirmed object (possible:
-        every sighting was just outside it) is counted as sightings of that object, not a duplicate."""
+        every sighting was just outside it) is counted as sightings of that object, not a duplicate. With
+        `footprint_merge`, so is one within the class prior's width (the object seen ~1 m off along its
+        length): those sightings add hits but do not move it."""
         lt = self.long_term
-        s = int(lt.nearest(np.array([self.class_index(c.class_id)]), np.array([c.x]), np.array([c.y]))[0])
+        cls_idx = self.class_index(c.class_id)
+        s = int(lt.nearest(np.array([cls_idx]), np.array([c.x]), np.array([c.y]))[0])
+        refine = self.cfg.refine_positions
+        if s < 0 and self.cfg.footprint_merge:
+            s, refine = lt.nearest_within(cls_idx, c.x, c.y, self.cfg.prior(c.class_id).width), False
         if s < 0:
             return None
         self.short_term.discard(c)
-        lt.seen_again(np.full(len(c.sightings), s), c.sightings, self.cfg.refine_positions)
+        lt.seen_again(np.full(len(c.sightings), s), c.sightings, refine)
         lt.hits[s] += c.hits - len(c.sightings)  # sightings that already left the window
         lt.score_sum[s] += c.score_sum - sum(o.score for o in c.sightings)
         return int(lt.ids[s])
