@@ -183,7 +183,7 @@ class Semantic(_Section):
     evidence: Evidence
     revisit: Revisit
     confusion_ratio: float = Field(ge=0)  # class vote; 0 = off (paper)
-    footprint_merge: bool  # a candidate closer than its class prior's width to a same-class object is that object
+    footprint_merge: bool  # a candidate within its class prior's width of a same-class object is that object
 
     def cutoff(self, class_id: str) -> float:
         """Confidence cutoff of one class (its override, else the global cutoff)."""
