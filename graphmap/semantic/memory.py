@@ -241,7 +241,7 @@ class LongTermMemory:
         return nearest_within(x, y, owner, np.array(slot, dtype=np.int64), self.x, self.y, self.radius_m,
                               len(cls_idx))
 
-    def nearest_within(self, cls_idx: int, x: float, y: float, radius_m: float) -> int:
+    def nearest_in_radius(self, cls_idx: int, x: float, y: float, radius_m: float) -> int:
         """Slot of the nearest live same-class object within any `radius_m` (brute force: for the rare
         promotion-time check), else -1."""
         n = self.n
@@ -524,7 +524,7 @@ class SemanticMemory:
         s = int(lt.nearest(np.array([cls_idx]), np.array([c.x]), np.array([c.y]))[0])
         refine = self.cfg.refine_positions
         if s < 0 and self.cfg.footprint_merge:
-            s, refine = lt.nearest_within(cls_idx, c.x, c.y, self.cfg.prior(c.class_id).width), False
+            s, refine = lt.nearest_in_radius(cls_idx, c.x, c.y, self.cfg.prior(c.class_id).width), False
         if s < 0:
             return None
         self.short_term.discard(c)
