@@ -201,3 +201,32 @@ def test_oblique_view_of_a_long_object_anchors_at_its_near_end():
     for bearing in (-np.pi / 2 + 0.7, -np.pi / 2 - 0.7):
         c = centre_in_map([couch], looking_at((couch.x, couch.y), 2.8, bearing), 2.0, 0.9, walls=walls)
         assert np.hypot(c[0] - couch.x, c[1] - couch.y) < 0.03
+
+
+def _l_outline(x0: float, reach_left: float) -> Outline:
+    """An L-shaped LiDAR silhouette seen from the origin: a table's near face (y = 0.85, x0..3.6) and the
+    lower part of its near end face (x = x0), whose upper part a chair hides (truncated on the left)."""
+    near = np.stack([np.arange(x0, 3.601, 0.05), np.full(len(np.arange(x0, 3.601, 0.05)), 0.85)], axis=1)
+    end = np.stack([np.full(8, x0), np.arange(0.85, 1.25, 0.05)], axis=1)
+    pts = np.vstack([near, end])
+    ang = np.arctan2(pts[:, 1], pts[:, 0])
+    return Outline(pts, np.zeros(2), float(ang.max()), float(ang.min()), float(ang.mean()), True, False,
+                   reach_left=reach_left, ends_seen=True)
+
+
+def test_a_silhouette_seen_end_to_end_measures_the_side():
+    """A 1.2 m table (prior 1.5 m): with the size tolerance the rectangle takes the seen length and is
+    centred on it; with the prior's length it overshoots the far end by 0.15 m."""
+    measured = rect_centre(_l_outline(2.4, 0.62), 1.5, 0.85, size_tolerance=0.3)
+    assert measured[0] == pytest.approx(3.0, abs=0.03)
+    assert rect_centre(_l_outline(2.4, 0.62), 1.5, 0.85)[0] == pytest.approx(3.15, abs=0.03)
+
+
+def test_an_occluded_end_may_not_reach_past_the_occluders_shadow():
+    """A 1.1 m face seen with a chair hiding the end face: turned 90 deg, a 1.5 m-deep rectangle fits the
+    points as well, but would reach past the chair's shadow (and be seen there): `reach_left` rules it
+    out and the table is placed lengthwise, its near face 0.85 m from the camera's line."""
+    bounded = rect_centre(_l_outline(2.5, 0.6), 1.5, 0.85, size_tolerance=0.3)
+    unbounded = rect_centre(_l_outline(2.5, np.inf), 1.5, 0.85, size_tolerance=0.3)
+    assert bounded[1] == pytest.approx(0.85 + 0.425, abs=0.02)
+    assert unbounded[1] == pytest.approx(0.85 + 0.75, abs=0.02)

@@ -8,7 +8,7 @@ import pytest
 
 from graphmap.records import Scan
 from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, depth_sigma, fuse_ranges,
-                                     lidar_scale, returns_at)
+                                     lidar_scale, returns_at, silhouette_ends)
 
 N = 360
 
@@ -92,3 +92,20 @@ def test_beam_cluster_follows_the_object_and_stops_at_range_jumps():
     assert set(idx.tolist()) == set(obj) - {obj[4]}
     pts = beam_points(scan(r), idx)
     assert np.all(np.abs(np.hypot(pts[:, 0], pts[:, 1]) - 3.06) < 0.07)
+
+
+def test_silhouette_ends_tell_background_occluder_and_open_ends_apart():
+    r = np.full(N, 9.0)
+    obj = [beam(a) for a in np.deg2rad(np.arange(-6, 7))]
+    r[obj] = 3.0
+    chair = [beam(a) for a in np.deg2rad(np.arange(7, 11))]  # nearer, just past the object's left end
+    r[chair] = 2.0
+    idx = beam_cluster(scan(r), np.array(obj[6:8]))
+    ends = {e.beam: e for e in silhouette_ends(scan(r), idx)}
+    assert set(ends) == {obj[0], obj[-1]}
+    assert ends[obj[0]].kind == "background"
+    assert ends[obj[-1]].kind == "occluded"
+    assert ends[obj[-1]].shadow_rad == pytest.approx(np.deg2rad(10.5), abs=1e-6)  # past the chair's last beam
+    wall = np.full(N, 3.0)  # a continuous surface: the cluster stops at max_beams, its ends are unknown
+    idx = beam_cluster(scan(wall), np.array([beam(0.0)]), max_beams=5)
+    assert {e.kind for e in silhouette_ends(scan(wall), idx)} == {"open"}

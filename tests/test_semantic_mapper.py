@@ -159,3 +159,29 @@ def test_border_cut_couch_counts_as_a_partial_view():
     alone = SemanticMapper(load_config().semantic)  # only ever seen cut: nothing is placed
     run_frames(alone, poses[5:] * 2, objects=[couch])
     assert alone.objects() == [] and alone.stats.partial_views == 14
+
+
+def test_border_cut_couch_against_a_wall_is_placed_from_its_silhouette_cut_at_the_box_edge():
+    """A couch whose far end touches a wall, cut by the right image border: its LiDAR silhouette runs on
+    along the wall past the box's uncut (left) edge. Cut there, it places the couch (before, the
+    silhouette was longer than the couch and the view a partial one)."""
+    from graphmap.records import Scan
+    from graphmap.sim.sensors import LidarModel, laser_ranges_clean
+    from graphmap.sim.world import World
+
+    couch = prism("couch", 3.0, -1.03, 0.0, "box", 2.0, 0.9, 0.9)
+    walls = np.array([[[4.02, -1.5], [4.02, 6.0]]])
+    lidar = LidarModel()
+    pose = np.array([0.0, 0.0, 0.3])
+    ranges = laser_ranges_clean(World("t", walls, (couch,), np.zeros((2, 2))), pose, 0.45, 0.0, lidar)
+    mapper = SemanticMapper(load_config().semantic)
+    for i in range(12):
+        stamp = round(i / 15 * NS)
+        dets, depth, info = camera_frame([couch], pose, stamp, walls=walls)
+        assert dets.detections[0].cx + dets.detections[0].w / 2 >= info.width - 2  # cut on the right
+        scan = Scan("/scan", stamp, "laser", lidar.angle_min, lidar.angle_increment, lidar.range_min,
+                    lidar.range_max, ranges.astype(np.float32))
+        mapper.add_frame(dets, depth, info, t_base_optical(), pose, 0, np.zeros(3), (scan, np.zeros(3)))
+    assert mapper.stats.lidar_silhouettes == 12 and mapper.stats.partial_views == 0
+    (obj,) = mapper.objects()
+    assert np.hypot(obj.x - couch.x, obj.y - couch.y) < 0.1

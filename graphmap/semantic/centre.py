@@ -23,11 +23,16 @@ Per detection:
    with the box's (on a border-cut side it only has to reach beyond the border). The cheapest placement
    wins. Cut by the border on one side, the box's other edge is a real end of the object: the outline is
    extended to it (`_box_edge_point`), and an axis the outline only partly spans may end at either end
-   of the span (both are tried).
+   of the span (both are tried). A LiDAR silhouette (the mapper's, for border-cut boxes) may instead be
+   truncated where an occluder hides it: the rectangle may go on behind it, but not past the
+   occluder's shadow (`reach_left` / `reach_right`). When both its ends are seen, a side it spans end to
+   end is measured: the rectangle takes the seen length (plus half the beam spacing at each end),
+   within `size_tolerance` of the prior -- unless it runs into a truncated end.
 
 Geometry is planar in base_link (x forward, y left), rays from the optical centre. Errors left: the prior
-size vs the true size on the hidden side (a 1.2 x 0.7 table with the 1.5 x 0.85 prior: up to 0.15 m),
-which sightings from several viewpoints average (the confirmed object's running mean, `memory`).
+size vs the true size on the hidden side (a 1.2 x 0.7 table with the 1.5 x 0.85 prior: up to 0.15 m; less
+on sides a silhouette measures), which sightings from several viewpoints average (the confirmed object's
+running mean, `memory`).
 The depth rows assume objects are roughly vertical prisms (furniture seen from a low camera).
 """
 
@@ -58,6 +63,11 @@ class Outline:
     truncated_right: bool = False
     columns: np.ndarray | None = None  # depth-image columns of the points and their optical depths
     depths: np.ndarray | None = None  # (occlusion reasoning between detections of a frame)
+    # a truncated side may extend up to this bearing (hidden behind an occluder whose shadow ends there;
+    # unbounded beyond the image border)
+    reach_left: float = np.inf
+    reach_right: float = -np.inf
+    ends_seen: bool = False  # both ends are edges against the background or an occluder (LiDAR silhouettes)
 
 
 def column_depths(depth_m: np.ndarray, u0: float, u1: float, v0: float, v1: float, near_quantile: float,
@@ -238,17 +248,28 @@ def circle_fit(points: np.ndarray, origin: np.ndarray, radius: float,
 
 
 def _rect_cost(pts: np.ndarray, origin: np.ndarray, yaw: float, ext: tuple[float, float],
-               bearings: tuple[float, float], trunc: tuple[bool, bool] = (False, False)
+               bearings: tuple[float, float], trunc: tuple[bool, bool] = (False, False),
+               size_tolerance: float = 0.0, reach: tuple[float, float] = (np.inf, -np.inf)
                ) -> tuple[float, np.ndarray]:
     """Place a rectangle of extents `ext` (along yaw, across) at `yaw` against the outline; returns
     (cost [m], centre). Cut by the image border, an axis the outline only partly spans may end at either
-    end of the span (the other end is hidden): both are tried, the cheaper wins."""
+    end of the span (the other end is hidden): both are tried, the cheaper wins. With `size_tolerance`,
+    an axis the outline spans (>= 75 % of the prior) and does not run along into a truncated side is as
+    long as seen (plus half the point spacing at each end), within that fraction of the prior (a 1.2 m
+    table is not placed as the 1.5 m prior: its far end would overshoot the silhouette)."""
     c, s = np.cos(yaw), np.sin(yaw)
     axes = np.array([[c, s], [-s, c]])
     local = pts @ axes.T  # (n, 2) coordinates along the rectangle axes
     cam = axes @ origin
     span = local.max(axis=0) - local.min(axis=0)
     full = span >= 0.75 * np.asarray(ext)
+    if size_tolerance > 0:
+        prior = np.asarray(ext, float)
+        srt = np.sort(local, axis=0)  # the real ends lie up to a beam spacing beyond the extreme points
+        seen = span + (0.5 * (srt[1] - srt[0] + srt[-1] - srt[-2]) if len(srt) > 1 else 0.0)
+        measured = np.clip(seen, (1 - size_tolerance) * prior, (1 + size_tolerance) * prior)
+        use = full & ~_runs_on(pts, origin, axes, trunc)
+        ext = (float(measured[0] if use[0] else prior[0]), float(measured[1] if use[1] else prior[1]))
     options: list[list[float]] = []
     for a in range(2):
         lo, hi = float(local[:, a].min()), float(local[:, a].max())
@@ -266,18 +287,37 @@ def _rect_cost(pts: np.ndarray, origin: np.ndarray, yaw: float, ext: tuple[float
     best: tuple[float, np.ndarray] | None = None
     for u in options[0]:
         for v in options[1]:
-            cost = _placement_cost(local, np.array([u, v]), axes, origin, ext, bearings, trunc)
+            cost = _placement_cost(local, np.array([u, v]), axes, origin, ext, bearings, trunc, reach)
             if best is None or cost < best[0]:
                 best = (cost, np.array([u, v]) @ axes)
     assert best is not None
     return best
 
 
+def _runs_on(pts: np.ndarray, origin: np.ndarray, axes: np.ndarray, trunc: tuple[bool, bool]) -> np.ndarray:
+    """Per rectangle axis: whether the outline runs along it into a truncated side (the direction of its
+    last points there), i.e. the object may go on hidden along that axis and its span does not measure it."""
+    runs = np.zeros(2, bool)
+    if not (trunc[0] or trunc[1]) or len(pts) < 2:
+        return runs
+    rel = pts - origin
+    order = np.argsort(np.arctan2(rel[:, 1], rel[:, 0]))  # right to left
+    k = min(4, len(pts))
+    for side, (a, b) in ((0, (order[-k], order[-1])), (1, (order[k - 1], order[0]))):
+        if trunc[side]:
+            t = pts[b] - pts[a]
+            n = float(np.hypot(*t))
+            if n > 1e-9:
+                runs |= np.abs(axes @ t) / n > np.cos(np.pi / 4)
+    return runs
+
+
 def _placement_cost(local: np.ndarray, centre_local: np.ndarray, axes: np.ndarray, origin: np.ndarray,
-                    ext: tuple[float, float], bearings: tuple[float, float], trunc: tuple[bool, bool]
-                    ) -> float:
+                    ext: tuple[float, float], bearings: tuple[float, float], trunc: tuple[bool, bool],
+                    reach: tuple[float, float] = (np.inf, -np.inf)) -> float:
     """RMS distance of the outline points (rectangle axes) to the boundary of the rectangle centred at
-    `centre_local`, plus its angular-extent mismatch with the box times the range."""
+    `centre_local`, plus its angular-extent mismatch with the box times the range (a truncated side has
+    to reach beyond the box's bearing, but not past `reach`)."""
     d = np.abs(local - centre_local) - 0.5 * np.array(ext)  # per axis: distance outside (+) / inside (-)
     outside = np.linalg.norm(np.maximum(d, 0.0), axis=1)
     inside = np.minimum(np.max(d, axis=1), 0.0)
@@ -291,8 +331,11 @@ def _placement_cost(local: np.ndarray, centre_local: np.ndarray, axes: np.ndarra
     ang = mid + _wrap(ang - mid)
     rng = float(np.linalg.norm(centre_local @ axes - origin))
     # the rectangle must project onto the box; where the box is cut by the image border, beyond it
-    left_err = max(bearings[0] - float(ang.max()), 0.0) if trunc[0] else abs(float(ang.max()) - bearings[0])
-    right_err = max(float(ang.min()) - bearings[1], 0.0) if trunc[1] else abs(float(ang.min()) - bearings[1])
+    a_left, a_right = float(ang.max()), float(ang.min())
+    left_err = (max(bearings[0] - a_left, 0.0) + max(a_left - reach[0], 0.0) if trunc[0]
+                else abs(a_left - bearings[0]))
+    right_err = (max(a_right - bearings[1], 0.0) + max(reach[1] - a_right, 0.0) if trunc[1]
+                 else abs(a_right - bearings[1]))
     return fit + rng * (left_err + right_err)
 
 
@@ -306,32 +349,37 @@ def _box_edge_point(outline: Outline) -> np.ndarray:
     return outline.origin + float(np.hypot(*rel[i])) * np.array([np.cos(edge), np.sin(edge)])
 
 
-def rect_centre(outline: Outline, length: float, width: float) -> np.ndarray:
-    """Centre of an elongated object: the best-fitting placement of the prior rectangle (see module doc)."""
+def rect_centre(outline: Outline, length: float, width: float, size_tolerance: float = 0.0) -> np.ndarray:
+    """Centre of an elongated object: the best-fitting placement of the prior rectangle (see module doc);
+    `size_tolerance`: see `_rect_cost` (applied to outlines that reach the object's ends: LiDAR
+    silhouettes, whose points are not cut to the box core)."""
     left, right = outline.bearing_left, outline.bearing_right  # left > right (y left)
     pts = outline.points
-    if outline.truncated_left != outline.truncated_right:
-        pts = np.vstack([pts, _box_edge_point(outline)])
+    if outline.truncated_left != outline.truncated_right and outline.columns is not None:
+        pts = np.vstack([pts, _box_edge_point(outline)])  # a camera outline stops at the box core
+    tol = size_tolerance if outline.ends_seen else 0.0
     best_cost, best = np.inf, None
     for i in range(YAW_STEPS):
         yaw = 0.5 * np.pi * i / YAW_STEPS
         for ext in ((length, width), (width, length)):
             cost, centre = _rect_cost(pts, outline.origin, yaw, ext, (left, right),
-                                      (outline.truncated_left, outline.truncated_right))
+                                      (outline.truncated_left, outline.truncated_right), tol,
+                                      (outline.reach_left, outline.reach_right))
             if cost < best_cost:
                 best_cost, best = cost, centre
     assert best is not None
     return best
 
 
-def footprint_centre(outline: Outline, length: float, width: float) -> np.ndarray | None:
+def footprint_centre(outline: Outline, length: float, width: float,
+                     size_tolerance: float = 0.0) -> np.ndarray | None:
     """Footprint centre (base_link xy) of an object of prior `length` x `width` from its visible outline
     (None: a round object's arc does not fit). An elongated object's box truncated by the image border is
     placed with the border constraint only (the rectangle must reach beyond it): weak, the mapper uses
     the LiDAR silhouette instead."""
     if len(outline.points) < 3 or length < ROUND_RATIO * width:
         return round_centre(outline, length, width)
-    return rect_centre(outline, length, width)
+    return rect_centre(outline, length, width, size_tolerance)
 
 
 def surface_range(outline: Outline) -> float:
@@ -349,4 +397,5 @@ def scale_outline(outline: Outline, factor: float) -> Outline:
     pts = outline.origin + factor * (outline.points - outline.origin)
     return Outline(pts, outline.origin, outline.bearing_left, outline.bearing_right, outline.bearing_centre,
                    outline.truncated_left, outline.truncated_right, outline.columns,
-                   None if outline.depths is None else outline.depths * factor)
+                   None if outline.depths is None else outline.depths * factor, outline.reach_left,
+                   outline.reach_right, outline.ends_seen)

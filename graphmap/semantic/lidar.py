@@ -16,6 +16,7 @@ agreeing points, one per detection): detections without agreeing returns are cor
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -165,6 +166,68 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
                 member[j] = True
                 i, count = j, count + 1
     return np.flatnonzero(member)
+
+
+@dataclass(frozen=True)
+class SilhouetteEnd:
+    """One end of a `beam_cluster` silhouette: its beam and what lies past it -- "background" (a farther
+    return or none: the object's real end), "occluded" (a nearer return: the object may go on behind it,
+    up to `shadow_rad`, the laser-frame angle where the occluder's shadow ends) or "open" (the cluster
+    stopped on a continuous surface, e.g. at `max_beams`: the end is not known)."""
+
+    beam: int
+    kind: str
+    shadow_rad: float = float("nan")
+
+
+def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15,
+                    max_beams: int = 90) -> list[SilhouetteEnd]:
+    """The ends of the silhouette `idx` (a `beam_cluster` with the same `jump_m`), classified by the next
+    return outwards (past at most one dropout); see `SilhouetteEnd`."""
+    r = np.asarray(scan.ranges, float)
+    n = len(r)
+    full = abs(n * scan.angle_increment - 2 * np.pi) < 1e-6
+    valid = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
+    member = np.zeros(n, bool)
+    member[np.asarray(idx, np.int64)] = True
+
+    def step_from(i: int, step: int) -> int | None:
+        q = i + step
+        q = q % n if full else q
+        return q if 0 <= q < n else None
+
+    ends: list[SilhouetteEnd] = []
+    for i in np.flatnonzero(member).tolist():
+        for step in (1, -1):
+            q = step_from(i, step)
+            if q is None:
+                ends.append(SilhouetteEnd(i, "open"))  # the scan's edge
+                continue
+            if member[q]:
+                continue
+            if not valid[q]:  # one dropout is bridged
+                q2 = step_from(q, step)
+                if q2 is not None and member[q2]:
+                    continue
+                if q2 is None or not valid[q2]:
+                    ends.append(SilhouetteEnd(i, "background"))  # nothing returns past it
+                    continue
+                q = q2
+            tol = jump_m + 0.01 * r[i]
+            if r[q] > r[i] + tol:
+                ends.append(SilhouetteEnd(i, "background"))
+            elif r[q] >= r[i] - tol:
+                ends.append(SilhouetteEnd(i, "open"))
+            else:
+                last, count = q, 0
+                while count < max_beams:  # the occluder's shadow
+                    q2 = step_from(last, step)
+                    if q2 is None or not valid[q2] or r[q2] >= r[i] - tol:
+                        break
+                    last, count = q2, count + 1
+                shadow = scan.angle_min + scan.angle_increment * (last + 0.5 * step)
+                ends.append(SilhouetteEnd(i, "occluded", shadow))
+    return ends
 
 
 def beam_points(scan: Scan, idx: np.ndarray) -> np.ndarray:

@@ -12,11 +12,12 @@ re-expressed from its anchor, so a loop closure moves it with the map.
   no LiDAR, no negative evidence.
 - `graphmap`: the footprint centre from the visible outline and the class size prior (`centre`), the
   outline's range corrected by the LiDAR (`lidar`; an elongated object cut by the image border is placed
-  from its LiDAR silhouette, or else is a partial view: a hit that moves positions with the small
-  `centre.partial_weight` and places no object alone), confirmed objects refined by a robust running mean
-  of their sightings (`memory.refine_positions`; the anchor is updated with the refined pose, so a
-  re-anchoring keeps it), and negative evidence removing objects that should have been seen but were not
-  (`evidence`; `removed()` lists them).
+  from its LiDAR silhouette -- cut at the box's uncut edge, truncated where an occluder hides it, its
+  seen sides measured (`centre.size_tolerance`) -- or else is a partial view: a hit that moves positions
+  with the small `centre.partial_weight` and places no object alone), confirmed objects refined by a
+  robust running mean of their sightings (`memory.refine_positions`; the anchor is updated with the
+  refined pose, so a re-anchoring keeps it), and negative evidence removing objects that should have
+  been seen but were not (`evidence`; `removed()` lists them).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from graphmap.semantic.centre import (ROUND_RATIO, Outline, footprint_centre, sc
                                       surface_range)
 from graphmap.semantic.evidence import NegativeEvidence, expected_visible
 from graphmap.semantic.filters import filter_by_confidence, suppress_near_duplicates
-from graphmap.semantic.lidar import DepthScale, beam_cluster, beam_points, lidar_scale
+from graphmap.semantic.lidar import DepthScale, beam_cluster, beam_points, lidar_scale, silhouette_ends
 from graphmap.semantic.memory import FrameUpdate, SemanticMemory
 from graphmap.semantic.objects import Anchor, ConfirmedObject, ObjectObservation, RemovedObject
 from graphmap.semantic.projection import planar_to_matrix, project_detections
@@ -251,7 +252,7 @@ class SemanticMapper:
                 else:
                     self.stats.skip("elongated object cut by the image border, no LiDAR silhouette")
                     continue
-            centre_b = footprint_centre(outline, prior.length, prior.width)
+            centre_b = footprint_centre(outline, prior.length, prior.width, cfg.centre.size_tolerance)
             if centre_b is None:
                 self.stats.skip("no footprint fit (box truncated by the image border)")
                 continue
@@ -276,27 +277,61 @@ class SemanticMapper:
                        laser_map: np.ndarray | None, base_pose: np.ndarray, outline: Outline,
                        diagonal: float) -> Outline | None:
         """The object's LiDAR silhouette (beams connected to those agreeing with the camera outline) as an
-        untruncated outline in base_link at the image stamp; None with fewer than 5 beams or when it reaches
-        farther than the prior's `diagonal` from the agreeing beams."""
+        outline in base_link at the image stamp, cut at the box's uncut edge (the detector says the object
+        ends there; beyond it lies what the object touches, e.g. a wall). A silhouette end hidden by
+        something nearer is truncated there, up to where the occluder's shadow ends. None with fewer than
+        5 beams or when it reaches farther than the prior's `diagonal` from the agreeing beams."""
         if scan is None or laser_map is None or len(seeds) < 3:
             return None
         idx = beam_cluster(scan[0], seeds, max_beams=90)
         if len(idx) < 5:
             return None
-        pts_l = beam_points(scan[0], idx)
+        cb, sb = np.cos(base_pose[2]), np.sin(base_pose[2])
+        to_base = np.array([[cb, -sb], [sb, cb]])
+        mid = outline.bearing_centre
+
+        def camera_bearings(pts_map: np.ndarray) -> np.ndarray:
+            rel = (pts_map - base_pose[:2]) @ to_base - outline.origin
+            return mid + (np.arctan2(rel[:, 1], rel[:, 0]) - mid + np.pi) % (2 * np.pi) - np.pi
+
+        c, s = np.cos(laser_map[2]), np.sin(laser_map[2])
+        pts_map = beam_points(scan[0], idx) @ np.array([[c, -s], [s, c]]).T + laser_map[:2]
+        ang = camera_bearings(pts_map)
+        margin = 1.5 * abs(scan[0].angle_increment)
+        keep = np.ones(len(idx), bool)
+        if outline.truncated_right and not outline.truncated_left:
+            keep = ang <= outline.bearing_left + margin
+        elif outline.truncated_left and not outline.truncated_right:
+            keep = ang >= outline.bearing_right - margin
+        if keep.sum() < 5:
+            return None
         seed_mean = beam_points(scan[0], seeds).mean(axis=0)
+        pts_l = beam_points(scan[0], idx[keep])
         if np.max(np.linalg.norm(pts_l - seed_mean, axis=1)) > diagonal:
             return None  # connected to something larger than the object (a wall, a neighbour)
-        c, s = np.cos(laser_map[2]), np.sin(laser_map[2])
-        pts_map = pts_l @ np.array([[c, -s], [s, c]]).T + laser_map[:2]
-        cb, sb = np.cos(base_pose[2]), np.sin(base_pose[2])
-        pts_b = (pts_map - base_pose[:2]) @ np.array([[cb, -sb], [sb, cb]])
-        rel = pts_b - outline.origin
-        ang = np.arctan2(rel[:, 1], rel[:, 0])
-        mid = outline.bearing_centre
-        ang = mid + (ang - mid + np.pi) % (2 * np.pi) - np.pi
+        left, right = float(ang[keep].max()), float(ang[keep].min())
+        trunc, reach, known = [False, False], [np.inf, -np.inf], [not keep.all()] * 2
+        for end in silhouette_ends(scan[0], idx):
+            i = int(np.searchsorted(idx, end.beam))
+            if not keep[i]:
+                continue  # cut off at the box edge
+            side = 0 if abs(ang[i] - left) < abs(ang[i] - right) else 1
+            known[side] = known[side] or end.kind != "open"
+            if end.kind != "occluded":
+                continue
+            # the object may go on behind the occluder, up to where its shadow ends (the point there at the
+            # end's range, seen from the camera)
+            a_map = laser_map[2] + end.shadow_rad
+            r_end = float(scan[0].ranges[end.beam])
+            at_shadow = laser_map[:2] + r_end * np.array([np.cos(a_map), np.sin(a_map)])
+            shadow = float(camera_bearings(at_shadow[None])[0])
+            trunc[side] = True
+            reach[side] = shadow if not np.isfinite(reach[side]) else (
+                max(reach[side], shadow) if side == 0 else min(reach[side], shadow))
         self.stats.lidar_silhouettes += 1
-        return Outline(pts_b, outline.origin, float(ang.max()), float(ang.min()), float(np.mean(ang)))
+        return Outline((pts_map[keep] - base_pose[:2]) @ to_base, outline.origin, left, right,
+                       float(np.mean(ang[keep])), trunc[0], trunc[1], reach_left=reach[0],
+                       reach_right=reach[1], ends_seen=known[0] and known[1])
 
     def _negative_evidence(self, update: FrameUpdate, depth: Depth, info: CameraInfo,
                            t_base_optical: np.ndarray, base_pose: np.ndarray, stamp_ns: int) -> None:
