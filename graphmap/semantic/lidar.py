@@ -130,10 +130,13 @@ def lidar_scale(points_base: np.ndarray, origin_base: np.ndarray, base_pose: np.
     return factor, raw, beam[agree]
 
 
-def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams: int = 180) -> np.ndarray:
+def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams: int = 180,
+                 max_extent_m: float = np.inf) -> np.ndarray:
     """Indices of the beams connected to the `seeds` (neighbouring valid returns whose ranges differ by
     less than `jump_m` + 1 % of the range): the object's silhouette in the laser plane, also where it
-    leaves the camera's view. Empty without seeds."""
+    leaves the camera's view. It grows at most `max_beams` each way and stops before a return farther
+    than `max_extent_m` from the seeds' mean point (a size, whatever the LiDAR's resolution). Empty
+    without seeds."""
     seeds = np.unique(np.asarray(seeds, np.int64))
     seeds = seeds[seeds >= 0]
     r = np.asarray(scan.ranges, float)
@@ -144,6 +147,10 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
     valid = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
     member = np.zeros(n, bool)
     member[seeds] = valid[seeds]
+    ang = scan.angle_min + scan.angle_increment * np.arange(n)
+    with np.errstate(invalid="ignore"):
+        xy = np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
+    centre = xy[seeds[valid[seeds]]].mean(axis=0) if valid[seeds].any() else np.zeros(2)
     for step in (1, -1):
         for s0 in seeds.tolist():
             i, count = s0, 0
@@ -161,7 +168,7 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
                     j = k
                 elif abs(r[j] - r[i]) > jump_m + 0.01 * r[i]:
                     break
-                if member[j]:
+                if member[j] or np.hypot(*(xy[j] - centre)) > max_extent_m:
                     break
                 member[j] = True
                 i, count = j, count + 1
@@ -173,7 +180,7 @@ class SilhouetteEnd:
     """One end of a `beam_cluster` silhouette: its beam and what lies past it -- "background" (a farther
     return or none: the object's real end), "occluded" (a nearer return: the object may go on behind it,
     up to `shadow_rad`, the laser-frame angle where the occluder's shadow ends) or "open" (the cluster
-    stopped on a continuous surface, e.g. at `max_beams`: the end is not known)."""
+    stopped on a continuous surface, at `max_beams` or `max_extent_m`: the end is not known)."""
 
     beam: int
     kind: str

@@ -283,7 +283,7 @@ class SemanticMapper:
         5 beams or when it reaches farther than the prior's `diagonal` from the agreeing beams."""
         if scan is None or laser_map is None or len(seeds) < 3:
             return None
-        idx = beam_cluster(scan[0], seeds, max_beams=90)
+        idx = beam_cluster(scan[0], seeds, max_beams=len(scan[0].ranges), max_extent_m=diagonal + 0.1)
         if len(idx) < 5:
             return None
         cb, sb = np.cos(base_pose[2]), np.sin(base_pose[2])
