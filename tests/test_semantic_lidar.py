@@ -114,7 +114,8 @@ def test_silhouette_ends_tell_background_occluder_and_open_ends_apart():
 @pytest.mark.parametrize("n_beams", [360, 1440])
 def test_beam_cluster_grows_to_a_size_not_a_beam_count(n_beams: int):
     """Along a continuous wall the silhouette stops 1 m from its seed with a 1 deg or a 0.25 deg LiDAR."""
-    wall = Scan("/scan", 0, "laser", -np.pi, 2 * np.pi / n_beams, 0.1, 20.0, np.full(n_beams, 3.0, np.float32))
+    ranges = np.full(n_beams, 3.0, np.float32)
+    wall = Scan("/scan", 0, "laser", -np.pi, 2 * np.pi / n_beams, 0.1, 20.0, ranges)
     seed = n_beams // 2  # straight ahead
     idx = beam_cluster(wall, np.array([seed]), max_beams=n_beams, max_extent_m=1.0)
     pts = beam_points(wall, idx)
