@@ -299,10 +299,11 @@ class SemanticMapper:
         ang = camera_bearings(pts_map)
         margin = 1.5 * abs(scan[0].angle_increment)
         keep = np.ones(len(idx), bool)
+        uncut = None  # the side of the box's uncut edge (0 left, 1 right)
         if outline.truncated_right and not outline.truncated_left:
-            keep = ang <= outline.bearing_left + margin
+            keep, uncut = ang <= outline.bearing_left + margin, 0
         elif outline.truncated_left and not outline.truncated_right:
-            keep = ang >= outline.bearing_right - margin
+            keep, uncut = ang >= outline.bearing_right - margin, 1
         if keep.sum() < 5:
             return None
         seed_mean = beam_points(scan[0], seeds).mean(axis=0)
@@ -310,7 +311,9 @@ class SemanticMapper:
         if np.max(np.linalg.norm(pts_l - seed_mean, axis=1)) > diagonal:
             return None  # connected to something larger than the object (a wall, a neighbour)
         left, right = float(ang[keep].max()), float(ang[keep].min())
-        trunc, reach, known = [False, False], [np.inf, -np.inf], [not keep.all()] * 2
+        trunc, reach, known = [False, False], [np.inf, -np.inf], [False, False]
+        if uncut is not None and not keep.all():
+            known[uncut] = True  # cut at the box edge: the object ends there
         for end in silhouette_ends(scan[0], idx):
             i = int(np.searchsorted(idx, end.beam))
             if not keep[i]:
