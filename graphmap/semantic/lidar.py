@@ -45,7 +45,7 @@ def returns_at(points_map: np.ndarray, laser_pose: np.ndarray, scan: Scan,
     if n == 0 or scan.angle_increment == 0:
         dirs = rel / np.maximum(rho, 1e-9)[:, None]
         return (rho, out, dirs, np.full(len(pts), -1)) if with_index else (rho, out, dirs)
-    full = abs(n * scan.angle_increment - 2 * np.pi) < 1e-6
+    full = _full_circle(scan)
     rel_angle = bearing - scan.angle_min
     if full:
         rel_angle = rel_angle % (2 * np.pi)
@@ -130,6 +130,25 @@ def lidar_scale(points_base: np.ndarray, origin_base: np.ndarray, base_pose: np.
     return factor, raw, beam[agree]
 
 
+def _full_circle(scan: Scan) -> bool:
+    """Whether the scan's beams cover the whole circle (indices wrap around)."""
+    return abs(len(scan.ranges) * scan.angle_increment - 2 * np.pi) < 1e-6
+
+
+def _valid_returns(scan: Scan) -> tuple[np.ndarray, np.ndarray]:
+    """The ranges (float) and which of them are returns within [range_min, range_max]."""
+    r = np.asarray(scan.ranges, float)
+    return r, np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
+
+
+def _neighbour(i: int, step: int, n: int, full: bool) -> int | None:
+    """The beam `step` from beam `i` (wrapping on a full circle); None past the scan's edge."""
+    j = i + step
+    if full:
+        return j % n
+    return j if 0 <= j < n else None
+
+
 def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams: int = 180,
                  max_extent_m: float = np.inf) -> np.ndarray:
     """Indices of the beams connected to the `seeds` (neighbouring valid returns whose ranges differ by
@@ -139,12 +158,11 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
     without seeds."""
     seeds = np.unique(np.asarray(seeds, np.int64))
     seeds = seeds[seeds >= 0]
-    r = np.asarray(scan.ranges, float)
+    r, valid = _valid_returns(scan)
     n = len(r)
     if len(seeds) == 0 or n == 0:
         return np.zeros(0, np.int64)
-    full = abs(n * scan.angle_increment - 2 * np.pi) < 1e-6
-    valid = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
+    full = _full_circle(scan)
     member = np.zeros(n, bool)
     member[seeds] = valid[seeds]
     ang = scan.angle_min + scan.angle_increment * np.arange(n)
@@ -155,15 +173,12 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
         for s0 in seeds.tolist():
             i, count = s0, 0
             while count < max_beams:
-                j = i + step
-                if full:
-                    j %= n
-                elif not 0 <= j < n:
+                j = _neighbour(i, step, n, full)
+                if j is None:
                     break
                 if not valid[j]:
-                    k = j + step  # one dropout is bridged
-                    k = k % n if full else k
-                    if not (0 <= k < n) or not valid[k] or abs(r[k] - r[i]) > jump_m + 0.01 * r[i]:
+                    k = _neighbour(j, step, n, full)  # one dropout is bridged
+                    if k is None or not valid[k] or abs(r[k] - r[i]) > jump_m + 0.01 * r[i]:
                         break
                     j = k
                 elif abs(r[j] - r[i]) > jump_m + 0.01 * r[i]:
@@ -191,29 +206,21 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15,
                     max_beams: int = 90) -> list[SilhouetteEnd]:
     """The ends of the silhouette `idx` (a `beam_cluster` with the same `jump_m`), classified by the next
     return outwards (past at most one dropout); see `SilhouetteEnd`."""
-    r = np.asarray(scan.ranges, float)
-    n = len(r)
-    full = abs(n * scan.angle_increment - 2 * np.pi) < 1e-6
-    valid = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
+    r, valid = _valid_returns(scan)
+    n, full = len(r), _full_circle(scan)
     member = np.zeros(n, bool)
     member[np.asarray(idx, np.int64)] = True
-
-    def step_from(i: int, step: int) -> int | None:
-        q = i + step
-        q = q % n if full else q
-        return q if 0 <= q < n else None
-
     ends: list[SilhouetteEnd] = []
     for i in np.flatnonzero(member).tolist():
         for step in (1, -1):
-            q = step_from(i, step)
+            q = _neighbour(i, step, n, full)
             if q is None:
                 ends.append(SilhouetteEnd(i, "open"))  # the scan's edge
                 continue
             if member[q]:
                 continue
             if not valid[q]:  # one dropout is bridged
-                q2 = step_from(q, step)
+                q2 = _neighbour(q, step, n, full)
                 if q2 is not None and member[q2]:
                     continue
                 if q2 is None or not valid[q2]:
@@ -228,7 +235,7 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15,
             else:
                 last, count = q, 0
                 while count < max_beams:  # the occluder's shadow
-                    q2 = step_from(last, step)
+                    q2 = _neighbour(last, step, n, full)
                     if q2 is None or not valid[q2] or r[q2] >= r[i] - tol:
                         break
                     last, count = q2, count + 1
