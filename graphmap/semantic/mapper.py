@@ -311,7 +311,8 @@ class SemanticMapper:
         if np.max(np.linalg.norm(pts_l - seed_mean, axis=1)) > diagonal:
             return None  # connected to something larger than the object (a wall, a neighbour)
         left, right = float(ang[keep].max()), float(ang[keep].min())
-        trunc, reach, known = [False, False], [np.inf, -np.inf], [False, False]
+        shadows: tuple[list[float], list[float]] = ([], [])  # per side (left, right)
+        known = [False, False]
         if uncut is not None and not keep.all():
             known[uncut] = True  # cut at the box edge: the object ends there
         for end in silhouette_ends(scan[0], idx):
@@ -327,14 +328,12 @@ class SemanticMapper:
             a_map = laser_map[2] + end.shadow_rad
             r_end = float(scan[0].ranges[end.beam])
             at_shadow = laser_map[:2] + r_end * np.array([np.cos(a_map), np.sin(a_map)])
-            shadow = float(camera_bearings(at_shadow[None])[0])
-            trunc[side] = True
-            reach[side] = shadow if not np.isfinite(reach[side]) else (
-                max(reach[side], shadow) if side == 0 else min(reach[side], shadow))
+            shadows[side].append(float(camera_bearings(at_shadow[None])[0]))
         self.stats.lidar_silhouettes += 1
         return Outline((pts_map[keep] - base_pose[:2]) @ to_base, outline.origin, left, right,
-                       float(np.mean(ang[keep])), trunc[0], trunc[1], reach_left=reach[0],
-                       reach_right=reach[1], ends_seen=known[0] and known[1])
+                       float(np.mean(ang[keep])), bool(shadows[0]), bool(shadows[1]),
+                       reach_left=max(shadows[0], default=np.inf),
+                       reach_right=min(shadows[1], default=-np.inf), ends_seen=known[0] and known[1])
 
     def _negative_evidence(self, update: FrameUpdate, depth: Depth, info: CameraInfo,
                            t_base_optical: np.ndarray, base_pose: np.ndarray, stamp_ns: int) -> None:
