@@ -1,7 +1,8 @@
 """Semantic layer on simulated runs: paper mode vs graphmap mode, several seeds.
 
     .venv/bin/python bench/semantic_sim.py [--seeds 1 2 3] [--duration 240] [--world default]
-                                           [--lidar 360] [--out /tmp/semantic_sim] [--jobs 2] [--reuse]
+                                           [--lidar 360] [--boxes amodal] [--out /tmp/semantic_sim] [--jobs 2]
+                                           [--reuse]
 
 Per seed: `graphmap sim` (reused with --reuse when OUT/sim-WORLD-LIDAR-SEED-DURATION exists), then
 `graphmap run` in each mode (paper; frozen = graphmap mode with the paper's frozen objects; graphmap) and
@@ -38,18 +39,26 @@ MODE_SETTINGS = {"paper": ["semantic.mode=paper"],
                  "graphmap": ["semantic.mode=graphmap"]}
 
 
-def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool, lidar: str) -> Path:
+def _variant(lidar: str, boxes: str) -> str:
+    """The name part of a sensor variant: the LiDAR, and '-modal' for modal detection boxes."""
+    return lidar if boxes == "amodal" else f"{lidar}-{boxes}"
+
+
+def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool, lidar: str,
+              boxes: str = "amodal") -> Path:
+    from graphmap.sim.detector import DetectorModel
     from graphmap.sim.sensors import LIDARS
     from graphmap.sim.simulate import SimParams, simulate
 
-    sim_dir = out / f"sim-{world}-{lidar}-{seed}-{duration:g}"
+    sim_dir = out / f"sim-{world}-{_variant(lidar, boxes)}-{seed}-{duration:g}"
     if reuse and (sim_dir / "sample.mcap").exists() and (sim_dir / "ground_truth.json").exists():
         return sim_dir
     if sim_dir.exists():
         import shutil
 
         shutil.rmtree(sim_dir)
-    simulate(sim_dir, seed=seed, duration_s=duration, world=world, params=SimParams(lidar=LIDARS[lidar]))
+    simulate(sim_dir, seed=seed, duration_s=duration, world=world,
+             params=SimParams(lidar=LIDARS[lidar], detector=DetectorModel(boxes=boxes)))
     return sim_dir
 
 
@@ -99,11 +108,12 @@ def _median(values: list[float]) -> float | None:
 
 
 def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool,
-             lidar: str = "360", modes: tuple[str, ...] = DEFAULT_MODES) -> list[dict[str, Any]]:
-    sim_dir = _simulate(out, seed, duration, world, reuse, lidar)
+             lidar: str = "360", modes: tuple[str, ...] = DEFAULT_MODES,
+             boxes: str = "amodal") -> list[dict[str, Any]]:
+    sim_dir = _simulate(out, seed, duration, world, reuse, lidar, boxes)
     rows = []
     for mode in modes:
-        run_dir = out / f"run-{world}-{lidar}-{seed}-{duration:g}-{mode}"
+        run_dir = out / f"run-{world}-{_variant(lidar, boxes)}-{seed}-{duration:g}-{mode}"
         info = _run(sim_dir, run_dir, mode)
         res = _evaluate(sim_dir, run_dir)
         early = before_closure(run_dir, res)
@@ -152,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=240.0)
     ap.add_argument("--world", default="default", help="default, twin_rooms, office, corridor_loop")
     ap.add_argument("--lidar", default="360", help="simulated LiDAR: 360 or ust-10lx")
+    ap.add_argument("--boxes", default="amodal", choices=["amodal", "modal"],
+                    help="simulated detection boxes: whole projected object, or its visible pixels")
     ap.add_argument("--out", type=Path, default=Path("/tmp/semantic_sim"))
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--reuse", action="store_true", help="reuse simulated bags already in --out")
@@ -162,11 +174,12 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
         futures = [pool.submit(one_seed, args.out, s, args.duration, args.world, args.reuse, args.lidar,
-                               tuple(args.modes)) for s in args.seeds]
+                               tuple(args.modes), args.boxes) for s in args.seeds]
         for f in futures:
             rows += f.result()
     rows.sort(key=lambda r: (r["world"], r["seed"], MODES.index(r["mode"])))
-    (args.out / f"results-{args.world}-{args.lidar}.json").write_text(json.dumps(rows, indent=2))
+    results = args.out / f"results-{args.world}-{_variant(args.lidar, args.boxes)}.json"
+    results.write_text(json.dumps(rows, indent=2))
     print(table(rows))
     print("\nobjects confirmed before the first loop closure, final-map RMSE and median error [m] "
           "(anchored vs frozen):")

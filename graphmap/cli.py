@@ -100,11 +100,12 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     from graphmap.sim.sensors import LIDARS
+    from graphmap.sim.detector import DetectorModel
     from graphmap.sim.simulate import SimParams, simulate
 
     config = _config(args)
     start = time.perf_counter()
-    params = SimParams(lidar=LIDARS[args.lidar])
+    params = SimParams(lidar=LIDARS[args.lidar], detector=DetectorModel(boxes=args.boxes))
     result = simulate(args.out, seed=args.seed, duration_s=args.duration, config=config, world=args.world,
                       params=params)
     print(f"simulated {args.duration:g} s (seed {args.seed}, world {args.world}) in {time.perf_counter() - start:.1f} s")
@@ -245,6 +246,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="LiDAR model: 360 (360 deg, 20 m) or ust-10lx (270 deg, 10 m)")
     sim.add_argument("--world", default="default",
                      help="default, twin_rooms; procedural, a new floor per seed: office, corridor_loop")
+    sim.add_argument("--boxes", default="amodal", choices=["amodal", "modal"],
+                     help="detection boxes: the whole projected object (amodal) or its visible pixels "
+                          "(modal, as a COCO-trained detector draws them)")
     _add_config_options(sim)
     sim.set_defaults(func=cmd_sim)
 

@@ -374,3 +374,31 @@ def test_out_dir_must_be_empty(tmp_path, config):
     assert res.bag_path.is_file()
     with pytest.raises(GraphmapError, match="unknown simulated world"):
         simulate(tmp_path / "x", duration_s=1.0, config=config, world="moon")
+
+
+@pytest.mark.parametrize("boxes", ["amodal", "modal"])
+def test_modal_boxes_cover_only_the_visible_pixels(boxes: str):
+    """A table with a chair in front of its right half: the amodal box is the whole projected table, the
+    modal one (a COCO-trained detector's) the bounding box of its visible pixels -- narrower."""
+    from graphmap.sim.detector import DetectorModel, detect
+    from graphmap.sim.world import World
+    from test_semantic_centre import BASE_Z, CAM, WALLS, prism, t_base_optical
+
+    table = prism("dining table", 3.0, 0.0, np.pi / 2, "box", 1.5, 0.85, 0.75, oid=0)
+    chair = prism("chair", 2.0, -0.4, 0.0, "circle", 0.5, 0.5, 0.9, oid=1)
+    world = World("t", WALLS, (table, chair), np.zeros((2, 2)))
+    t_bo = t_base_optical()
+    base = np.eye(4)
+    base[2, 3] = BASE_Z
+    r = render(world, np.array([t_bo[0, 3], t_bo[1, 3], 0.0]), BASE_Z + t_bo[2, 3], 0.0, CAM)
+    exact = DetectorModel(p_detect_max=1.0, p_detect_min=1.0, box_sigma_rel=0.0, confusion_rate=0.0,
+                          duplicate_rate=0.0, false_positives_per_frame=0.0, boxes=boxes)
+    dets, _ = detect(world, r, base @ t_bo, 0.0, CAM, exact, np.random.default_rng(0))
+    box = next(d for d in dets if d.class_id == "dining table")
+    rows, cols = np.nonzero(r.labels == 0)
+    visible_w = cols.max() + 1.0 - cols.min()
+    if boxes == "modal":
+        assert box.w == pytest.approx(visible_w)
+        assert box.cx == pytest.approx((cols.min() + cols.max() + 1.0) / 2)
+    else:
+        assert box.w > visible_w + 20  # the hidden part of the table is in the box

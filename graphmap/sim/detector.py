@@ -31,6 +31,9 @@ class DetectorModel:
     confusion_rate: float = 0.04
     duplicate_rate: float = 0.06
     false_positives_per_frame: float = 0.15
+    # "amodal": the box of the whole projected object, also where something hides part of it; "modal": the
+    # box of its visible pixels, as a COCO-trained detector draws it
+    boxes: str = "amodal"
 
 
 @dataclass(frozen=True)
@@ -112,8 +115,12 @@ def detect(world: World, r: Render, map_to_optical: np.ndarray, t_s: float, cam:
         if rng.random() >= p_det:
             missed.append(j)
             continue
-        x0, y0 = uv.min(axis=0)
-        x1, y1 = uv.max(axis=0)
+        if model.boxes == "modal":
+            rows, cols = np.nonzero(r.labels == j)
+            x0, y0, x1, y1 = float(cols.min()), float(rows.min()), cols.max() + 1.0, rows.max() + 1.0
+        else:
+            x0, y0 = uv.min(axis=0)
+            x1, y1 = uv.max(axis=0)
         w, h = x1 - x0, y1 - y0
         noise = rng.normal(0.0, model.box_sigma_rel, 4) * np.array([w, h, w, h])
         box = _clip_box(x0 + noise[0], y0 + noise[1], x1 + noise[2], y1 + noise[3], cam)
