@@ -295,7 +295,8 @@ class SemanticMapper:
             return mid + (np.arctan2(rel[:, 1], rel[:, 0]) - mid + np.pi) % (2 * np.pi) - np.pi
 
         c, s = np.cos(laser_map[2]), np.sin(laser_map[2])
-        pts_map = beam_points(scan[0], idx) @ np.array([[c, -s], [s, c]]).T + laser_map[:2]
+        pts_laser = beam_points(scan[0], idx)
+        pts_map = pts_laser @ np.array([[c, -s], [s, c]]).T + laser_map[:2]
         ang = camera_bearings(pts_map)
         margin = 1.5 * abs(scan[0].angle_increment)
         keep = np.ones(len(idx), bool)
@@ -307,8 +308,7 @@ class SemanticMapper:
         if keep.sum() < 5:
             return None
         seed_mean = beam_points(scan[0], seeds).mean(axis=0)
-        pts_l = beam_points(scan[0], idx[keep])
-        if np.max(np.linalg.norm(pts_l - seed_mean, axis=1)) > diagonal:
+        if np.max(np.linalg.norm(pts_laser[keep] - seed_mean, axis=1)) > diagonal:
             return None  # connected to something larger than the object (a wall, a neighbour)
         left, right = float(ang[keep].max()), float(ang[keep].min())
         shadows: tuple[list[float], list[float]] = ([], [])  # per side (left, right)
