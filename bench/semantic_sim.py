@@ -4,7 +4,7 @@
                                            [--lidar 360] [--boxes amodal] [--out /tmp/semantic_sim] [--jobs 2]
                                            [--reuse]
 
-Per seed: `graphmap sim` (reused with --reuse when OUT/sim-WORLD-LIDAR-SEED-DURATION exists), then
+Per seed: `graphmap sim` (reused with --reuse when OUT/sim-WORLD-LIDAR[-modal]-SEED-DURATION exists), then
 `graphmap run` in each mode (paper; frozen = graphmap mode with the paper's frozen objects; graphmap) and
 `graphmap eval`
 against the simulator's ground truth. Prints a markdown table: seed, mode, static F1, RMSE, duplicates,
@@ -157,12 +157,14 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from graphmap.sim.detector import BOX_KINDS
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--duration", type=float, default=240.0)
     ap.add_argument("--world", default="default", help="default, twin_rooms, office, corridor_loop")
     ap.add_argument("--lidar", default="360", help="simulated LiDAR: 360 or ust-10lx")
-    ap.add_argument("--boxes", default="amodal", choices=["amodal", "modal"],
+    ap.add_argument("--boxes", default="amodal", choices=BOX_KINDS,
                     help="simulated detection boxes: whole projected object, or its visible pixels")
     ap.add_argument("--out", type=Path, default=Path("/tmp/semantic_sim"))
     ap.add_argument("--jobs", type=int, default=2)

@@ -99,8 +99,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    from graphmap.sim.sensors import LIDARS
     from graphmap.sim.detector import DetectorModel
+    from graphmap.sim.sensors import LIDARS
     from graphmap.sim.simulate import SimParams, simulate
 
     config = _config(args)
@@ -246,6 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="LiDAR model: 360 (360 deg, 20 m) or ust-10lx (270 deg, 10 m)")
     sim.add_argument("--world", default="default",
                      help="default, twin_rooms; procedural, a new floor per seed: office, corridor_loop")
+    # the choices are sim.detector.BOX_KINDS, not imported here: the simulator loads lazily
     sim.add_argument("--boxes", default="amodal", choices=["amodal", "modal"],
                      help="detection boxes: the whole projected object (amodal) or its visible pixels "
                           "(modal, as a COCO-trained detector draws them)")

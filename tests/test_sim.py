@@ -402,3 +402,10 @@ def test_modal_boxes_cover_only_the_visible_pixels(boxes: str):
         assert box.cx == pytest.approx((cols.min() + cols.max() + 1.0) / 2)
     else:
         assert box.w > visible_w + 20  # the hidden part of the table is in the box
+
+
+def test_detector_model_rejects_an_unknown_box_kind():
+    from graphmap.sim.detector import DetectorModel
+
+    with pytest.raises(ValueError, match="boxes"):
+        DetectorModel(boxes="Modal")

@@ -13,6 +13,7 @@ from graphmap.sim.camera import CameraModel, Render
 from graphmap.sim.world import World, WorldObject
 
 CONFUSIONS = {"chair": "dining table", "dining table": "chair"}
+BOX_KINDS = ("amodal", "modal")  # `DetectorModel.boxes`
 FALSE_POSITIVE_CLASSES = ("chair", "dining table", "potted plant", "tv", "person", "bottle", "couch")
 
 
@@ -34,6 +35,10 @@ class DetectorModel:
     # "amodal": the box of the whole projected object, also where something hides part of it; "modal": the
     # box of its visible pixels, as a COCO-trained detector draws it
     boxes: str = "amodal"
+
+    def __post_init__(self) -> None:
+        if self.boxes not in BOX_KINDS:
+            raise ValueError(f"DetectorModel.boxes: {self.boxes!r} is not one of {', '.join(BOX_KINDS)}")
 
 
 @dataclass(frozen=True)
