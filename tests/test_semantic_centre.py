@@ -3,6 +3,8 @@ depth unless asked), boxes from their projected outline."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,7 @@ from graphmap.config import load_config
 from graphmap.geometry import quat_from_rpy, se3
 from graphmap.records import CameraInfo, Depth, Detection, Detections
 from graphmap.semantic.centre import (Outline, circle_fit, footprint_centre, rect_centre, round_centre,
-                                      surface_outline)
+                                      side_end, surface_outline)
 from graphmap.semantic.projection import project_detections
 from graphmap.sim.camera import CameraModel, render
 from graphmap.sim.detector import object_outline, project
@@ -35,9 +37,10 @@ def prism(cls: str, x: float, y: float, yaw: float, shape: str, length: float, w
 
 
 def camera_frame(objects: list[WorldObject], base_pose: np.ndarray, stamp_ns: int = 0, score: float = 0.9,
-                 rng: np.random.Generator | None = None, walls: np.ndarray = WALLS
+                 rng: np.random.Generator | None = None, walls: np.ndarray = WALLS, modal: bool = False
                  ) -> tuple[Detections, Depth, CameraInfo]:
-    """Detections (exact projected boxes, clipped to the image) and the depth of a level camera."""
+    """Detections (exact projected boxes, clipped to the image; `modal`: boxes of the visible pixels, as a
+    COCO-trained detector draws them) and the depth of a level camera."""
     world = World("t", walls, tuple(objects), np.zeros((2, 2)))
     t_bo = t_base_optical()
     base_pose = np.asarray(base_pose, float)
@@ -61,6 +64,9 @@ def camera_frame(objects: list[WorldObject], base_pose: np.ndarray, stamp_ns: in
             continue
         x0, y0 = np.maximum(uv.min(axis=0), 0.0)
         x1, y1 = np.minimum(uv.max(axis=0), [CAM.width - 1.0, CAM.height - 1.0])
+        if modal:
+            rows, cols = np.nonzero(r.labels == objects.index(obj))
+            x0, y0, x1, y1 = cols.min(), rows.min(), cols.max() + 1.0, rows.max() + 1.0
         dets.append(Detection(obj.class_id, score, (x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0))
     info = CameraInfo("/ci", stamp_ns, "camera_color_optical_frame", CAM.width, CAM.height, CAM.k,
                       np.zeros(5))
@@ -68,13 +74,23 @@ def camera_frame(objects: list[WorldObject], base_pose: np.ndarray, stamp_ns: in
             Depth("/d", stamp_ns, "camera_color_optical_frame", depth), info)
 
 
-def centre_in_map(objects: list[WorldObject], base_pose: np.ndarray, length: float, width: float,
-                  rng: np.random.Generator | None = None, walls: np.ndarray = WALLS) -> np.ndarray:
-    dets, depth, info = camera_frame(objects, base_pose, rng=rng, walls=walls)
-    d = dets.detections[0]
+def outline_of(objects: list[WorldObject], base_pose: np.ndarray, length: float, width: float,
+               rng: np.random.Generator | None = None, walls: np.ndarray = WALLS,
+               modal: bool = False) -> Outline:
+    """The surface outline of the first object's detection."""
+    dets, depth, info = camera_frame(objects, base_pose, rng=rng, walls=walls, modal=modal)
+    d = next(d for d in dets.detections if d.class_id == objects[0].class_id)
     outline = surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), CAM.k, (1.0, 1.0), t_base_optical(), 0.8,
                               0.2, float(np.hypot(length, width)) + 0.15, CAM.width)
     assert outline is not None
+    return outline
+
+
+def centre_in_map(objects: list[WorldObject], base_pose: np.ndarray, length: float, width: float,
+                  rng: np.random.Generator | None = None, walls: np.ndarray = WALLS, modal: bool = False,
+                  outline: Outline | None = None) -> np.ndarray:
+    if outline is None:
+        outline = outline_of(objects, base_pose, length, width, rng, walls, modal)
     centre = footprint_centre(outline, length, width)
     assert centre is not None
     c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
@@ -222,6 +238,13 @@ def test_a_silhouette_seen_end_to_end_measures_the_side():
     assert rect_centre(_l_outline(2.4, 0.62), 1.5, 0.85)[0] == pytest.approx(3.15, abs=0.03)
 
 
+def test_a_side_seen_within_the_tolerance_is_measured():
+    """A 1.08 m face (72 % of the 1.5 m prior, within its 30 %) is measured too: the table is centred on it,
+    not placed with the prior's length from its near end (3.27)."""
+    centre = rect_centre(_l_outline(2.52, 0.62), 1.5, 0.85, size_tolerance=0.3)
+    assert centre[0] == pytest.approx(3.06, abs=0.02)
+
+
 def test_an_occluded_end_may_not_reach_past_the_occluders_shadow():
     """A 1.1 m face seen with a chair hiding the end face: turned 90 deg, a 1.5 m-deep rectangle fits the
     points as well, but would reach past the chair's shadow (and be seen there): `reach_left` rules it
@@ -230,3 +253,49 @@ def test_an_occluded_end_may_not_reach_past_the_occluders_shadow():
     unbounded = rect_centre(_l_outline(2.5, np.inf), 1.5, 0.85, size_tolerance=0.3)
     assert bounded[1] == pytest.approx(0.85 + 0.425, abs=0.02)
     assert unbounded[1] == pytest.approx(0.85 + 0.75, abs=0.02)
+
+
+def test_a_modal_box_edge_at_an_occluder_is_not_the_objects_end():
+    """A bench, its right half hidden by a nearer, taller couch; the modal box ends at the couch. Beyond that
+    edge the depth jumps nearer: the side is occluded up to where the couch ends, and the bench is placed
+    with the prior's length behind it. Taken for the bench's end, the edge squeezed the 1.5 m rectangle
+    into 0.8 m of box: it turned and landed 0.6 m off."""
+    bench = prism("bench", 3.5, 0.0, np.pi / 2, "box", 1.5, 0.45, 0.5, oid=0)
+    couch = prism("couch", 2.2, -0.5, 0.0, "box", 1.0, 0.8, 0.9, oid=1)
+    pose = np.array([-0.3, 0.0, 0.0])
+    outline = outline_of([bench, couch], pose, 1.5, 0.45, modal=True)
+    assert outline.occluded_right and not outline.truncated_left
+    assert -0.6 < outline.reach_right < outline.bearing_right - 0.3  # the couch's far end, in the image
+    assert not outline.border_cut
+    c = centre_in_map([bench, couch], pose, 1.5, 0.45, outline=outline)
+    assert np.hypot(c[0] - bench.x, c[1] - bench.y) < 0.06
+    as_end = replace(outline, truncated_right=False, occluded_right=False, reach_right=-np.inf)
+    c = centre_in_map([bench, couch], pose, 1.5, 0.45, outline=as_end)
+    assert np.hypot(c[0] - bench.x, c[1] - bench.y) > 0.2
+
+
+def _depth_row(segments: list[tuple[int, int, float]], width: int = 200) -> np.ndarray:
+    """A 20-row depth image made of column segments [c0, c1) at given depths (0: no depth)."""
+    depth = np.zeros((20, width), np.float32)
+    for c0, c1, z in segments:
+        depth[:, c0:c1] = z
+    return depth
+
+
+BG, RUN = (0, 200, 5.0), (60, 120, 3.0)  # background at 5 m, the object's surface at 3 m
+
+
+@pytest.mark.parametrize("case, segments, end, expected", [
+    ("background beyond", [BG, RUN], 109, ("end", None)),
+    ("occluder straddling the edge", [BG, RUN, (110, 150, 2.0)], 109, ("occluded", 150)),
+    ("occluder to the image border", [BG, RUN, (110, 200, 2.0)], 109, ("occluded", None)),
+    ("occluder ending inside the margin", [BG, RUN, (110, 115, 2.0)], 109, ("end", None)),
+    ("box over the occluder (amodal)", [BG, RUN, (100, 150, 2.0)], 99, ("end", None)),
+    ("surface on to the border", [BG, (60, 200, 3.0)], 109, ("border", None)),
+    ("surface on past the margin", [BG, (60, 160, 3.0)], 109, ("end", None)),
+])
+def test_side_end_kinds(case: str, segments: list, end: int, expected: tuple):
+    """A surface run at 3 m ends at column `end`, the box edge is at 112 (margin 4 columns, or the image
+    border within it); walking right decides how the object ends there."""
+    edge = 112.0 if case != "surface on to the border" else 197.0
+    assert side_end(_depth_row(segments), (0, 20), 0.2, end, 3.0, 1, edge, 4.0, 0.25) == expected, case

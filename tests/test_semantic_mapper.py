@@ -19,12 +19,13 @@ CHAIR = prism("chair", 3.0, 0.5, 0.0, "circle", 0.5, 0.5, 0.9)
 
 def run_frames(mapper: SemanticMapper, poses: list[np.ndarray], t0: float = 0.0, keyframe: int = 0,
                keyframe_pose: np.ndarray | None = None, objects: list | None = None,
-               believed: list[np.ndarray] | None = None) -> None:
+               believed: list[np.ndarray] | None = None, modal: bool = False) -> None:
     """Frames at 15 Hz rendered from the true `poses`; the mapper is told `believed` poses (default true)."""
     kf_pose = np.zeros(3) if keyframe_pose is None else keyframe_pose
     for i, pose in enumerate(poses):
         stamp = round((t0 + i / 15) * NS)
-        dets, depth, info = camera_frame(objects if objects is not None else [CHAIR], pose, stamp)
+        shown = objects if objects is not None else [CHAIR]
+        dets, depth, info = camera_frame(shown, pose, stamp, modal=modal)
         told = pose if believed is None else believed[i]
         mapper.add_frame(dets, depth, info, t_base_optical(), told, keyframe, kf_pose)
 
@@ -139,6 +140,19 @@ def test_depth_too_near_for_the_box_is_an_occluder():
     assert too_near_for_its_box(box, 1.3, 0.5)
     cut = Outline(np.zeros((3, 2)), np.zeros(2), half, -half, 0.0, truncated_left=True)
     assert not too_near_for_its_box(cut, 1.3, 0.5)
+
+
+def test_a_bench_half_behind_a_couch_is_placed_from_its_outline_with_modal_boxes():
+    """Modal boxes: the bench's box ends at the couch in front of it. Hidden only behind an occluder (no
+    LiDAR scan here), its camera outline places it at full weight -- not a partial view -- with the
+    prior's length going on behind the couch."""
+    bench = prism("bench", 3.5, 0.0, np.pi / 2, "box", 1.5, 0.45, 0.5, oid=0)
+    couch = prism("couch", 2.2, -0.5, 0.0, "box", 1.0, 0.8, 0.9, oid=1)
+    mapper = SemanticMapper(load_config().semantic)
+    run_frames(mapper, [np.array([-0.3, 0.0, 0.0])] * 12, objects=[bench, couch], modal=True)
+    got = {o.class_id: o for o in mapper.objects()}
+    assert mapper.stats.partial_views == 0 and got["bench"].hits == 12
+    assert np.hypot(got["bench"].x - bench.x, got["bench"].y - bench.y) < 0.06
 
 
 def test_border_cut_couch_counts_as_a_partial_view():

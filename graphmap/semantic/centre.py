@@ -21,13 +21,18 @@ Per detection:
    near face or, seen obliquely, the near end plus half the extent (or of the span, if longer) -- and
    costs the RMS distance of the outline points to its boundary plus the mismatch of its angular extent
    with the box's (on a border-cut side it only has to reach beyond the border). The cheapest placement
-   wins. Cut by the border on one side, the box's other edge is a real end of the object: the outline is
-   extended to it (`_box_edge_point`), and an axis the outline only partly spans may end at either end
-   of the span (both are tried). A LiDAR silhouette (the mapper's, for border-cut boxes) may instead be
-   truncated where an occluder hides it: the rectangle may go on behind it, but not past the
-   occluder's shadow (`reach_left` / `reach_right`). When both its ends are seen, a side it spans end to
-   end is measured: the rectangle takes the seen length (plus half the beam spacing at each end),
-   within `size_tolerance` of the prior -- unless it runs into a truncated end.
+   wins. Cut on one side, the box's other edge is a real end of the object: the outline is extended to
+   it (`_box_edge_point`), and an axis the outline only partly spans may end at either end of the span
+   (both are tried).
+   A box edge is not the object's end where something nearer straddles it (`side_end`: past the end of
+   the surface run the depth jumps nearer within `EDGE_STRIP` of the box width of its edge -- a
+   detector's modal box ends at the occluder; an amodal one reaching over it says where the object
+   ends): that side is truncated, and the rectangle may go on behind the occluder but not past where it
+   ends (`reach_left` / `reach_right`). A surface that goes on to the image border is cut by the border,
+   whatever the box edge's last few pixels say. A LiDAR silhouette (the mapper's, for truncated boxes)
+   is truncated the same way where its scan end is occluded. When both its ends are seen, a side it
+   spans within `size_tolerance` of the prior is measured: the rectangle takes the seen length (plus
+   half the beam spacing at each end), within that tolerance -- unless it runs into a truncated end.
 
 Geometry is planar in base_link (x forward, y left), rays from the optical centre. Errors left: the prior
 size vs the true size on the hidden side (a 1.2 x 0.7 table with the 1.5 x 0.85 prior: up to 0.15 m; less
@@ -38,7 +43,7 @@ The depth rows assume objects are roughly vertical prisms (furniture seen from a
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -47,6 +52,8 @@ SAME_SURFACE_M = 0.03  # a column depth this close to its unmasked value is the 
 ROUND_RATIO = 1.25  # priors closer to square than this are treated as round
 YAW_STEPS = 36  # rectangle yaw hypotheses over [0, pi/2) x 2 orientations (2.5 deg)
 ROWS_TOP, ROWS_BOTTOM = 0.05, 0.55  # rows of the box used (fractions from its top): floor pixels lie lower
+EDGE_STRIP = 0.1  # an occluder is looked for up to this fraction of the box width beyond its edge (box
+# edges are off by a few % of the box size)
 
 
 @dataclass(frozen=True)
@@ -68,6 +75,15 @@ class Outline:
     reach_left: float = np.inf
     reach_right: float = -np.inf
     ends_seen: bool = False  # both ends are edges against the background or an occluder (LiDAR silhouettes)
+    # a truncated side ends at something nearer (an occluder), not at the image border
+    occluded_left: bool = False
+    occluded_right: bool = False
+
+    @property
+    def border_cut(self) -> bool:
+        """Truncated by the image border on a side (its extent there is unbounded)."""
+        return ((self.truncated_left and not self.occluded_left)
+                or (self.truncated_right and not self.occluded_right))
 
 
 def column_depths(depth_m: np.ndarray, u0: float, u1: float, v0: float, v1: float, near_quantile: float,
@@ -183,6 +199,14 @@ def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float],
     keep = z <= float(np.min(z)) + band_m
     cols, z = cols[keep], z[keep]
     u = (cols + 0.5) / su - 0.5  # colour pixel of the column
+    rows = (window[2], window[3])
+    edge_l, edge_r = (cx - 0.5 * bw + 0.5) * su - 0.5, (cx + 0.5 * bw + 0.5) * su - 0.5
+    margin = max(3.0, EDGE_STRIP * bw * su)
+    border: tuple[str, int | None] = ("border", None)
+    end_l = border if trunc_l else side_end(depth_m, rows, near_quantile, int(cols[0]), float(z[0]), -1,
+                                            edge_l, margin, jump_m)
+    end_r = border if trunc_r else side_end(depth_m, rows, near_quantile, int(cols[-1]), float(z[-1]), 1,
+                                            edge_r, margin, jump_m)
     rot, trans = t_base_optical[:3, :3], t_base_optical[:3, 3]
     yn = (cy - k[1, 2]) / k[1, 1]
     xn = (u - k[0, 2] - k[0, 1] * yn) / k[0, 0]
@@ -194,8 +218,65 @@ def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float],
         d = rot @ np.array([xq, yn, 1.0])
         return float(np.arctan2(d[1], d[0]))
 
-    return Outline(pts, trans[:2].copy(), bearing(cx - 0.5 * bw), bearing(cx + 0.5 * bw), bearing(cx),
-                   bool(trunc_l), bool(trunc_r), cols.copy(), z.copy())
+    left, right = bearing(cx - 0.5 * bw), bearing(cx + 0.5 * bw)
+
+    def reach(end: tuple[str, int | None], box_bearing: float, side: int) -> float:
+        if end[1] is None:
+            return np.inf if side == 0 else -np.inf
+        b = bearing((end[1] + 0.5) / su - 0.5)
+        return max(b, box_bearing) if side == 0 else min(b, box_bearing)
+
+    return Outline(pts, trans[:2].copy(), left, right, bearing(cx), end_l[0] != "end", end_r[0] != "end",
+                   cols.copy(), z.copy(), reach(end_l, left, 0), reach(end_r, right, 1),
+                   occluded_left=end_l[0] == "occluded", occluded_right=end_r[0] == "occluded")
+
+
+def side_end(depth_m: np.ndarray, rows: tuple[float, float], near_quantile: float, end_col: int, end_z: float,
+             step: int, edge_col: float, margin: float, jump_m: float) -> tuple[str, int | None]:
+    """How the surface run ending at depth column `end_col` (depth `end_z`) ends on one side, walking outward
+    (`step` -1 left, +1 right) over the column depths of `rows`. The surface may go on continuously (within
+    the run's jump gate) up to `margin` columns past the box edge `edge_col`; the first jump decides:
+    ("end", None) -- farther (the background), no jump before the margin, or an occluder that starts
+    more than half the margin inside the box (the detector drew the hidden part: an amodal box) or ends
+    before the margin (the object shows again within its box): the box edge is the object's end;
+    ("occluded", col) -- nearer, an occluder straddling the box edge (a modal box ends at it): `col` is
+    the depth column where it ends (the first one not nearer than the run's end again), None when it
+    reaches the image border;
+    ("border", None) -- the surface goes on to the image border (a box cut by the border, its edge a
+    few pixels inside it)."""
+    w = depth_m.shape[1]
+    limit_col = edge_col + step * margin
+    lim = int(np.clip(np.floor(limit_col) if step < 0 else np.ceil(limit_col), 0, w - 1))
+    beyond_image = limit_col < 0 if step < 0 else limit_col > w - 1
+    if (lim - end_col) * step <= 0:
+        return ("border", None) if beyond_image else ("end", None)
+    cols, z = column_depths(depth_m, min(end_col + step, lim), max(end_col + step, lim), *rows, near_quantile)
+    if step < 0:
+        cols, z = cols[::-1], z[::-1]
+    prev, start = end_z, None
+    for c, zc in zip(cols, z):
+        if not np.isfinite(zc):
+            continue
+        gate = jump_m + 3 * 0.002 * min(zc, prev) ** 2
+        if zc > prev + gate:
+            return "end", None  # background beyond the end
+        if zc < prev - gate:
+            start = int(c)
+            break
+        prev = float(zc)
+    if start is None:
+        return ("border", None) if beyond_image else ("end", None)
+    if (start - (edge_col - 0.5 * step * margin)) * step < 0:
+        return "end", None  # the box reaches over the occluder
+    far = 0 if step < 0 else w - 1
+    cols, z = column_depths(depth_m, min(start, far), max(start, far), *rows, near_quantile)
+    if step < 0:
+        cols, z = cols[::-1], z[::-1]
+    back = np.isfinite(z) & (z >= prev - OCCLUDER_TOL_M)
+    if not back.any():
+        return "occluded", None
+    reach = int(cols[int(np.argmax(back))])
+    return ("occluded", reach) if (reach - lim) * step > 0 else ("end", None)
 
 
 def _wrap(a: np.ndarray | float) -> np.ndarray | float:
@@ -207,7 +288,7 @@ def round_centre(outline: Outline, length: float, width: float) -> np.ndarray | 
     visible width (angular box extent at the centre range), bounded by the prior. A box truncated by the
     image border: a circle of the mean prior half extent fitted to the visible arc (`circle_fit`)."""
     o = outline.origin
-    if outline.truncated_left or outline.truncated_right:
+    if outline.border_cut:
         return circle_fit(outline.points, o, 0.25 * (length + width))
     ray = np.array([np.cos(outline.bearing_centre), np.sin(outline.bearing_centre)])
     rel = outline.points - o
@@ -254,9 +335,9 @@ def _rect_cost(pts: np.ndarray, origin: np.ndarray, yaw: float, ext: tuple[float
     """Place a rectangle of extents `ext` (along yaw, across) at `yaw` against the outline; returns
     (cost [m], centre). Cut by the image border, an axis the outline only partly spans may end at either
     end of the span (the other end is hidden): both are tried, the cheaper wins. With `size_tolerance`,
-    an axis the outline spans (>= 75 % of the prior) and does not run along into a truncated side is as
-    long as seen (plus half the point spacing at each end), within that fraction of the prior (a 1.2 m
-    table is not placed as the 1.5 m prior: its far end would overshoot the silhouette)."""
+    an axis the outline spans (seen within that fraction of the prior) and does not run along into a
+    truncated side is as long as seen (plus half the point spacing at each end), within that fraction
+    (a 1.2 m table is not placed as the 1.5 m prior: its far end would overshoot the silhouette)."""
     c, s = np.cos(yaw), np.sin(yaw)
     axes = np.array([[c, s], [-s, c]])
     local = pts @ axes.T  # (n, 2) coordinates along the rectangle axes
@@ -268,7 +349,7 @@ def _rect_cost(pts: np.ndarray, origin: np.ndarray, yaw: float, ext: tuple[float
         srt = np.sort(local, axis=0)  # the real ends lie up to a beam spacing beyond the extreme points
         seen = span + (0.5 * (srt[1] - srt[0] + srt[-1] - srt[-2]) if len(srt) > 1 else 0.0)
         measured = np.clip(seen, (1 - size_tolerance) * prior, (1 + size_tolerance) * prior)
-        use = full & ~_runs_on(pts, origin, axes, trunc)
+        use = (seen >= (1 - size_tolerance) * prior) & ~_runs_on(pts, origin, axes, trunc)
         ext = (float(measured[0] if use[0] else prior[0]), float(measured[1] if use[1] else prior[1]))
     options: list[list[float]] = []
     for a in range(2):
@@ -395,7 +476,4 @@ def surface_range(outline: Outline) -> float:
 def scale_outline(outline: Outline, factor: float) -> Outline:
     """The outline with its ranges from the camera origin scaled (a depth-scale correction)."""
     pts = outline.origin + factor * (outline.points - outline.origin)
-    return Outline(pts, outline.origin, outline.bearing_left, outline.bearing_right, outline.bearing_centre,
-                   outline.truncated_left, outline.truncated_right, outline.columns,
-                   None if outline.depths is None else outline.depths * factor, outline.reach_left,
-                   outline.reach_right, outline.ends_seen)
+    return replace(outline, points=pts, depths=None if outline.depths is None else outline.depths * factor)

@@ -11,10 +11,12 @@ re-expressed from its anchor, so a loop closure moves it with the map.
 - `paper` (Table I only): box-centre depth (`projection`), pose frozen at promotion, frozen anchoring,
   no LiDAR, no negative evidence.
 - `graphmap`: the footprint centre from the visible outline and the class size prior (`centre`), the
-  outline's range corrected by the LiDAR (`lidar`; an elongated object cut by the image border is placed
-  from its LiDAR silhouette -- cut at the box's uncut edge, truncated where an occluder hides it, its
-  seen sides measured (`centre.size_tolerance`) -- or else is a partial view: a hit that moves positions
-  with the small `centre.partial_weight` and places no object alone), confirmed objects refined by a
+  outline's range corrected by the LiDAR (`lidar`; an elongated object cut by the image border or hidden
+  behind an occluder at a box edge is placed from its LiDAR silhouette -- cut at the box's uncut edge,
+  truncated where an occluder hides it, its seen sides measured (`centre.size_tolerance`) -- or else,
+  hidden only behind occluders, from its camera outline, which may not reach past their ends; cut by the
+  border without a silhouette it is a partial view: a hit that moves positions with the small
+  `centre.partial_weight` and places no object alone), confirmed objects refined by a
   robust running mean of their sightings (`memory.refine_positions`; the anchor is updated with the
   refined pose, so a re-anchoring keeps it), and negative evidence removing objects that should have
   been seen but were not (`evidence`; `removed()` lists them).
@@ -241,15 +243,16 @@ class SemanticMapper:
             weight = 1.0
             if elongated and (outline.truncated_left or outline.truncated_right):
                 # the camera sees part of it: take its silhouette in the LiDAR plane, which the border
-                # does not cut; without one only the border constrains the hidden side (a partial view)
+                # does not cut; without one, a side hidden behind an occluder is bounded by the
+                # occluder's end, one cut by the border only by the border (a partial view)
                 silhouette = self._lidar_outline(scan, beams_agree, laser_map, base_pose, outline,
                                                  float(np.hypot(prior.length, prior.width)))
                 if silhouette is not None:
                     outline = silhouette
-                elif cfg.centre.partial_weight > 0:
+                elif outline.border_cut and cfg.centre.partial_weight > 0:
                     weight = cfg.centre.partial_weight
                     self.stats.partial_views += 1
-                else:
+                elif outline.border_cut:
                     self.stats.skip("elongated object cut by the image border, no LiDAR silhouette")
                     continue
             centre_b = footprint_centre(outline, prior.length, prior.width, cfg.centre.size_tolerance)
@@ -333,7 +336,8 @@ class SemanticMapper:
         return Outline((pts_map[keep] - base_pose[:2]) @ to_base, outline.origin, left, right,
                        float(np.mean(ang[keep])), bool(shadows[0]), bool(shadows[1]),
                        reach_left=max(shadows[0], default=np.inf),
-                       reach_right=min(shadows[1], default=-np.inf), ends_seen=known[0] and known[1])
+                       reach_right=min(shadows[1], default=-np.inf), ends_seen=known[0] and known[1],
+                       occluded_left=bool(shadows[0]), occluded_right=bool(shadows[1]))
 
     def _negative_evidence(self, update: FrameUpdate, depth: Depth, info: CameraInfo,
                            t_base_optical: np.ndarray, base_pose: np.ndarray, stamp_ns: int) -> None:
