@@ -11,8 +11,8 @@ import pytest
 from graphmap.config import load_config
 from graphmap.geometry import quat_from_rpy, se3
 from graphmap.records import CameraInfo, Depth, Detection, Detections
-from graphmap.semantic.centre import (Outline, circle_fit, footprint_centre, rect_centre, round_centre,
-                                      side_end, surface_outline)
+from graphmap.semantic.centre import (Outline, circle_fit, footprint_centre, nanquantile_columns, rect_centre,
+                                      round_centre, side_end, surface_outline)
 from graphmap.semantic.projection import project_detections
 from graphmap.sim.camera import CameraModel, render
 from graphmap.sim.detector import object_outline, project
@@ -299,3 +299,12 @@ def test_side_end_kinds(case: str, segments: list, end: int, expected: tuple):
     border within it); walking right decides how the object ends there."""
     edge = 112.0 if case != "surface on to the border" else 197.0
     assert side_end(_depth_row(segments), (0, 20), 0.2, end, 3.0, 1, edge, 4.0, 0.25) == expected, case
+
+
+@pytest.mark.parametrize("q", [0.0, 0.2, 0.5, 0.73, 1.0])
+def test_nanquantile_columns_is_numpys_nanquantile(q: float):
+    rng = np.random.default_rng(3)
+    block = rng.uniform(0.3, 6.0, (37, 50))
+    block[rng.random(block.shape) < 0.3] = np.nan
+    block[:-1, 7] = np.nan  # a column with a single value
+    assert np.array_equal(nanquantile_columns(block, q), np.nanquantile(block, q, axis=0))

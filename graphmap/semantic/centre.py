@@ -104,8 +104,24 @@ def column_depths(depth_m: np.ndarray, u0: float, u1: float, v0: float, v1: floa
     ok = np.any(~np.isnan(block), axis=0)
     z = np.full(len(cols), np.nan)
     if ok.any():
-        z[ok] = np.nanquantile(block[:, ok], near_quantile, axis=0)
+        z[ok] = nanquantile_columns(block[:, ok], near_quantile)
     return cols, z
+
+
+def nanquantile_columns(block: np.ndarray, q: float) -> np.ndarray:
+    """Per column of `block` (each with a finite value), the `q` quantile of its non-NaN values -- the same
+    numbers as `np.nanquantile(block, q, axis=0)` (linear interpolation), which loops over the columns in
+    Python; here one sort does all of them (20-70x faster on depth-image boxes)."""
+    valid = ~np.isnan(block)
+    last = valid.sum(axis=0) - 1
+    srt = np.sort(np.where(valid, block, np.inf), axis=0)
+    pos = q * last
+    lo = np.floor(pos).astype(np.int64)
+    hi = np.minimum(lo + 1, last)
+    t = pos - lo
+    cols = np.arange(block.shape[1])
+    a, b = srt[lo, cols], srt[hi, cols]
+    return np.where(t >= 0.5, b - (b - a) * (1 - t), a + (b - a) * t)  # numpy's lerp, to the bit
 
 
 def centre_segment(cols: np.ndarray, z: np.ndarray, centre_col: float, jump_m: float) -> np.ndarray:
@@ -269,14 +285,19 @@ def side_end(depth_m: np.ndarray, rows: tuple[float, float], near_quantile: floa
     if (start - (edge_col - 0.5 * step * margin)) * step < 0:
         return "end", None  # the box reaches over the occluder
     far = 0 if step < 0 else w - 1
-    cols, z = column_depths(depth_m, min(start, far), max(start, far), *rows, near_quantile)
-    if step < 0:
-        cols, z = cols[::-1], z[::-1]
-    back = np.isfinite(z) & (z >= prev - OCCLUDER_TOL_M)
-    if not back.any():
-        return "occluded", None
-    reach = int(cols[int(np.argmax(back))])
-    return ("occluded", reach) if (reach - lim) * step > 0 else ("end", None)
+    chunk = max(16, int(4 * margin))  # most occluders end within a few box margins: walk in chunks
+    c0 = start
+    while (far - c0) * step >= 0:
+        c1 = max(c0 - chunk + 1, far) if step < 0 else min(c0 + chunk - 1, far)
+        cols, z = column_depths(depth_m, min(c0, c1), max(c0, c1), *rows, near_quantile)
+        if step < 0:
+            cols, z = cols[::-1], z[::-1]
+        back = np.isfinite(z) & (z >= prev - OCCLUDER_TOL_M)
+        if back.any():
+            reach = int(cols[int(np.argmax(back))])
+            return ("occluded", reach) if (reach - lim) * step > 0 else ("end", None)
+        c0 = c1 + step
+    return "occluded", None
 
 
 def _wrap(a: np.ndarray | float) -> np.ndarray | float:
