@@ -66,7 +66,7 @@ class Outline:
     bearing_left: float
     bearing_right: float
     bearing_centre: float
-    truncated_left: bool = False  # the box touches the image border there: its extent is unknown
+    truncated_left: bool = False  # the object goes on beyond the box there (image border, occluder)
     truncated_right: bool = False
     columns: np.ndarray | None = None  # depth-image columns of the points and their optical depths
     depths: np.ndarray | None = None  # (occlusion reasoning between detections of a frame)
@@ -81,7 +81,8 @@ class Outline:
 
     @property
     def border_cut(self) -> bool:
-        """Truncated by the image border on a side (its extent there is unbounded)."""
+        """Truncated by the image border on a side, not by an occluder (which bounds the hidden side where it
+        ends -- or, itself cut by the border, leaves it to the prior's size as the border does)."""
         return ((self.truncated_left and not self.occluded_left)
                 or (self.truncated_right and not self.occluded_right))
 
