@@ -52,8 +52,9 @@ SAME_SURFACE_M = 0.03  # a column depth this close to its unmasked value is the 
 ROUND_RATIO = 1.25  # priors closer to square than this are treated as round
 YAW_STEPS = 36  # rectangle yaw hypotheses over [0, pi/2) x 2 orientations (2.5 deg)
 ROWS_TOP, ROWS_BOTTOM = 0.05, 0.55  # rows of the box used (fractions from its top): floor pixels lie lower
-EDGE_STRIP = 0.1  # an occluder is looked for up to this fraction of the box width beyond its edge (box
-# edges are off by a few % of the box size)
+# an occluder at a box edge is looked for within this fraction of the box width of it (detectors' box edges
+# are off by a few % of the box size)
+EDGE_STRIP = 0.1
 
 
 @dataclass(frozen=True)
