@@ -15,7 +15,7 @@ from graphmap.semantic.centre import (Outline, circle_fit, footprint_centre, nan
                                       round_centre, side_end, surface_outline)
 from graphmap.semantic.projection import project_detections
 from graphmap.sim.camera import CameraModel, render
-from graphmap.sim.detector import object_outline, project
+from graphmap.sim.detector import object_outline, project, visible_box
 from graphmap.sim.world import World, WorldObject
 
 CAM = CameraModel()
@@ -65,8 +65,7 @@ def camera_frame(objects: list[WorldObject], base_pose: np.ndarray, stamp_ns: in
         x0, y0 = np.maximum(uv.min(axis=0), 0.0)
         x1, y1 = np.minimum(uv.max(axis=0), [CAM.width - 1.0, CAM.height - 1.0])
         if modal:
-            rows, cols = np.nonzero(r.labels == objects.index(obj))
-            x0, y0, x1, y1 = cols.min(), rows.min(), cols.max() + 1.0, rows.max() + 1.0
+            x0, y0, x1, y1 = visible_box(r.labels, objects.index(obj))
         dets.append(Detection(obj.class_id, score, (x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0))
     info = CameraInfo("/ci", stamp_ns, "camera_color_optical_frame", CAM.width, CAM.height, CAM.k,
                       np.zeros(5))

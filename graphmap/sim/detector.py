@@ -17,6 +17,12 @@ BOX_KINDS = ("amodal", "modal")  # `DetectorModel.boxes`
 FALSE_POSITIVE_CLASSES = ("chair", "dining table", "potted plant", "tv", "person", "bottle", "couch")
 
 
+def visible_box(labels: np.ndarray, index: int) -> tuple[float, float, float, float]:
+    """(x0, y0, x1, y1) pixel-edge bounding box of the rendered pixels labelled `index` (a modal box)."""
+    rows, cols = np.nonzero(labels == index)
+    return float(cols.min()), float(rows.min()), cols.max() + 1.0, rows.max() + 1.0
+
+
 @dataclass(frozen=True)
 class DetectorModel:
     """Detection probability, score and artefact rates."""
@@ -121,8 +127,7 @@ def detect(world: World, r: Render, map_to_optical: np.ndarray, t_s: float, cam:
             missed.append(j)
             continue
         if model.boxes == "modal":
-            rows, cols = np.nonzero(r.labels == j)
-            x0, y0, x1, y1 = float(cols.min()), float(rows.min()), cols.max() + 1.0, rows.max() + 1.0
+            x0, y0, x1, y1 = visible_box(r.labels, j)
         else:
             x0, y0 = uv.min(axis=0)
             x1, y1 = uv.max(axis=0)
