@@ -268,9 +268,12 @@ def side_end(depth_m: np.ndarray, rows: tuple[float, float], near_quantile: floa
     beyond_image = limit_col < 0 if step < 0 else limit_col > w - 1
     if (lim - end_col) * step <= 0:
         return ("border", None) if beyond_image else ("end", None)
-    cols, z = column_depths(depth_m, min(end_col + step, lim), max(end_col + step, lim), *rows, near_quantile)
-    if step < 0:
-        cols, z = cols[::-1], z[::-1]
+
+    def outward(a: int, b: int) -> tuple[np.ndarray, np.ndarray]:  # column depths a..b in walking order
+        cols, z = column_depths(depth_m, min(a, b), max(a, b), *rows, near_quantile)
+        return (cols[::-1], z[::-1]) if step < 0 else (cols, z)
+
+    cols, z = outward(end_col + step, lim)
     prev, start = end_z, None
     for c, zc in zip(cols, z):
         if not np.isfinite(zc):
@@ -291,9 +294,7 @@ def side_end(depth_m: np.ndarray, rows: tuple[float, float], near_quantile: floa
     c0 = start
     while (far - c0) * step >= 0:
         c1 = max(c0 - chunk + 1, far) if step < 0 else min(c0 + chunk - 1, far)
-        cols, z = column_depths(depth_m, min(c0, c1), max(c0, c1), *rows, near_quantile)
-        if step < 0:
-            cols, z = cols[::-1], z[::-1]
+        cols, z = outward(c0, c1)
         back = np.isfinite(z) & (z >= prev - OCCLUDER_TOL_M)
         if back.any():
             reach = int(cols[int(np.argmax(back))])
