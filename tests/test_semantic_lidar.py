@@ -111,6 +111,32 @@ def test_silhouette_ends_tell_background_occluder_and_open_ends_apart():
     assert {e.kind for e in silhouette_ends(scan(wall), idx)} == {"open"}
 
 
+
+def test_blocked_returns_of_another_object_end_the_silhouette():
+    """A chair against the object's left end at nearly its range (no jump: the cluster would run on into
+    it), known to be another object (`blocked`): the cluster stops before it; a blocked return at about
+    the same range or nearer is an occluder (the object may go on behind it, up to its shadow's end), one
+    well beyond the jump gate is the background."""
+    r = np.full(N, 9.0)
+    obj = [beam(a) for a in np.deg2rad(np.arange(-6, 7))]
+    r[obj] = 3.0
+    chair = [beam(a) for a in np.deg2rad(np.arange(7, 11))]
+    r[chair] = 3.08  # within the 0.15 m gate: one surface by range alone
+    assert set(chair) <= set(beam_cluster(scan(r), np.array(obj[6:8])).tolist())
+    blocked = np.zeros(N, bool)
+    blocked[chair] = True
+    idx = beam_cluster(scan(r), np.array(obj[6:8] + chair[:1]), blocked=blocked)  # a seed on it is dropped
+    assert set(idx.tolist()) == set(obj)
+    ends = {e.beam: e for e in silhouette_ends(scan(r), idx, blocked=blocked)}
+    assert ends[obj[0]].kind == "background"
+    assert ends[obj[-1]].kind == "occluded"
+    assert ends[obj[-1]].shadow_rad == pytest.approx(np.deg2rad(10.5), abs=1e-6)  # where the chair ends
+    r[chair] = 3.5  # well behind the end: the object ends there
+    ends = {e.beam: e for e in silhouette_ends(scan(r), idx, blocked=blocked)}
+    assert ends[obj[-1]].kind == "background"
+    assert [e.kind for e in silhouette_ends(scan(r), beam_cluster(scan(r), np.array(chair), blocked=blocked),
+                                            blocked=blocked)] == []  # all seeds blocked: no silhouette
+
 @pytest.mark.parametrize("n_beams", [360, 1440])
 def test_beam_cluster_grows_to_a_size_not_a_beam_count(n_beams: int):
     """Along a continuous wall the silhouette stops 1 m from its seed with a 1 deg or a 0.25 deg LiDAR."""

@@ -199,3 +199,46 @@ def test_border_cut_couch_against_a_wall_is_placed_from_its_silhouette_cut_at_th
     assert mapper.stats.lidar_silhouettes == 12 and mapper.stats.partial_views == 0
     (obj,) = mapper.objects()
     assert np.hypot(obj.x - couch.x, obj.y - couch.y) < 0.1
+
+
+def _scan_at(world_objects: list, pose: np.ndarray, stamp: int):
+    from graphmap.records import Scan
+    from graphmap.sim.sensors import LidarModel, laser_ranges_clean
+    from graphmap.sim.world import World
+
+    from test_semantic_centre import WALLS
+    lidar = LidarModel()
+    world = World("t", WALLS, tuple(world_objects), np.zeros((2, 2)))
+    ranges = laser_ranges_clean(world, pose, 0.45, 0.0, lidar)
+    return Scan("/scan", stamp, "laser", lidar.angle_min, lidar.angle_increment, lidar.range_min,
+                lidar.range_max, ranges.astype(np.float32))
+
+
+def _table_beside_a_chair(chair_first: bool) -> tuple[SemanticMapper, object]:
+    """A table with a chair pushed against its end; the robot sees the table cut by the image border, the
+    chair out of view (only the LiDAR sees it) -- after confirming the chair from afar, or not."""
+    table = prism("dining table", 3.0, 0.0, 0.0, "box", 1.4, 0.8, 0.75, oid=0)
+    chair = prism("chair", 2.05, 0.0, 0.0, "circle", 0.5, 0.5, 0.9, oid=1)
+    mapper = SemanticMapper(load_config().semantic)
+    frames = [(np.array([1.5, -1.5, 1.66]), i) for i in range(12)] if chair_first else []
+    frames += [(np.array([2.0, 1.6, -0.35]), 12 + i) for i in range(12)]
+    for pose, i in frames:
+        stamp = round(i / 15 * NS)
+        dets, depth, info = camera_frame([table, chair], pose, stamp)
+        mapper.add_frame(dets, depth, info, t_base_optical(), pose, 0, np.zeros(3),
+                         (_scan_at([table, chair], pose, stamp), np.zeros(3)))
+    return mapper, table
+
+
+def test_a_confirmed_neighbour_is_not_part_of_a_silhouette():
+    """The table's LiDAR silhouette runs on into the chair against its end (no range jump between them).
+    With the chair already confirmed, its returns are not the table's: the silhouette ends there, hidden
+    behind it, and the table is placed at its centre; without, the chair makes the table ~0.3 m too long."""
+    mapper, table = _table_beside_a_chair(chair_first=True)
+    got = {o.class_id: o for o in mapper.objects()}
+    assert {"chair", "dining table"} <= set(got)
+    assert mapper.stats.lidar_silhouettes >= 12
+    assert np.hypot(got["dining table"].x - table.x, got["dining table"].y - table.y) < 0.06
+    alone, _ = _table_beside_a_chair(chair_first=False)
+    (t,) = alone.objects()
+    assert np.hypot(t.x - table.x, t.y - table.y) > 0.1

@@ -286,3 +286,17 @@ def test_candidate_inside_a_confirmed_footprint_is_that_object(cls: str, mode: s
         assert obj.hits == 20 and (obj.x, obj.y) == (0.0, 0.0)
     else:
         assert len(objs) == 2
+
+
+def test_static_near_lists_confirmed_static_objects_within_the_radius():
+    mem = memory()
+    confirmed(mem, "chair", 1.0, 0.0, oid=1)
+    confirmed(mem, "dining table", 0.0, 2.9, oid=2)
+    confirmed(mem, "tv", 3.1, 0.0, oid=3)  # just outside
+    confirmed(mem, "person", 0.5, 0.5, oid=4)  # dynamic: it moves, its place says nothing
+    confirmed(mem, "potted plant", -1.0, 0.0, oid=5)
+    mem.remove(5, "test")
+    names, xy = mem.static_near(0.0, 0.0, 3.0)
+    assert sorted(zip(names, xy.tolist())) == [("chair", [1.0, 0.0]), ("dining table", [0.0, 2.9])]
+    names, xy = mem.static_near(50.0, 0.0, 3.0)
+    assert names == [] and xy.shape == (0, 2)

@@ -352,6 +352,16 @@ def circle_fit(points: np.ndarray, origin: np.ndarray, radius: float,
     return c
 
 
+def seen_interval(local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per axis, the interval (lo, hi) the outline covers in rectangle-axis coordinates `local` (n, 2): its
+    extreme points plus half the point spacing there (the real ends lie up to a beam spacing beyond them)."""
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    if len(local) < 2:
+        return lo, hi
+    srt = np.sort(local, axis=0)
+    return lo - 0.5 * (srt[1] - srt[0]), hi + 0.5 * (srt[-1] - srt[-2])
+
+
 def _rect_cost(pts: np.ndarray, origin: np.ndarray, yaw: float, ext: tuple[float, float],
                bearings: tuple[float, float], trunc: tuple[bool, bool] = (False, False),
                size_tolerance: float = 0.0, reach: tuple[float, float] = (np.inf, -np.inf)
@@ -361,26 +371,29 @@ def _rect_cost(pts: np.ndarray, origin: np.ndarray, yaw: float, ext: tuple[float
     end of the span (the other end is hidden): both are tried, the cheaper wins. With `size_tolerance`,
     an axis the outline spans (seen within that fraction of the prior) and does not run along into a
     truncated side is as long as seen (plus half the point spacing at each end), within that fraction
-    (a 1.2 m table is not placed as the 1.5 m prior: its far end would overshoot the silhouette)."""
+    (a 1.2 m table is not placed as the 1.5 m prior: its far end would overshoot the silhouette), centred
+    on the seen interval (the ends' point spacings differ: a far end seen obliquely)."""
     c, s = np.cos(yaw), np.sin(yaw)
     axes = np.array([[c, s], [-s, c]])
     local = pts @ axes.T  # (n, 2) coordinates along the rectangle axes
     cam = axes @ origin
     span = local.max(axis=0) - local.min(axis=0)
     full = span >= 0.75 * np.asarray(ext)
+    middle = 0.5 * (local.min(axis=0) + local.max(axis=0))
     if size_tolerance > 0:
         prior = np.asarray(ext, float)
-        srt = np.sort(local, axis=0)  # the real ends lie up to a beam spacing beyond the extreme points
-        seen = span + (0.5 * (srt[1] - srt[0] + srt[-1] - srt[-2]) if len(srt) > 1 else 0.0)
+        seen_lo, seen_hi = seen_interval(local)
+        seen = seen_hi - seen_lo
         measured = np.clip(seen, (1 - size_tolerance) * prior, (1 + size_tolerance) * prior)
         use = (seen >= (1 - size_tolerance) * prior) & ~_runs_on(pts, origin, axes, trunc)
         ext = (float(measured[0] if use[0] else prior[0]), float(measured[1] if use[1] else prior[1]))
+        middle = np.where(use, 0.5 * (seen_lo + seen_hi), middle)  # a measured side: its seen interval's
     options: list[list[float]] = []
     for a in range(2):
         lo, hi = float(local[:, a].min()), float(local[:, a].max())
         e = ext[a]
         if full[a] and lo <= cam[a] <= hi:  # seen from in front of this span: its middle
-            options.append([0.5 * (lo + hi)])
+            options.append([float(middle[a])])
         elif cam[a] < lo:  # the near face (or, seen obliquely, the near end); a longer span is all of it
             options.append([lo + 0.5 * max(e, hi - lo)])
         elif cam[a] > hi:

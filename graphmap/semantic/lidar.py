@@ -150,16 +150,19 @@ def _neighbour(i: int, step: int, n: int, full: bool) -> int | None:
 
 
 def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams: int = 180,
-                 max_extent_m: float = np.inf) -> np.ndarray:
+                 max_extent_m: float = np.inf, blocked: np.ndarray | None = None) -> np.ndarray:
     """Indices of the beams connected to the `seeds` (neighbouring valid returns whose ranges differ by
     less than `jump_m` + 1 % of the range): the object's silhouette in the laser plane, also where it
     leaves the camera's view. It grows at most `max_beams` each way and stops before a return farther
-    than `max_extent_m` from the seeds' mean point (a size, whatever the LiDAR's resolution). Empty
-    without seeds."""
+    than `max_extent_m` from the seeds' mean point (a size, whatever the LiDAR's resolution) and before a
+    `blocked` beam (mask: returns from another object). Empty without seeds."""
     seeds = np.unique(np.asarray(seeds, np.int64))
     seeds = seeds[seeds >= 0]
     r, valid = _valid_returns(scan)
+    stop = np.zeros(len(r), bool) if blocked is None else np.asarray(blocked, bool)
     n = len(r)
+    seeds = seeds[seeds < n]
+    seeds = seeds[~stop[seeds]]
     if len(seeds) == 0 or n == 0:
         return np.zeros(0, np.int64)
     full = _full_circle(scan)
@@ -174,11 +177,11 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
             i, count = s0, 0
             while count < max_beams:
                 j = _neighbour(i, step, n, full)
-                if j is None:
+                if j is None or stop[j]:
                     break
                 if not valid[j]:
                     k = _neighbour(j, step, n, full)  # one dropout is bridged
-                    if k is None or not valid[k] or abs(r[k] - r[i]) > jump_m + 0.01 * r[i]:
+                    if k is None or not valid[k] or stop[k] or abs(r[k] - r[i]) > jump_m + 0.01 * r[i]:
                         break
                     j = k
                 elif abs(r[j] - r[i]) > jump_m + 0.01 * r[i]:
@@ -202,11 +205,14 @@ class SilhouetteEnd:
     shadow_rad: float = float("nan")
 
 
-def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15,
-                    max_beams: int = 90) -> list[SilhouetteEnd]:
-    """The ends of the silhouette `idx` (a `beam_cluster` with the same `jump_m`), classified by the next
-    return outwards (past at most one dropout); see `SilhouetteEnd`."""
+def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams: int = 90,
+                    blocked: np.ndarray | None = None) -> list[SilhouetteEnd]:
+    """The ends of the silhouette `idx` (a `beam_cluster` with the same `jump_m` and `blocked`), classified
+    by the next return outwards (past at most one dropout); see `SilhouetteEnd`. A `blocked` return (another
+    object) next to an end and not farther than it (beyond the jump gate) is an occluder: the object may go
+    on behind it (a table's end under a chair)."""
     r, valid = _valid_returns(scan)
+    other = np.zeros(len(r), bool) if blocked is None else np.asarray(blocked, bool)
     n, full = len(r), _full_circle(scan)
     member = np.zeros(n, bool)
     member[np.asarray(idx, np.int64)] = True
@@ -230,13 +236,14 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15,
             tol = jump_m + 0.01 * r[i]
             if r[q] > r[i] + tol:
                 ends.append(SilhouetteEnd(i, "background"))
-            elif r[q] >= r[i] - tol:
+            elif r[q] >= r[i] - tol and not other[q]:
                 ends.append(SilhouetteEnd(i, "open"))
-            else:
+            else:  # nearer, or another object's return next to it: it may go on behind
                 last, count = q, 0
                 while count < max_beams:  # the occluder's shadow
                     q2 = _neighbour(last, step, n, full)
-                    if q2 is None or not valid[q2] or r[q2] >= r[i] - tol:
+                    if q2 is None or not valid[q2] or (not other[q2] and r[q2] >= r[i] - tol) or (
+                            other[q2] and r[q2] > r[i] + tol):
                         break
                     last, count = q2, count + 1
                 shadow = scan.angle_min + scan.angle_increment * (last + 0.5 * step)

@@ -16,7 +16,9 @@ re-expressed from its anchor, so a loop closure moves it with the map.
   truncated where an occluder hides it, its seen sides measured (`centre.size_tolerance`) -- or else,
   hidden only behind occluders, from its camera outline, which may not reach past their ends; cut by the
   border without a silhouette it is a partial view: a hit that moves positions with the small
-  `centre.partial_weight` and places no object alone), confirmed objects refined by a
+  `centre.partial_weight` and places no object alone; the surface of a confirmed object of another
+  class -- camera outline points and LiDAR returns within half its prior's smaller side -- is not the
+  object's: a silhouette ends at it, or goes on hidden behind it), confirmed objects refined by a
   robust running mean of their sightings (`memory.refine_positions`; the anchor is updated with the
   refined pose, so a re-anchoring keeps it), and negative evidence removing objects that should have
   been seen but were not (`evidence`; `removed()` lists them).
@@ -25,7 +27,7 @@ re-expressed from its anchor, so a loop closure moves it with the map.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -47,6 +49,7 @@ POSE_HISTORY = 32  # base poses kept to place the LiDAR scan in time
 MAX_POSE_EXTRAPOLATION_NS = 200_000_000
 FILLS_BOX = 0.6  # an outline over this fraction of its box's core columns is the detection's own surface
 MIN_SIZE_RATIO = 0.6  # box width at the measured depth below this x the prior's smaller side: occluded
+NEIGHBOUR_MARGIN_M = 0.05  # a confirmed object's surface: within half its prior's smaller side + this
 
 
 def _overlap(a: Detection, b: Detection) -> bool:
@@ -62,6 +65,15 @@ def too_near_for_its_box(outline: Outline, range_m: float, min_size_m: float) ->
         return False
     width = 2.0 * range_m * float(np.tan(0.5 * abs(outline.bearing_left - outline.bearing_right)))
     return width < MIN_SIZE_RATIO * min_size_m
+
+
+def outside_neighbours(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Mask of the points (n, 2) outside every disc (centres (m, 2), radii (m,)): not the surface of a known
+    neighbouring object."""
+    if len(centres) == 0 or len(points) == 0:
+        return np.ones(len(points), bool)
+    d2 = ((points[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+    return np.all(d2 > radii[None, :] ** 2, axis=1)
 
 
 def _fills_box(outline: Outline, det: Detection, scale_u: float, core: float) -> bool:
@@ -205,6 +217,10 @@ class SemanticMapper:
         cam_xy = rot @ t_base_optical[:2, 3] + base_pose[:2]
         cam = (float(cam_xy[0]), float(cam_xy[1]), yaw)
         base = (float(base_pose[0]), float(base_pose[1]), float(base_pose[2]))
+        names, near_map = self.memory.static_near(base[0], base[1], cfg.depth.max_m + 2.0)
+        near_base = (near_map - base_pose[:2]) @ rot  # map -> base_link
+        near_r = NEIGHBOUR_MARGIN_M + np.array([0.5 * min(cfg.prior(n).length, cfg.prior(n).width)
+                                                for n in names])
         out: list[ObjectObservation] = []
         kept = [d for d in detections.detections if d.score >= cfg.cutoff(d.class_id) - 1e-6]  # cut anyway
         first = [self._outline(d, depth, k, scale_uv, t_base_optical, info.width) for d in kept]
@@ -219,6 +235,13 @@ class SemanticMapper:
             if outline is None:
                 self.stats.skip("no depth in the box")
                 continue
+            other = np.array([n != d.class_id for n in names], bool)
+            neighbours = (near_base[other], near_r[other])
+            free = outside_neighbours(outline.points, *neighbours)
+            if 3 <= free.sum() < len(free):  # points on a confirmed neighbour (a chair at a table's end)
+                outline = replace(outline, points=outline.points[free],
+                                  columns=None if outline.columns is None else outline.columns[free],
+                                  depths=None if outline.depths is None else outline.depths[free])
             r_surface = surface_range(outline)
             if not cfg.depth.min_m - 1e-6 <= r_surface <= cfg.depth.max_m + 1e-6:
                 self.stats.skip("outside the depth gate")
@@ -246,7 +269,7 @@ class SemanticMapper:
                 # does not cut; without one, a side hidden behind an occluder is bounded by the
                 # occluder's end, one cut by the border only by the border (a partial view)
                 silhouette = self._lidar_outline(scan, beams_agree, laser_map, base_pose, outline,
-                                                 float(np.hypot(prior.length, prior.width)))
+                                                 float(np.hypot(prior.length, prior.width)), neighbours)
                 if silhouette is not None:
                     outline = silhouette
                 elif outline.border_cut and cfg.centre.partial_weight > 0:
@@ -278,26 +301,40 @@ class SemanticMapper:
 
     def _lidar_outline(self, scan: tuple[Scan, np.ndarray] | None, seeds: np.ndarray,
                        laser_map: np.ndarray | None, base_pose: np.ndarray, outline: Outline,
-                       diagonal: float) -> Outline | None:
+                       diagonal: float, neighbours: tuple[np.ndarray, np.ndarray] | None = None
+                       ) -> Outline | None:
         """The object's LiDAR silhouette (beams connected to those agreeing with the camera outline) as an
         outline in base_link at the image stamp, cut at the box's uncut edge (the detector says the object
         ends there; beyond it lies what the object touches, e.g. a wall). A silhouette end hidden by
         something nearer is truncated there, up to where the occluder's shadow ends. None with fewer than
-        5 beams or when it reaches farther than the prior's `diagonal` from the agreeing beams."""
+        5 beams or when it reaches farther than the prior's `diagonal` from the agreeing beams. Returns on
+        `neighbours` (discs in base_link: confirmed objects of other classes) are not the object's: it ends
+        at them, or goes on behind a nearer one."""
         if scan is None or laser_map is None or len(seeds) < 3:
-            return None
-        idx = beam_cluster(scan[0], seeds, max_beams=len(scan[0].ranges), max_extent_m=diagonal + 0.1)
-        if len(idx) < 5:
             return None
         cb, sb = np.cos(base_pose[2]), np.sin(base_pose[2])
         to_base = np.array([[cb, -sb], [sb, cb]])
+        c, s = np.cos(laser_map[2]), np.sin(laser_map[2])
+        blocked = None
+        if neighbours is not None and len(neighbours[0]):
+            with np.errstate(invalid="ignore"):  # beams without a return (inf) are on no neighbour
+                every = beam_points(scan[0], np.arange(len(scan[0].ranges))) @ np.array([[c, -s], [s, c]]).T
+                every = np.nan_to_num((every + laser_map[:2] - base_pose[:2]) @ to_base, nan=1e9, posinf=1e9,
+                                      neginf=1e9)
+            blocked = ~outside_neighbours(every, *neighbours)
+            seeds = seeds[~blocked[seeds]]
+            if len(seeds) < 3:
+                return None
+        idx = beam_cluster(scan[0], seeds, max_beams=len(scan[0].ranges), max_extent_m=diagonal + 0.1,
+                           blocked=blocked)
+        if len(idx) < 5:
+            return None
         mid = outline.bearing_centre
 
         def camera_bearings(pts_map: np.ndarray) -> np.ndarray:
             rel = (pts_map - base_pose[:2]) @ to_base - outline.origin
             return mid + (np.arctan2(rel[:, 1], rel[:, 0]) - mid + np.pi) % (2 * np.pi) - np.pi
 
-        c, s = np.cos(laser_map[2]), np.sin(laser_map[2])
         pts_laser = beam_points(scan[0], idx)
         pts_map = pts_laser @ np.array([[c, -s], [s, c]]).T + laser_map[:2]
         ang = camera_bearings(pts_map)
@@ -318,7 +355,7 @@ class SemanticMapper:
         known = [False, False]
         if uncut is not None and not keep.all():
             known[uncut] = True  # cut at the box edge: the object ends there
-        for end in silhouette_ends(scan[0], idx):
+        for end in silhouette_ends(scan[0], idx, blocked=blocked):
             i = int(np.searchsorted(idx, end.beam))
             if not keep[i]:
                 continue  # cut off at the box edge

@@ -576,6 +576,16 @@ class SemanticMemory:
     def get(self, object_id: int) -> ConfirmedObject:
         return self.long_term.snapshot(self.long_term.slot_of[object_id])
 
+    def static_near(self, x: float, y: float, radius_m: float) -> tuple[list[str], np.ndarray]:
+        """Class names and (n, 2) map positions of the confirmed static objects within `radius_m` of (x, y)
+        (one vectorised distance over the columns)."""
+        lt = self.long_term
+        n = lt.n
+        ok = lt.alive[:n] & ~lt.dynamic[:n] & ((lt.x[:n] - x) ** 2 + (lt.y[:n] - y) ** 2 <= radius_m ** 2)
+        slots = np.flatnonzero(ok)
+        names = [lt.class_names[c] for c in lt.cls[slots].tolist()]
+        return names, np.stack([lt.x[slots], lt.y[slots]], axis=1)
+
     def objects(self) -> list[ConfirmedObject]:
         """Snapshots of all confirmed objects, by id (column-wise gather: ~3 us per object)."""
         lt = self.long_term
