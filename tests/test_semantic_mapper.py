@@ -242,3 +242,27 @@ def test_a_confirmed_neighbour_is_not_part_of_a_silhouette():
     alone, _ = _table_beside_a_chair(chair_first=False)
     (t,) = alone.objects()
     assert np.hypot(t.x - table.x, t.y - table.y) > 0.1
+
+
+def test_a_chair_seen_past_an_undetected_post_is_looked_for_behind_it():
+    """A thin post (no detection: part of the building) in front of the chair's box centre: the nearest
+    surface there is 1.4 m away, too near for a box that wide, so not the chair's. The outline is looked for
+    behind it, as behind a detected occluder, and the chair is placed (before, every frame was skipped)."""
+    from test_semantic_centre import WALLS
+
+    chair = prism("chair", 3.0, 0.3, 0.0, "circle", 0.5, 0.5, 0.9)
+    yaw = float(np.arctan2(0.3, 3.0))
+    c = 1.4 * np.array([np.cos(yaw), np.sin(yaw)])
+    h = 0.05
+    corners = c + np.array([[-h, -h], [h, -h], [h, h], [-h, h]])
+    post = np.array([[corners[i], corners[(i + 1) % 4]] for i in range(4)])
+    walls = np.concatenate([WALLS, post])
+    mapper = SemanticMapper(load_config().semantic)
+    pose = np.array([0.0, 0.0, yaw])
+    for i in range(12):
+        dets, depth, info = camera_frame([chair], pose, round(i / 15 * NS), walls=walls)
+        mapper.add_frame(dets, depth, info, t_base_optical(), pose, 0, np.zeros(3))
+    assert mapper.stats.behind_unknown == 12
+    assert "depth too near for the box's size (occluded)" not in mapper.stats.skipped
+    (obj,) = mapper.objects()
+    assert np.hypot(obj.x - chair.x, obj.y - chair.y) < 0.06

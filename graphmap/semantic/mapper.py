@@ -99,6 +99,7 @@ class SemanticStats:
     lidar_fused: int = 0
     lidar_silhouettes: int = 0
     partial_views: int = 0  # elongated objects cut by the image border placed without a silhouette
+    behind_unknown: int = 0  # outlines looked for behind an undetected occluder (too near for the box)
     removed: int = 0
     depth_scale: float = 1.0
     skipped: dict[str, int] = field(default_factory=dict)
@@ -243,10 +244,18 @@ class SemanticMapper:
                                   columns=None if outline.columns is None else outline.columns[free],
                                   depths=None if outline.depths is None else outline.depths[free])
             r_surface = surface_range(outline)
+            min_side = min(prior.length, prior.width)
+            if too_near_for_its_box(outline, r_surface, min_side):
+                # something undetected in front of the box centre (a door jamb): look behind it, as behind
+                # a detected occluder
+                behind = self._outline(d, depth, k, scale_uv, t_base_optical, info.width, [outline])
+                if behind is not None and surface_range(behind) > r_surface + 1e-6:
+                    outline, r_surface = behind, surface_range(behind)
+                    self.stats.behind_unknown += 1
             if not cfg.depth.min_m - 1e-6 <= r_surface <= cfg.depth.max_m + 1e-6:
                 self.stats.skip("outside the depth gate")
                 continue
-            if too_near_for_its_box(outline, r_surface, min(prior.length, prior.width)):
+            if too_near_for_its_box(outline, r_surface, min_side):
                 self.stats.skip("depth too near for the box's size (occluded)")
                 continue
             self.stats.projected += 1
