@@ -69,6 +69,28 @@ def test_refined_pose_survives_reanchoring():
     assert (after.x, after.y) == pytest.approx((refined.x + 1.0, refined.y), abs=1e-9)
 
 
+def test_an_object_seen_from_two_keyframes_moves_with_both():
+    """Seen as often from keyframe 0 (first visit) as from keyframe 5 (second visit), the chair moves by
+    half of a loop closure's correction of keyframe 0 -- not by all of it, as its anchor keyframe alone
+    would carry it, nor not at all."""
+    mapper = SemanticMapper(load_config().semantic)
+    pose = np.array([0.0, 0.0, 0.1])
+    kf5 = np.array([0.3, -0.1, 0.0])
+    run_frames(mapper, [pose] * 20, keyframe=0, keyframe_pose=np.zeros(3))
+    run_frames(mapper, [pose] * 20, t0=20 / 15, keyframe=5, keyframe_pose=kf5)
+    (before,) = mapper.objects()
+    assert before.anchor is not None and before.anchor.keyframe == 0
+    poses = np.zeros((6, 3))
+    poses[5] = kf5
+    poses[0, 1] = 0.4  # the closure moves keyframe 0 only
+    mapper.reanchor(poses)
+    (after,) = mapper.objects()
+    assert after.x == pytest.approx(before.x, abs=1e-9)
+    assert after.y - before.y == pytest.approx(0.2, abs=0.03)
+    assert after.anchor is not None and after.anchor.keyframe == 0  # re-expressed: published consistently
+    assert after.anchor.map_pose(poses[0])[:2] == pytest.approx([after.x, after.y], abs=1e-9)
+
+
 def test_mode_switch_and_individual_overrides():
     paper = load_config(overrides=["semantic.mode=paper"]).semantic
     assert not paper.refine_positions and paper.anchoring == "frozen"

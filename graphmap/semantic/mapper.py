@@ -34,6 +34,7 @@ import numpy as np
 from graphmap.config import Semantic
 from graphmap.geometry import se2_between, se2_compose
 from graphmap.records import CameraInfo, Depth, Detection, Detections, Scan
+from graphmap.semantic.anchors import KeyframeSightings
 from graphmap.semantic.centre import (ROUND_RATIO, Outline, footprint_centre, scale_outline, surface_outline,
                                       surface_range)
 from graphmap.semantic.evidence import NegativeEvidence, expected_visible
@@ -122,6 +123,9 @@ class SemanticMapper:
         self._removed: list[RemovedObject] = []
         self._poses: deque[tuple[int, np.ndarray]] = deque(maxlen=POSE_HISTORY)
         self._keyframe_poses: dict[int, np.ndarray] = {}
+        # anchored and refined: every sighting in the frame of its keyframe (see `anchors`)
+        refined = cfg.anchoring == "anchored" and cfg.refine_positions
+        self._sightings = KeyframeSightings() if refined else None
 
     # ------------------------------------------------------------------ per frame
 
@@ -161,9 +165,29 @@ class SemanticMapper:
                 for object_id in {i for i in update.object_ids if i >= 0} - promoted:
                     if object_id in self.memory.long_term.slot_of:
                         self._update_anchor(object_id, int(keyframe), kf_pose)
+                self._keep_sightings(observations, update, int(keyframe), kf_pose)
         if cfg.evidence.enabled:
             self._negative_evidence(update, depth, info, t_base_optical, base_pose, detections.stamp_ns)
         return update
+
+    def _keep_sightings(self, observations: list[ObjectObservation], update: FrameUpdate, keyframe: int,
+                        keyframe_pose: np.ndarray) -> None:
+        """Each static object's sightings of this frame in the frame of the keyframe tracked from (a newly
+        promoted object: its promoted position, weighing its hits)."""
+        if self._sightings is None:
+            return
+        for object_id in update.promoted:
+            obj = self.memory.get(object_id)
+            if not obj.dynamic:
+                self._sightings.add(object_id, keyframe, keyframe_pose, (obj.x, obj.y), float(obj.hits))
+        promoted = set(update.promoted)
+        huber = self.cfg.refine_huber_m
+        for o, object_id in zip(observations, update.object_ids):
+            if object_id >= 0 and object_id not in promoted and object_id in self._sightings:
+                obj = self.memory.get(object_id)
+                r = float(np.hypot(o.x - obj.x, o.y - obj.y))  # the running mean's robust weight
+                self._sightings.add(object_id, keyframe, keyframe_pose, (o.x, o.y),
+                                    o.weight * (1.0 if r <= huber else huber / r))
 
     def _anchor(self, object_id: int, keyframe: int, keyframe_pose: np.ndarray) -> None:
         obj = self.memory.get(object_id)
@@ -402,20 +426,32 @@ class SemanticMapper:
         detected = {i for i in update.object_ids if i >= 0}
         for object_id, reason in self.evidence.update(objects, detected, expected, stamp_ns):
             self._removed.append(RemovedObject(self.memory.remove(object_id, reason), int(stamp_ns), reason))
+            if self._sightings is not None:
+                self._sightings.drop(object_id)
             self.stats.removed += 1
 
     # ------------------------------------------------------------------ graph and output
 
     def reanchor(self, keyframe_poses: np.ndarray) -> None:
-        """Re-express every anchored object from its keyframe's current pose (after an optimisation)."""
+        """Re-express every anchored object from its keyframe's current pose (after an optimisation); with
+        refined positions, a static object moves with all the keyframes it was seen from (`anchors`) and
+        its anchor is re-expressed there."""
         if self.cfg.anchoring != "anchored":
             return
         keyframe_poses = np.asarray(keyframe_poses, float)
+        old_poses = self._keyframe_poses
         self._keyframe_poses = {i: p.copy() for i, p in enumerate(keyframe_poses)}
         for obj in self.memory.objects():
             if obj.anchor is None or obj.anchor.keyframe >= len(keyframe_poses):
                 continue
-            x, y, yaw = obj.anchor.map_pose(keyframe_poses[obj.anchor.keyframe])
+            kf_pose = keyframe_poses[obj.anchor.keyframe]
+            x, y, yaw = obj.anchor.map_pose(kf_pose)
+            shift = (None if self._sightings is None
+                     else self._sightings.shift(obj.id, old_poses, keyframe_poses))
+            if shift is not None:
+                x, y = obj.x + float(shift[0]), obj.y + float(shift[1])
+                self.memory.set_anchor(obj.id, Anchor(obj.anchor.keyframe, tuple(
+                    float(v) for v in se2_between(kf_pose, np.array([x, y, yaw])))))
             self.memory.move(obj.id, float(x), float(y), float(yaw))
             self.stats.reanchored += 1
 
