@@ -159,10 +159,10 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
     seeds = np.unique(np.asarray(seeds, np.int64))
     seeds = seeds[seeds >= 0]
     r, valid = _valid_returns(scan)
-    stop = np.zeros(len(r), bool) if blocked is None else np.asarray(blocked, bool)
+    other = np.zeros(len(r), bool) if blocked is None else np.asarray(blocked, bool)
     n = len(r)
     seeds = seeds[seeds < n]
-    seeds = seeds[~stop[seeds]]
+    seeds = seeds[~other[seeds]]
     if len(seeds) == 0 or n == 0:
         return np.zeros(0, np.int64)
     full = _full_circle(scan)
@@ -177,11 +177,11 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
             i, count = s0, 0
             while count < max_beams:
                 j = _neighbour(i, step, n, full)
-                if j is None or stop[j]:
+                if j is None or other[j]:
                     break
                 if not valid[j]:
                     k = _neighbour(j, step, n, full)  # one dropout is bridged
-                    if k is None or not valid[k] or stop[k] or abs(r[k] - r[i]) > jump_m + 0.01 * r[i]:
+                    if k is None or not valid[k] or other[k] or abs(r[k] - r[i]) > jump_m + 0.01 * r[i]:
                         break
                     j = k
                 elif abs(r[j] - r[i]) > jump_m + 0.01 * r[i]:
