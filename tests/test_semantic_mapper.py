@@ -288,3 +288,23 @@ def test_a_chair_seen_past_an_undetected_post_is_looked_for_behind_it():
     assert "depth too near for the box's size (occluded)" not in mapper.stats.skipped
     (obj,) = mapper.objects()
     assert np.hypot(obj.x - chair.x, obj.y - chair.y) < 0.06
+
+
+def test_a_sighting_nearer_another_class_object_is_that_object_misclassified():
+    """A table and a chair beside it are confirmed. A box on the table labelled "chair" (a confusion) lands
+    within the chair's reuse radius but nearer the table: it is the table misclassified and does not drag the
+    chair. The chair's own sightings, next to the table, still count."""
+    from graphmap.semantic.objects import ConfirmedObject
+
+    mapper = SemanticMapper(load_config().semantic)
+    for oid, cls, x, y in ((1, "dining table", 3.0, 0.0), (2, "chair", 2.8, 0.65)):
+        mapper.memory.insert(ConfirmedObject(id=oid, class_id=cls, x=x, y=y, yaw=0.0, confidence=0.8, hits=20,
+                                             first_seen_ns=0, last_seen_ns=0))
+    table_as_chair = prism("chair", 3.0, 0.0, 0.0, "box", 1.4, 0.8, 0.75, oid=0)  # the table, labelled chair
+    run_frames(mapper, [np.array([0.0, 0.0, 0.0])] * 5, objects=[table_as_chair])
+    chair = mapper.memory.get(2)
+    assert (chair.x, chair.y, chair.hits) == (2.8, 0.65, 20)
+    assert mapper.stats.skipped["nearer a confirmed object of another class (misclassified)"] == 5
+    real = prism("chair", 2.8, 0.65, 0.0, "circle", 0.5, 0.5, 0.9, oid=0)
+    run_frames(mapper, [np.array([0.0, 0.0, 0.0])] * 5, t0=1.0, objects=[real])
+    assert mapper.memory.get(2).hits == 25

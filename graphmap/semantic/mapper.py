@@ -18,7 +18,9 @@ re-expressed from its anchor, so a loop closure moves it with the map.
   border without a silhouette it is a partial view: a hit that moves positions with the small
   `centre.partial_weight` and places no object alone; the surface of a confirmed object of another
   class -- camera outline points and LiDAR returns within half its prior's smaller side -- is not the
-  object's: a silhouette ends at it, or goes on hidden behind it), confirmed objects refined by a
+  object's: a silhouette ends at it, or goes on hidden behind it; with the class vote
+  (`confusion_ratio`), a sighting nearer a confirmed object of another class than to the same-class object
+  or candidate it would join is that object misclassified and dropped), confirmed objects refined by a
   robust running mean of their sightings (`memory.refine_positions`; the anchor is updated with the
   refined pose, so a re-anchoring keeps it), and negative evidence removing objects that should have
   been seen but were not (`evidence`; `removed()` lists them).
@@ -322,7 +324,29 @@ class SemanticMapper:
                 bearing_rad=float(np.arctan2(centre_b[1], centre_b[0])), box=(d.cx, d.cy, d.w, d.h),
                 camera_pose=cam, base_pose=base, weight=weight))
         self.stats.depth_scale = self.depth_scale.factor
+        if cfg.confusion_ratio > 0 and len(names):
+            out = self._not_nearer_another_class(out, names, near_map)
         return out
+
+    def _not_nearer_another_class(self, observations: list[ObjectObservation], names: list[str],
+                                  near_map: np.ndarray) -> list[ObjectObservation]:
+        """Class vote for sightings: one that would be associated (a same-class confirmed object or candidate
+        within the reuse radius) but lies nearer a confirmed object of another class is that object
+        misclassified (a table's box labelled chair), not a sighting of the first."""
+        kept = []
+        candidates = self.memory.candidates
+        for o in observations:
+            d = np.hypot(near_map[:, 0] - o.x, near_map[:, 1] - o.y)
+            same = np.array([n == o.class_id for n in names])
+            d_same = min([float(d[same].min())] if same.any() else [np.inf])
+            d_same = min([d_same] + [float(np.hypot(c.x - o.x, c.y - o.y)) for c in candidates
+                                     if c.class_id == o.class_id])
+            d_other = float(d[~same].min()) if (~same).any() else np.inf
+            if d_other < d_same <= self.cfg.reuse_radius_m:
+                self.stats.skip("nearer a confirmed object of another class (misclassified)")
+                continue
+            kept.append(o)
+        return kept
 
     def _outline(self, d: Detection, depth: Depth, k: np.ndarray, scale_uv: tuple[float, float],
                  t_base_optical: np.ndarray, width: int,
