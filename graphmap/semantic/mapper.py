@@ -245,6 +245,7 @@ class SemanticMapper:
         cam = (float(cam_xy[0]), float(cam_xy[1]), yaw)
         base = (float(base_pose[0]), float(base_pose[1]), float(base_pose[2]))
         names, near_map = self.memory.static_near(base[0], base[1], cfg.depth.max_m + 2.0)
+        near_classes = np.array(names, dtype=object)
         near_base = (near_map - base_pose[:2]) @ rot  # map -> base_link
         near_r = NEIGHBOUR_MARGIN_M + np.array([0.5 * min(cfg.prior(n).length, cfg.prior(n).width)
                                                 for n in names])
@@ -262,7 +263,7 @@ class SemanticMapper:
             if outline is None:
                 self.stats.skip("no depth in the box")
                 continue
-            other = np.array([n != d.class_id for n in names], bool)
+            other = near_classes != d.class_id
             neighbours = (near_base[other], near_r[other])
             free = outside_neighbours(outline.points, *neighbours)
             if 3 <= free.sum() < len(free):  # points on a confirmed neighbour (a chair at a table's end)
@@ -325,10 +326,10 @@ class SemanticMapper:
                 camera_pose=cam, base_pose=base, weight=weight))
         self.stats.depth_scale = self.depth_scale.factor
         if cfg.confusion_ratio > 0 and len(names):
-            out = self._not_nearer_another_class(out, names, near_map)
+            out = self._not_nearer_another_class(out, near_classes, near_map)
         return out
 
-    def _not_nearer_another_class(self, observations: list[ObjectObservation], names: list[str],
+    def _not_nearer_another_class(self, observations: list[ObjectObservation], near_classes: np.ndarray,
                                   near_map: np.ndarray) -> list[ObjectObservation]:
         """Class vote for sightings: one that would be associated (a same-class confirmed object or candidate
         within the reuse radius) but lies nearer a confirmed object of another class is that object
@@ -337,11 +338,10 @@ class SemanticMapper:
         candidates = self.memory.candidates
         for o in observations:
             d = np.hypot(near_map[:, 0] - o.x, near_map[:, 1] - o.y)
-            same = np.array([n == o.class_id for n in names])
-            d_same = min([float(d[same].min())] if same.any() else [np.inf])
-            d_same = min([d_same] + [float(np.hypot(c.x - o.x, c.y - o.y)) for c in candidates
-                                     if c.class_id == o.class_id])
-            d_other = float(d[~same].min()) if (~same).any() else np.inf
+            same = near_classes == o.class_id
+            d_same = min(d[same].tolist() + [float(np.hypot(c.x - o.x, c.y - o.y)) for c in candidates
+                                             if c.class_id == o.class_id], default=np.inf)
+            d_other = min(d[~same].tolist(), default=np.inf)
             if d_other < d_same <= self.cfg.reuse_radius_m:
                 self.stats.skip("nearer a confirmed object of another class (misclassified)")
                 continue
