@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from graphmap.geometry import se2_between, se2_compose
+
 
 def _place(poses: np.ndarray, local: np.ndarray) -> np.ndarray:
     """Map points of keyframe-frame points `local` (n, 2) at keyframe `poses` (n, 3)."""
-    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    rotated = np.stack([c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]], axis=1)
-    return poses[:, :2] + rotated
+    return se2_compose(poses, np.column_stack([local, np.zeros(len(local))]))[:, :2]
 
 
 class KeyframeSightings:
@@ -33,12 +33,10 @@ class KeyframeSightings:
         """One sighting at map `xy` (weight `weight`), made tracking from `keyframe` at `keyframe_pose`."""
         if weight <= 0:
             return
-        x, y, yaw = (float(v) for v in keyframe_pose)
-        c, s = np.cos(yaw), np.sin(yaw)
-        dx, dy = xy[0] - x, xy[1] - y
+        local = se2_between(keyframe_pose, np.array([xy[0], xy[1], 0.0]))[:2]
         per_kf = self._sums.setdefault(int(object_id), {})
         acc = per_kf.setdefault(int(keyframe), np.zeros(3))
-        acc += weight * np.array([c * dx + s * dy, -s * dx + c * dy, 1.0])
+        acc += weight * np.array([local[0], local[1], 1.0])
 
     def drop(self, object_id: int) -> None:
         self._sums.pop(int(object_id), None)
