@@ -55,6 +55,7 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
     partial_weight: 0.01      # an elongated object cut by the image border (no LiDAR silhouette) is placed
                               # with the prior's length beyond the border: a hit, at this position weight
     size_tolerance: 0.3       # a side its LiDAR silhouette spans is as long as seen, within 30 % of the prior
+    joint_orientation: true   # an elongated object takes the orientation its sightings agree on
     # Typical horizontal footprints [m] (length >= width) of COCO classes, from common furniture and
     # anthropometric dimensions (e.g. Neufert; dining table 4-6 seats 1.2-1.8 x 0.75-1.0 m).
     default_prior: {length: 0.4, width: 0.4}

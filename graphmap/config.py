@@ -108,6 +108,9 @@ class Centre(_Section):
     # a LiDAR silhouette that reaches both ends of a side measures it: the rectangle takes its length,
     # within this fraction of the prior's (0: always the prior's size)
     size_tolerance: float = Field(ge=0, lt=1)
+    # an elongated object's orientation is the one its sightings agree on (summed fit costs per direction of
+    # its length axis), its position the mean of their placements at that direction (`semantic/footprint.py`)
+    joint_orientation: bool
 
 
 class LidarFusion(_Section):

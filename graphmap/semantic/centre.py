@@ -12,18 +12,18 @@ Per detection:
    another detection of the frame (a larger overlapping box of another class: a table in front of a
    chair), the pixels at and in front of it are masked and the object is looked for behind.
 2. `footprint_centre`: near-round priors (length / width < 1.25: chair, person, plant) use a circle: the
-   visible surface on the box-centre ray pushed back by half the visible width (the box's angular extent
-   at the centre range), bounded by the prior's half width and half length; a box cut by the image border
-   fits a circle of the prior's mean radius to the visible arc (`circle_fit`). Elongated priors (table,
-   tv, couch, bed) use a rectangle of the prior's size (`rect_centre`): for every yaw hypothesis (2.5 deg
-   steps, both ways round) it is placed against the outline -- along each axis, if the outline spans
-   >= 75 % of the extent and the camera is in front of the span the centre is its middle, otherwise the
-   near face or, seen obliquely, the near end plus half the extent (or of the span, if longer) -- and
-   costs the RMS distance of the outline points to its boundary plus the mismatch of its angular extent
-   with the box's (on a border-cut side it only has to reach beyond the border). The cheapest placement
-   wins. Cut on one side, the box's other edge is a real end of the object: the outline is extended to
-   it (`_box_edge_point`), and an axis the outline only partly spans may end at either end of the span
-   (both are tried).
+   visible surface on the box-centre ray pushed back by half the visible width (the box's angular extent at
+   the centre range), bounded by the prior's half width and half length; a box cut by the image border fits a
+   circle of the prior's mean radius to the visible arc (`circle_fit`). Elongated priors (table, tv, couch,
+   bed) use a rectangle of the prior's size (`rect_centre`): for every direction of its length axis
+   (`rect_hypotheses`, 2.5 deg steps) it is placed against the outline -- along each axis, if the outline
+   spans >= 75 % of the extent and the camera is in front of the span the centre is its middle, otherwise the
+   near face or, seen obliquely, the near end plus half the extent (or of the span, if longer) -- and costs
+   the RMS distance of the outline points to its boundary plus the mismatch of its angular extent with the
+   box's (on a border-cut side it only has to reach beyond the border). The cheapest placement wins. Cut on
+   one side, the box's other edge is a real end of the object: the outline is extended to it
+   (`_box_edge_point`), and an axis the outline only partly spans may end at either end of the span (both are
+   tried).
    A box edge is not the object's end where something nearer straddles it (`side_end`: past the end of
    the surface run the depth jumps nearer within `EDGE_STRIP` of the box width of its edge -- a
    detector's modal box ends at the occluder; an amodal one reaching over it says where the object
@@ -37,7 +37,8 @@ Per detection:
 Geometry is planar in base_link (x forward, y left), rays from the optical centre. Errors left: the prior
 size vs the true size on the hidden side (a 1.2 x 0.7 table with the 1.5 x 0.85 prior: up to 0.15 m; less
 on sides a silhouette measures), which sightings from several viewpoints average (the confirmed object's
-running mean, `memory`).
+running mean, `memory`); a single oblique view that fits the prior better turned by 90 deg, which the
+sightings' summed costs per direction overrule (`footprint`).
 The depth rows assume objects are roughly vertical prisms (furniture seen from a low camera).
 """
 
@@ -50,7 +51,7 @@ import numpy as np
 OCCLUDER_TOL_M = 0.2  # a surface run this close to an occluder's range is the occluder
 SAME_SURFACE_M = 0.03  # a column depth this close to its unmasked value is the same surface
 ROUND_RATIO = 1.25  # priors closer to square than this are treated as round
-YAW_STEPS = 36  # rectangle yaw hypotheses over [0, pi/2) x 2 orientations (2.5 deg)
+DIRECTIONS = 72  # hypotheses for the direction of a rectangle's length axis over [0, pi) (2.5 deg)
 ROWS_TOP, ROWS_BOTTOM = 0.05, 0.55  # rows of the box used (fractions from its top): floor pixels lie lower
 # an occluder at a box edge is looked for within this fraction of the box width of it (detectors' box edges
 # are off by a few % of the box size)
@@ -467,26 +468,33 @@ def _box_edge_point(outline: Outline) -> np.ndarray:
     return outline.origin + float(np.hypot(*rel[i])) * np.array([np.cos(edge), np.sin(edge)])
 
 
-def rect_centre(outline: Outline, length: float, width: float, size_tolerance: float = 0.0) -> np.ndarray:
-    """Centre of an elongated object: the best-fitting placement of the prior rectangle (see module doc);
-    `size_tolerance`: see `_rect_cost` (applied to outlines that reach the object's ends: LiDAR
-    silhouettes, whose points are not cut to the box core)."""
+def rect_hypotheses(outline: Outline, length: float, width: float, size_tolerance: float = 0.0,
+                    yaw_offset: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The prior rectangle placed against the outline for each of `DIRECTIONS` directions of its length
+    axis, theta_k = k pi / DIRECTIONS - `yaw_offset` in base_link (k pi / DIRECTIONS in a frame rotated by
+    `yaw_offset`, e.g. the map's with the base yaw: sightings from several viewpoints then share the
+    directions): (costs (DIRECTIONS,) [m], centres (DIRECTIONS, 2) in base_link). See the module doc."""
     left, right = outline.bearing_left, outline.bearing_right  # left > right (y left)
     pts = outline.points
     if outline.truncated_left != outline.truncated_right and outline.columns is not None:
         pts = np.vstack([pts, _box_edge_point(outline)])  # a camera outline stops at the box core
     tol = size_tolerance if outline.ends_seen else 0.0
-    best_cost, best = np.inf, None
-    for i in range(YAW_STEPS):
-        yaw = 0.5 * np.pi * i / YAW_STEPS
-        for ext in ((length, width), (width, length)):
-            cost, centre = _rect_cost(pts, outline.origin, yaw, ext, (left, right),
-                                      (outline.truncated_left, outline.truncated_right), tol,
-                                      (outline.reach_left, outline.reach_right))
-            if cost < best_cost:
-                best_cost, best = cost, centre
-    assert best is not None
-    return best
+    costs = np.empty(DIRECTIONS)
+    centres = np.empty((DIRECTIONS, 2))
+    for k in range(DIRECTIONS):
+        costs[k], centres[k] = _rect_cost(pts, outline.origin, np.pi * k / DIRECTIONS - yaw_offset,
+                                          (length, width), (left, right),
+                                          (outline.truncated_left, outline.truncated_right), tol,
+                                          (outline.reach_left, outline.reach_right))
+    return costs, centres
+
+
+def rect_centre(outline: Outline, length: float, width: float, size_tolerance: float = 0.0) -> np.ndarray:
+    """Centre of an elongated object: the best-fitting placement of the prior rectangle (see module doc);
+    `size_tolerance`: see `_rect_cost` (applied to outlines that reach the object's ends: LiDAR
+    silhouettes, whose points are not cut to the box core)."""
+    costs, centres = rect_hypotheses(outline, length, width, size_tolerance)
+    return centres[int(np.argmin(costs))]
 
 
 def footprint_centre(outline: Outline, length: float, width: float,

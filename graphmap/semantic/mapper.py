@@ -20,7 +20,9 @@ re-expressed from its anchor, so a loop closure moves it with the map.
   class -- camera outline points and LiDAR returns within half its prior's smaller side -- is not the
   object's: a silhouette ends at it, or goes on hidden behind it; with the class vote
   (`confusion_ratio`), a sighting nearer a confirmed object of another class than to the same-class object
-  or candidate it would join is that object misclassified and dropped), confirmed objects refined by a
+  or candidate it would join is that object misclassified and dropped; an elongated object's sightings carry
+  their placements for every direction of its length axis, fused over the sightings by `footprint`),
+  confirmed objects refined by a
   robust running mean of their sightings (`memory.refine_positions`; the anchor is updated with the
   refined pose, so a re-anchoring keeps it), and negative evidence removing objects that should have
   been seen but were not (`evidence`; `removed()` lists them).
@@ -37,10 +39,11 @@ from graphmap.config import Semantic
 from graphmap.geometry import se2_between, se2_compose
 from graphmap.records import CameraInfo, Depth, Detection, Detections, Scan
 from graphmap.semantic.anchors import KeyframeSightings
-from graphmap.semantic.centre import (ROUND_RATIO, Outline, footprint_centre, scale_outline, surface_outline,
-                                      surface_range)
+from graphmap.semantic.centre import (ROUND_RATIO, Outline, footprint_centre, rect_hypotheses, scale_outline,
+                                      surface_outline, surface_range)
 from graphmap.semantic.evidence import NegativeEvidence, expected_visible
 from graphmap.semantic.filters import filter_by_confidence, suppress_near_duplicates
+from graphmap.semantic.footprint import FootprintHypotheses
 from graphmap.semantic.lidar import DepthScale, beam_cluster, beam_points, lidar_scale, silhouette_ends
 from graphmap.semantic.memory import FrameUpdate, SemanticMemory
 from graphmap.semantic.objects import Anchor, ConfirmedObject, ObjectObservation, RemovedObject
@@ -314,7 +317,14 @@ class SemanticMapper:
                 elif outline.border_cut:
                     self.stats.skip("elongated object cut by the image border, no LiDAR silhouette")
                     continue
-            centre_b = footprint_centre(outline, prior.length, prior.width, cfg.centre.size_tolerance)
+            hypotheses = None
+            if elongated and cfg.centre.joint_orientation and len(outline.points) >= 3:
+                costs, centres = rect_hypotheses(outline, prior.length, prior.width,
+                                                 cfg.centre.size_tolerance, yaw_offset=float(base_pose[2]))
+                hypotheses = FootprintHypotheses(costs, centres @ rot.T + base_pose[:2])
+                centre_b = centres[int(np.argmin(costs))]
+            else:
+                centre_b = footprint_centre(outline, prior.length, prior.width, cfg.centre.size_tolerance)
             if centre_b is None:
                 self.stats.skip("no footprint fit (box truncated by the image border)")
                 continue
@@ -323,7 +333,7 @@ class SemanticMapper:
                 stamp_ns=detections.stamp_ns, class_id=d.class_id, score=float(d.score),
                 x=float(centre_m[0]), y=float(centre_m[1]), yaw=yaw, range_m=float(surface_range(outline)),
                 bearing_rad=float(np.arctan2(centre_b[1], centre_b[0])), box=(d.cx, d.cy, d.w, d.h),
-                camera_pose=cam, base_pose=base, weight=weight))
+                camera_pose=cam, base_pose=base, weight=weight, hypotheses=hypotheses))
         self.stats.depth_scale = self.depth_scale.factor
         if cfg.confusion_ratio > 0 and len(names):
             out = self._not_nearer_another_class(out, near_classes, near_map)

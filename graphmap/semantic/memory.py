@@ -15,7 +15,10 @@ candidate on top of a much better supported confirmed object of another class is
 `footprint_merge` (a candidate closer than its class prior's width to a same-class confirmed object is merged
 into it: two footprints cannot overlap, so it is that object seen ~1 m off along its length), and
 sighting weights (`ObjectObservation.weight`: a partial view of an object counts as a hit but pulls the
-candidate mean and the running mean only by its weight, and starts no candidate).
+candidate mean and the running mean only by its weight, and starts no candidate), and with
+`centre.joint_orientation` a refined elongated object placed at the direction of its length axis its
+sightings agree on (`footprint.JointFootprint`, from its promoting sightings on; the candidate mean for
+association stays the plain one).
 
 The long-term NNS is a per-class spatial hash grid with cell = 2 x reuse radius (dict cell key -> slots;
 O(1) insert, move, remove): any object within the radius of a query lies in the 2x2 cells towards the
@@ -36,6 +39,7 @@ from typing import Generic, TypeVar
 import numpy as np
 
 from graphmap.config import Semantic
+from graphmap.semantic.footprint import JointFootprint
 from graphmap.semantic.objects import Anchor, Candidate, ConfirmedObject, ObjectObservation
 
 T = TypeVar("T")
@@ -192,6 +196,7 @@ class LongTermMemory:
         self.class_names: list[str] = []
         self.anchors: dict[int, Anchor] = {}
         self.removed: dict[int, str] = {}
+        self.footprints: dict[int, JointFootprint] = {}  # slot -> joint orientation of an elongated object
         self._alloc(64)
 
     def _alloc(self, cap: int) -> None:
@@ -262,13 +267,21 @@ class LongTermMemory:
         self.seen_range[slots] = [o.range_m for o in obs]
         if refine:
             for s, o in zip(slots.tolist(), obs):
-                self._refine(s, o.x, o.y, o.weight)
+                self._refine(s, o.x, o.y, o.weight, o)
 
-    def _refine(self, s: int, x: float, y: float, weight: float = 1.0) -> None:
+    def _refine(self, s: int, x: float, y: float, weight: float = 1.0,
+                o: ObjectObservation | None = None) -> None:
         """Huber-weighted running mean of the sightings: far sightings pull with weight huber / r (times
-        the sighting's own weight). A dynamic object (it may walk) follows its latest sighting instead."""
+        the sighting's own weight). A dynamic object (it may walk) follows its latest sighting instead. An
+        object with a joint footprint takes the sighting's placements and sits at their agreed direction."""
         if self.dynamic[s]:
             self.move_slot(s, x, y)
+            return
+        fp = self.footprints.get(s)
+        if fp is not None and o is not None and o.hypotheses is not None:
+            fp.add(o.hypotheses, weight)
+            self.weight[s] += weight
+            self.move_slot(s, *fp.position())
             return
         dx, dy = x - self.x[s], y - self.y[s]
         r = math.hypot(dx, dy)
@@ -295,6 +308,7 @@ class LongTermMemory:
         self.grid.remove(int(self.key[s]), s)
         self.alive[s] = False
         self.anchors.pop(object_id, None)
+        self.footprints.pop(s, None)
         self.removed[object_id] = reason
         return obj
 
@@ -534,16 +548,38 @@ class SemanticMemory:
         return int(lt.ids[s])
 
     def promote(self, c: Candidate) -> int:
-        """Move a candidate to the long-term list at the mean of its window sightings; returns the new id."""
+        """Move a candidate to the long-term list at the mean of its window sightings (refined with
+        `centre.joint_orientation`: an elongated object's at the direction they agree on); returns its id."""
         self.short_term.discard(c)
         last = max(c.sightings, key=lambda s: s.stamp_ns)
-        return self.long_term.add(
-            c.class_id, self.class_index(c.class_id), c.x, c.y, _circular_mean(s.yaw for s in c.sightings),
+        footprint = self._joint_footprint(c.sightings)
+        x, y = (c.x, c.y) if footprint is None else footprint.position()
+        oid = self.long_term.add(
+            c.class_id, self.class_index(c.class_id), x, y, _circular_mean(s.yaw for s in c.sightings),
             hits=c.hits, score_sum=c.score_sum, first_ns=c.first_seen_ns, last_ns=c.last_seen_ns,
             weight=float(sum(s.weight for s in c.sightings)), dynamic=c.class_id in self._dynamic,
             seen_from=last.camera_pose, seen_range=last.range_m, confirmed_ns=c.last_seen_ns,
             speed_mps=sighting_speed([o.stamp_ns for o in c.sightings], [o.x for o in c.sightings],
                                      [o.y for o in c.sightings]))
+        if footprint is not None:
+            self.long_term.footprints[self.long_term.slot_of[oid]] = footprint
+        return oid
+
+    def _joint_footprint(self, sightings: Sequence[ObjectObservation]) -> JointFootprint | None:
+        """The joint footprint of a static elongated object's sightings (`centre.joint_orientation`, a
+        refinement: frozen objects keep the paper's mean), when they carry placements; None otherwise."""
+        cfg = self.cfg
+        if not (cfg.refine_positions and cfg.centre.enabled and cfg.centre.joint_orientation):
+            return None
+        if sightings[0].class_id in self._dynamic:
+            return None
+        with_h = [o for o in sightings if o.hypotheses is not None]
+        if not with_h or sum(o.weight for o in with_h) <= 0:
+            return None
+        fp = JointFootprint(len(with_h[0].hypotheses.cost), cfg.refine_huber_m)  # type: ignore[union-attr]
+        for o in sorted(with_h, key=lambda o: o.stamp_ns):
+            fp.add(o.hypotheses, o.weight)  # type: ignore[arg-type]
+        return fp
 
     def insert(self, obj: ConfirmedObject) -> int:
         """Add a confirmed object as is (restoring a saved map); keeps its id."""
@@ -562,8 +598,14 @@ class SemanticMemory:
         return self.long_term.remove(object_id, reason)
 
     def move(self, object_id: int, x: float, y: float, yaw: float | None = None) -> None:
-        """Set a confirmed object's pose (e.g. re-derived from its anchor after a loop closure)."""
-        self.long_term.move_slot(self.long_term.slot_of[object_id], x, y, yaw)
+        """Set a confirmed object's pose (e.g. re-derived from its anchor after a loop closure); its joint
+        footprint moves with it."""
+        lt = self.long_term
+        s = lt.slot_of[object_id]
+        fp = lt.footprints.get(s)
+        if fp is not None:
+            fp.shift(x - float(lt.x[s]), y - float(lt.y[s]))
+        lt.move_slot(s, x, y, yaw)
 
     def set_anchor(self, object_id: int, anchor: Anchor | None) -> None:
         if object_id not in self.long_term.slot_of:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from graphmap.geometry import se2_compose
+from graphmap.semantic.footprint import FootprintHypotheses
 
 Pose2 = tuple[float, float, float]
 Box = tuple[float, float, float, float]  # centre u, centre v, width, height [px]
@@ -38,6 +39,8 @@ class ObjectObservation:
     camera_pose: Pose2
     base_pose: Pose2
     weight: float = 1.0  # how much the sighting pulls positions (a partial view of the object: < 1)
+    # an elongated object's placements for every direction of its length axis (`footprint`), when fitted
+    hypotheses: FootprintHypotheses | None = None
 
 
 @dataclass(slots=True, eq=False)  # identity: candidates are removed from lists by `is`

@@ -1,0 +1,132 @@
+"""One orientation for an elongated object over its sightings: summed fit costs per direction of the length
+axis, the object at the mean of its sightings' placements at the agreed direction."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graphmap.config import load_config
+from graphmap.semantic.centre import DIRECTIONS, rect_hypotheses
+from graphmap.semantic.footprint import FootprintHypotheses, JointFootprint
+from graphmap.semantic.memory import SemanticMemory
+from graphmap.semantic.objects import ObjectObservation
+from test_semantic_centre import looking_at, outline_of, prism
+
+NS = 1_000_000_000
+TRUE = np.array([2.0, 1.0])
+TURNED = TRUE + [0.0, 0.4]  # the same sighting's placement with the length axis turned by 90 deg
+
+
+def two_way(k_right: int, prefers_right: bool) -> FootprintHypotheses:
+    """A sighting that fits two orientations: the right one (direction k_right, centre at TRUE) and the one
+    turned by 90 deg (centre 0.4 m off); a view that prefers the wrong turn fits the right one only a
+    little worse, one that prefers the right turn rules the wrong one out (an L against a single face)."""
+    cost = np.full(DIRECTIONS, 1.0)
+    centre = np.tile(TRUE + [0.3, 0.3], (DIRECTIONS, 1))
+    k_turned = (k_right + DIRECTIONS // 2) % DIRECTIONS
+    cost[k_right], cost[k_turned] = (0.05, 0.6) if prefers_right else (0.15, 0.04)
+    centre[k_right], centre[k_turned] = TRUE, TURNED
+    return FootprintHypotheses(cost, centre)
+
+
+def test_sightings_that_take_the_wrong_turn_are_placed_at_the_agreed_orientation():
+    views = [two_way(3, i % 5 < 3) for i in range(20)]  # 40 % prefer the wrong turn
+    fp = JointFootprint(DIRECTIONS, 0.1)
+    for h in views:
+        fp.add(h)
+    assert fp.direction() == 3
+    assert np.allclose(fp.position(), TRUE)
+    mean_of_best = np.mean([h.best() for h in views], axis=0)
+    assert np.linalg.norm(mean_of_best - TRUE) > 0.15  # what the running mean of the sightings gave
+
+
+def test_a_few_confident_outlier_views_do_not_outvote_the_rest():
+    """3 of 10 views whose outline is not the object's alone fit a diagonal and nothing else (1.2 m cost
+    elsewhere); the 7 others fit the object's direction, the diagonal 0.13-0.19 m worse. Summed raw costs
+    take the diagonal (0.6 m off); the capped votes keep the object's direction."""
+    good = []
+    for i in range(7):
+        cost = np.full(DIRECTIONS, 0.5)
+        cost[0], cost[18] = 0.06, 0.06 + 0.13 + 0.01 * i
+        good.append(FootprintHypotheses(cost, np.tile(TRUE, (DIRECTIONS, 1))))
+    odd = []
+    for _ in range(3):
+        cost = np.full(DIRECTIONS, 1.2)
+        cost[18] = 0.2
+        odd.append(FootprintHypotheses(cost, np.tile(TRUE + [0.45, 0.45], (DIRECTIONS, 1))))
+    fp = JointFootprint(DIRECTIONS, 0.1)
+    for h in good + odd:
+        fp.add(h)
+    assert fp.direction() == 0
+    raw = sum(h.cost for h in good + odd)
+    assert int(np.argmin(raw)) == 18  # what the raw sum chose
+
+
+def test_per_direction_means_are_robust_and_move_with_the_object():
+    fp = JointFootprint(DIRECTIONS, 0.1)
+    for dy in (0.0, 0.02, -0.02, 0.0, 1.0):  # the last sighting 1 m off pulls only with weight 0.1 / 1
+        fp.add(FootprintHypotheses(np.zeros(DIRECTIONS), np.tile(TRUE + [0.0, dy], (DIRECTIONS, 1))))
+    x, y = fp.position()
+    assert x == pytest.approx(TRUE[0]) and 1.0 + 0.015 < y < 1.0 + 0.03
+    fp.shift(0.5, -0.25)
+    assert fp.position() == pytest.approx((x + 0.5, y - 0.25))
+    fp.add(two_way(3, True), weight=0.0)  # a zero-weight sighting changes nothing
+    assert fp.position() == pytest.approx((x + 0.5, y - 0.25))
+
+
+def test_views_around_a_short_table_agree_on_its_orientation():
+    """The default world's 1.2 x 0.7 table (prior 1.5 x 0.85) seen from 3 m over a quarter turn round it: a
+    third of the single views fit the prior better on a diagonal or turned by 90 deg (0.2-0.4 m off); the
+    joint footprint keeps the table's orientation and is nearer than the mean of the views."""
+    truth, yaw = np.array([7.96, 1.75]), 0.07
+    table = prism("dining table", *truth, yaw, "box", 1.2, 0.7, 0.75)
+    fp = JointFootprint(DIRECTIONS, 0.1)
+    best = []
+    for bearing in np.radians(np.arange(-150, -89, 5)):
+        pose = looking_at(tuple(truth), 3.0, bearing)
+        pose[2] += 0.4  # the table off the image centre
+        cost, centres = rect_hypotheses(outline_of([table], pose, 1.5, 0.85), 1.5, 0.85, 0.3,
+                                        yaw_offset=float(pose[2]))
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        h = FootprintHypotheses(cost, centres @ np.array([[c, -s], [s, c]]).T + pose[:2])
+        fp.add(h)
+        best.append(h.best())
+    joint = np.linalg.norm(np.array(fp.position()) - truth)
+    assert joint < np.linalg.norm(np.mean(best, axis=0) - truth) - 0.03
+    assert joint < 0.12  # left: the prior's size
+    assert abs(np.pi * fp.direction() / DIRECTIONS - yaw) < np.radians(10)
+
+
+def _obs(t_s: float, h: FootprintHypotheses) -> ObjectObservation:
+    x, y = h.best()
+    return ObjectObservation(round(t_s * NS), "dining table", 0.9, float(x), float(y), 0.0, 2.0, 0.0,
+                             (1.0, 2.0, 3.0, 4.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), hypotheses=h)
+
+
+@pytest.mark.parametrize(("joint", "refine"), [(True, True), (False, True), (True, False)])
+def test_memory_promotes_and_refines_at_the_agreed_orientation(joint: bool, refine: bool):
+    flags = [f"semantic.centre.joint_orientation={str(joint).lower()}",
+             f"semantic.refine_positions={str(refine).lower()}"]
+    cfg = load_config(overrides=["semantic.mode=graphmap", *flags])
+    joint = joint and refine  # a refinement: frozen objects keep the mean of their promoting sightings
+    mem = SemanticMemory(cfg.semantic)
+    views = [two_way(3, i % 5 < 3) for i in range(30)]
+    promoted = []
+    for i, h in enumerate(views[:10]):
+        promoted += mem.update([_obs(0.1 * i, h)]).promoted
+    (oid,) = promoted
+    o = mem.get(oid)
+    err = np.hypot(o.x - TRUE[0], o.y - TRUE[1])
+    assert (err < 1e-9) if joint else (err > 0.1)
+    for i, h in enumerate(views[10:]):
+        mem.update([_obs(1.0 + 0.1 * i, h)])
+    o = mem.get(oid)
+    err = np.hypot(o.x - TRUE[0], o.y - TRUE[1])
+    assert (err < 1e-9) if joint else (err > 0.05)
+    if joint:  # re-anchored 1 m along x: the placements move with it (or the next sighting pulls it back)
+        mem.move(oid, o.x + 1.0, o.y)
+        h = two_way(3, False)
+        mem.update([_obs(5.0, FootprintHypotheses(h.cost, h.centre + [1.0, 0.0]))])
+        o = mem.get(oid)
+        assert (o.x, o.y) == pytest.approx((TRUE[0] + 1.0, TRUE[1]))
