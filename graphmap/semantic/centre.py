@@ -354,69 +354,72 @@ def circle_fit(points: np.ndarray, origin: np.ndarray, radius: float,
 
 
 def seen_interval(local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per axis, the interval (lo, hi) the outline covers in rectangle-axis coordinates `local` (n, 2): its
-    extreme points plus half the point spacing there (the real ends lie up to a beam spacing beyond them)."""
-    lo, hi = local.min(axis=0), local.max(axis=0)
-    if len(local) < 2:
+    """Per axis, the interval (lo, hi) the outline covers in rectangle-axis coordinates `local` (..., n, 2)
+    (points along the second-last axis): its extreme points plus half the point spacing there (the real
+    ends lie up to a beam spacing beyond them)."""
+    lo, hi = local.min(axis=-2), local.max(axis=-2)
+    if local.shape[-2] < 2:
         return lo, hi
-    srt = np.sort(local, axis=0)
-    return lo - 0.5 * (srt[1] - srt[0]), hi + 0.5 * (srt[-1] - srt[-2])
+    srt = np.sort(local, axis=-2)
+    return lo - 0.5 * (srt[..., 1, :] - srt[..., 0, :]), hi + 0.5 * (srt[..., -1, :] - srt[..., -2, :])
 
 
-def _rect_cost(pts: np.ndarray, origin: np.ndarray, yaw: float, ext: tuple[float, float],
-               bearings: tuple[float, float], trunc: tuple[bool, bool] = (False, False),
-               size_tolerance: float = 0.0, reach: tuple[float, float] = (np.inf, -np.inf)
-               ) -> tuple[float, np.ndarray]:
-    """Place a rectangle of extents `ext` (along yaw, across) at `yaw` against the outline; returns
-    (cost [m], centre). Cut by the image border, an axis the outline only partly spans may end at either
-    end of the span (the other end is hidden): both are tried, the cheaper wins. With `size_tolerance`,
-    an axis the outline spans (seen within that fraction of the prior) and does not run along into a
-    truncated side is as long as seen (plus half the point spacing at each end), within that fraction
-    (a 1.2 m table is not placed as the 1.5 m prior: its far end would overshoot the silhouette), centred
-    on the seen interval (the ends' point spacings differ: a far end seen obliquely)."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    axes = np.array([[c, s], [-s, c]])
-    local = pts @ axes.T  # (n, 2) coordinates along the rectangle axes
+def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.ndarray,
+                bearings: tuple[float, float], trunc: tuple[bool, bool] = (False, False),
+                size_tolerance: float = 0.0, reach: tuple[float, float] = (np.inf, -np.inf)
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Place rectangles of extents `ext` (H, 2) (along yaw, across) at `yaws` (H,) against the outline
+    (all hypotheses at once); returns (costs (H,) [m], centres (H, 2)). Along each axis: seen from in front
+    of a span that covers >= 75 % of the extent, its middle; seen from beside it, the near face (or end) plus
+    half the extent (or of the span, if longer); partly seen from within and cut by the image border, the
+    span's middle or either end of it (the other end is hidden) -- every combination is tried, the cheapest
+    wins. With `size_tolerance`, an axis the outline spans (seen within that fraction of the extent) and does
+    not run along into a truncated side is as long as seen (plus half the point spacing at each end), within
+    that fraction (a 1.2 m table is not placed as the 1.5 m prior: its far end would overshoot the
+    silhouette), centred on the seen interval (the ends' point spacings differ: a far end seen obliquely)."""
+    n_h = len(yaws)
+    c, s = np.cos(yaws), np.sin(yaws)
+    axes = np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], 1)  # (H, 2, 2): rows are the unit axes
+    local = np.einsum("nj,haj->hna", pts, axes)  # (H, n, 2) coordinates along the rectangle axes
     cam = axes @ origin
-    span = local.max(axis=0) - local.min(axis=0)
-    full = span >= 0.75 * np.asarray(ext)
-    middle = 0.5 * (local.min(axis=0) + local.max(axis=0))
+    lo, hi = local.min(axis=1), local.max(axis=1)
+    span = hi - lo
+    prior = np.asarray(ext, float)
+    full = span >= 0.75 * prior
+    half_sum = 0.5 * (lo + hi)
+    middle = half_sum
+    ext = prior
     if size_tolerance > 0:
-        prior = np.asarray(ext, float)
         seen_lo, seen_hi = seen_interval(local)
         seen = seen_hi - seen_lo
         measured = np.clip(seen, (1 - size_tolerance) * prior, (1 + size_tolerance) * prior)
         use = (seen >= (1 - size_tolerance) * prior) & ~_runs_on(pts, origin, axes, trunc)
-        ext = (float(measured[0] if use[0] else prior[0]), float(measured[1] if use[1] else prior[1]))
+        ext = np.where(use, measured, prior)
         middle = np.where(use, 0.5 * (seen_lo + seen_hi), middle)  # a measured side: its seen interval's
-    options: list[list[float]] = []
-    for a in range(2):
-        lo, hi = float(local[:, a].min()), float(local[:, a].max())
-        e = ext[a]
-        if full[a] and lo <= cam[a] <= hi:  # seen from in front of this span: its middle
-            options.append([float(middle[a])])
-        elif cam[a] < lo:  # the near face (or, seen obliquely, the near end); a longer span is all of it
-            options.append([lo + 0.5 * max(e, hi - lo)])
-        elif cam[a] > hi:
-            options.append([hi - 0.5 * max(e, hi - lo)])
-        elif trunc[0] or trunc[1]:  # partly seen from within: the span's middle, or either end is real
-            options.append([0.5 * (lo + hi), lo + 0.5 * e, hi - 0.5 * e])
-        else:
-            options.append([0.5 * (lo + hi)])
-    best: tuple[float, np.ndarray] | None = None
-    for u in options[0]:
-        for v in options[1]:
-            cost = _placement_cost(local, np.array([u, v]), axes, origin, ext, bearings, trunc, reach)
-            if best is None or cost < best[0]:
-                best = (cost, np.array([u, v]) @ axes)
-    assert best is not None
-    return best
+    in_front = full & (lo <= cam) & (cam <= hi)
+    below, above = ~in_front & (cam < lo), ~in_front & (cam > hi)
+    reach_out = 0.5 * np.maximum(ext, span)
+    first = np.where(in_front, middle, np.where(below, lo + reach_out, np.where(above, hi - reach_out, half_sum)))
+    either_end = ~in_front & ~below & ~above & (trunc[0] or trunc[1])
+    options = np.stack([first, lo + 0.5 * ext, hi - 0.5 * ext], -1)  # (H, 2 axes, 3)
+    valid = np.stack([np.ones_like(either_end), either_end, either_end], -1)
+    u, v = np.broadcast_arrays(options[:, 0, :, None], options[:, 1, None, :])
+    centres = np.stack([u, v], -1).reshape(n_h, 9, 2)
+    ok = (valid[:, 0, :, None] & valid[:, 1, None, :]).reshape(n_h, 9)
+    hh, cc = np.nonzero(ok)  # only the valid combinations (most hypotheses have one)
+    cost = np.full(ok.shape, np.inf)
+    cost[hh, cc] = _placement_costs(local[hh], centres[hh, cc], axes[hh], origin, ext[hh], bearings, trunc,
+                                    reach)
+    best = np.argmin(cost, axis=1)
+    rows = np.arange(n_h)
+    return cost[rows, best], np.einsum("ha,haj->hj", centres[rows, best], axes)
 
 
 def _runs_on(pts: np.ndarray, origin: np.ndarray, axes: np.ndarray, trunc: tuple[bool, bool]) -> np.ndarray:
-    """Per rectangle axis: whether the outline runs along it into a truncated side (the direction of its
-    last points there), i.e. the object may go on hidden along that axis and its span does not measure it."""
-    runs = np.zeros(2, bool)
+    """Per hypothesis and rectangle axis (axes (H, 2, 2)): whether the outline runs along it into a truncated
+    side (the direction of its last points there), i.e. the object may go on hidden along that axis and its
+    span does not measure it."""
+    runs = np.zeros(axes.shape[:2], bool)
     if not (trunc[0] or trunc[1]) or len(pts) < 2:
         return runs
     rel = pts - origin
@@ -431,30 +434,30 @@ def _runs_on(pts: np.ndarray, origin: np.ndarray, axes: np.ndarray, trunc: tuple
     return runs
 
 
-def _placement_cost(local: np.ndarray, centre_local: np.ndarray, axes: np.ndarray, origin: np.ndarray,
-                    ext: tuple[float, float], bearings: tuple[float, float], trunc: tuple[bool, bool],
-                    reach: tuple[float, float] = (np.inf, -np.inf)) -> float:
-    """RMS distance of the outline points (rectangle axes) to the boundary of the rectangle centred at
-    `centre_local`, plus its angular-extent mismatch with the box times the range (a truncated side has
-    to reach beyond the box's bearing, but not past `reach`)."""
-    d = np.abs(local - centre_local) - 0.5 * np.array(ext)  # per axis: distance outside (+) / inside (-)
-    outside = np.linalg.norm(np.maximum(d, 0.0), axis=1)
-    inside = np.minimum(np.max(d, axis=1), 0.0)
-    dist = outside - inside  # distance to the boundary, both sides
-    fit = float(np.sqrt(np.mean(dist ** 2)))
-    corners = centre_local + 0.5 * np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) * np.array(ext)
-    corners_xy = corners @ axes  # back to base xy
-    rel = corners_xy - origin
-    ang = np.arctan2(rel[:, 1], rel[:, 0])
+def _placement_costs(local: np.ndarray, centre_local: np.ndarray, axes: np.ndarray, origin: np.ndarray,
+                     ext: np.ndarray, bearings: tuple[float, float], trunc: tuple[bool, bool],
+                     reach: tuple[float, float] = (np.inf, -np.inf)) -> np.ndarray:
+    """Per placement (M of them: outline points `local` (M, n, 2) in its rectangle's axes `axes` (M, 2, 2),
+    centre (M, 2), extents (M, 2)): the RMS distance of the outline points to the rectangle's boundary, plus
+    its angular-extent mismatch with the box times the range (a truncated side has to reach beyond the
+    box's bearing, but not past `reach`)."""
+    d = np.abs(local - centre_local[:, None, :]) - 0.5 * ext[:, None, :]  # distance outside (+) / inside (-)
+    outside = np.linalg.norm(np.maximum(d, 0.0), axis=-1)
+    inside = np.minimum(np.max(d, axis=-1), 0.0)
+    fit = np.sqrt(np.mean((outside - inside) ** 2, axis=-1))  # distance to the boundary, both sides
+    signs = 0.5 * np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], float)
+    corners = centre_local[:, None, :] + signs * ext[:, None, :]  # (M, 4, 2)
+    rel = corners @ axes - origin  # back to base xy
+    ang = np.arctan2(rel[..., 1], rel[..., 0])
     mid = 0.5 * (bearings[0] + bearings[1])
     ang = mid + _wrap(ang - mid)
-    rng = float(np.linalg.norm(centre_local @ axes - origin))
+    rng = np.linalg.norm(np.einsum("ma,maj->mj", centre_local, axes) - origin, axis=-1)
     # the rectangle must project onto the box; where the box is cut by the image border, beyond it
-    a_left, a_right = float(ang.max()), float(ang.min())
-    left_err = (max(bearings[0] - a_left, 0.0) + max(a_left - reach[0], 0.0) if trunc[0]
-                else abs(a_left - bearings[0]))
-    right_err = (max(a_right - bearings[1], 0.0) + max(reach[1] - a_right, 0.0) if trunc[1]
-                 else abs(a_right - bearings[1]))
+    a_left, a_right = ang.max(axis=-1), ang.min(axis=-1)
+    left_err = (np.maximum(bearings[0] - a_left, 0.0) + np.maximum(a_left - reach[0], 0.0) if trunc[0]
+                else np.abs(a_left - bearings[0]))
+    right_err = (np.maximum(a_right - bearings[1], 0.0) + np.maximum(reach[1] - a_right, 0.0) if trunc[1]
+                 else np.abs(a_right - bearings[1]))
     return fit + rng * (left_err + right_err)
 
 
@@ -479,13 +482,10 @@ def rect_hypotheses(outline: Outline, length: float, width: float, size_toleranc
     if outline.truncated_left != outline.truncated_right and outline.columns is not None:
         pts = np.vstack([pts, _box_edge_point(outline)])  # a camera outline stops at the box core
     tol = size_tolerance if outline.ends_seen else 0.0
-    costs = np.empty(DIRECTIONS)
-    centres = np.empty((DIRECTIONS, 2))
-    for k in range(DIRECTIONS):
-        costs[k], centres[k] = _rect_cost(pts, outline.origin, np.pi * k / DIRECTIONS - yaw_offset,
-                                          (length, width), (left, right),
-                                          (outline.truncated_left, outline.truncated_right), tol,
-                                          (outline.reach_left, outline.reach_right))
+    yaws = np.pi * np.arange(DIRECTIONS) / DIRECTIONS - yaw_offset
+    costs, centres = _rect_costs(pts, outline.origin, yaws, np.tile([length, width], (DIRECTIONS, 1)),
+                                 (left, right), (outline.truncated_left, outline.truncated_right), tol,
+                                 (outline.reach_left, outline.reach_right))
     return costs, centres
 
 
