@@ -22,10 +22,9 @@ re-expressed from its anchor, so a loop closure moves it with the map.
   (`confusion_ratio`), a sighting nearer a confirmed object of another class than to the same-class object
   or candidate it would join is that object misclassified and dropped; an elongated object's sightings carry
   their placements for every direction of its length axis, fused over the sightings by `footprint`),
-  confirmed objects refined by a
-  robust running mean of their sightings (`memory.refine_positions`; the anchor is updated with the
-  refined pose, so a re-anchoring keeps it), and negative evidence removing objects that should have
-  been seen but were not (`evidence`; `removed()` lists them).
+  confirmed objects refined by a robust running mean of their sightings (`memory.refine_positions`; the
+  anchor is updated with the refined pose, so a re-anchoring keeps it), and negative evidence removing
+  objects that should have been seen but were not (`evidence`; `removed()` lists them).
 """
 
 from __future__ import annotations
