@@ -62,10 +62,6 @@ class JointFootprint:
         self.weight += w
         self.xy += (w / self.weight)[:, None] * d
 
-    @property
-    def empty(self) -> bool:
-        return not self.weight.any()
-
     def direction(self) -> int:
         """Index of the direction of least summed cost."""
         return int(np.argmin(self.cost))
