@@ -492,7 +492,7 @@ def rect_hypotheses(outline: Outline, length: float, width: float, size_toleranc
 
 def rect_centre(outline: Outline, length: float, width: float, size_tolerance: float = 0.0) -> np.ndarray:
     """Centre of an elongated object: the best-fitting placement of the prior rectangle (see module doc);
-    `size_tolerance`: see `_rect_cost` (applied to outlines that reach the object's ends: LiDAR
+    `size_tolerance`: see `_rect_costs` (applied to outlines that reach the object's ends: LiDAR
     silhouettes, whose points are not cut to the box core)."""
     costs, centres = rect_hypotheses(outline, length, width, size_tolerance)
     return centres[int(np.argmin(costs))]

@@ -573,12 +573,13 @@ class SemanticMemory:
             return None
         if sightings[0].class_id in self._dynamic:
             return None
-        with_h = [o for o in sightings if o.hypotheses is not None]
-        if not with_h or sum(o.weight for o in with_h) <= 0:
+        placed = [(o.hypotheses, o.weight) for o in sorted(sightings, key=lambda o: o.stamp_ns)
+                  if o.hypotheses is not None]
+        if not placed or sum(w for _, w in placed) <= 0:
             return None
-        fp = JointFootprint(len(with_h[0].hypotheses.cost), cfg.refine_huber_m)  # type: ignore[union-attr]
-        for o in sorted(with_h, key=lambda o: o.stamp_ns):
-            fp.add(o.hypotheses, o.weight)  # type: ignore[arg-type]
+        fp = JointFootprint(len(placed[0][0].cost), cfg.refine_huber_m)
+        for h, w in placed:
+            fp.add(h, w)
         return fp
 
     def insert(self, obj: ConfirmedObject) -> int:
