@@ -127,6 +127,7 @@ def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool,
                      "early_n": early["n"], "early_rmse_m": early["rmse_m"],
                      "early_median_m": early["median_m"],
                      "closure_max_moved_m": early["max_moved_m"],
+                     "footprints": res["static"]["footprints"],
                      "pass": res["bar"]["pass"], "wall_s": info["wall_s"], "run_dir": str(run_dir),
                      "depth_scale": info["semantic"].get("depth_scale")})
     return rows
@@ -183,6 +184,14 @@ def main(argv: list[str] | None = None) -> int:
     results = args.out / f"results-{args.world}-{_variant(args.lidar, args.boxes)}.json"
     results.write_text(json.dumps(rows, indent=2))
     print(table(rows))
+    print("\npublished footprints of elongated objects: direction error median / max [deg], length error "
+          "median [m] (signed) / max |error| [m]")
+    for r in rows:
+        fp = r["footprints"]
+        if fp["n"]:
+            print(f"  {r['world']} seed {r['seed']} {r['mode']}: {fp['n']} objects, "
+                  f"{fp['orientation_median_deg']:.1f} / {fp['orientation_max_deg']:.1f} deg, "
+                  f"{fp['length_error_median_m']:+.2f} / {fp['length_abs_error_max_m']:.2f} m")
     print("\nobjects confirmed before the first loop closure, final-map RMSE and median error [m] "
           "(anchored vs frozen):")
     for r in rows:

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from graphmap.errors import ConfigError
 
@@ -111,6 +111,18 @@ class Centre(_Section):
     # an elongated object's orientation is the one its sightings agree on (summed fit costs per direction of
     # its length axis), its position the mean of their placements at that direction (`semantic/footprint.py`)
     joint_orientation: bool
+    # ... and its length: each sighting also places the rectangle at these multiples of the prior's length
+    # (must hold 1.0: a sighting's own centre keeps the prior's), every one costing this much [m] per unit
+    # of |log multiple| over the fit (the prior is a prior); [1.0]: the prior's length only
+    length_scales: list[float] = Field(min_length=1)
+    length_penalty_m: float = Field(ge=0)
+
+    @field_validator("length_scales")
+    @classmethod
+    def _holds_the_prior(cls, v: list[float]) -> list[float]:
+        if any(x <= 0 for x in v) or not any(abs(x - 1.0) < 1e-9 for x in v):
+            raise ValueError("length_scales must be positive and hold 1.0 (the prior's length)")
+        return v
 
 
 class LidarFusion(_Section):

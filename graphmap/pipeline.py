@@ -280,7 +280,9 @@ def write_outputs(out_dir: Path, cfg: Config, slam: Slam, odom: Trajectory,
     write_map_server(out_dir / "map", trinary, grid.resolution, grid.origin, occupancy.occupied_thresh,
                      occupancy.free_thresh)
     write_map_png(out_dir / "map.png", trinary, grid.resolution, grid.origin, trajectory.poses[:, :2],
-                  keyframes.poses[:, :2], objects=[(o.x, o.y, f"{o.class_id} {o.hits}") for o in objects])
+                  keyframes.poses[:, :2], objects=[(o.x, o.y, f"{o.class_id} {o.hits}") for o in objects],
+                  footprints=[(o.x, o.y, f.yaw, f.length, f.width) for o in objects
+                              if (f := o.footprint) is not None])
     write_g2o(out_dir / "graph.g2o", graph_as_g2o(slam.graph))
     slam.save(out_dir / STATE_FILE)
     files = ["trajectory.tum", "keyframes.tum", "map.pgm", "map.yaml", "map.png", "graph.g2o", STATE_FILE]

@@ -42,6 +42,8 @@ def test_file_then_set_overrides(tmp_path: Path):
         ("semantic.depth.min_m=6", "semantic.depth"),
         ("topics.scan=5", "topics.scan"),
         ("bogus.key=1", "bogus: unknown key"),
+        ("semantic.centre.length_scales=[1.1, 1.2]", "semantic.centre.length_scales"),  # no 1.0 (the prior)
+        ("semantic.centre.length_scales=[1.0, -1.0]", "semantic.centre.length_scales"),
     ],
 )
 def test_bad_values_name_the_key(override: str, named: str):

@@ -198,6 +198,8 @@ def test_linger_unknown_when_walker_is_still_there():
                    "speed_mps": 1}]}, "objects[0].path"),
     ({"objects": {"id": 1}}, "objects"),
     ([], "top level"),
+    ({"objects": [{"id": 1, "class": "tv", "x": 0, "y": 0, "shape": "box", "size": [1.2]}]},
+     "objects[0].size"),
 ])
 def test_malformed_ground_truth_names_file_and_field(tmp_path, doc, field):
     p = write(tmp_path / "bad_gt.json", doc)
@@ -212,6 +214,9 @@ def test_malformed_ground_truth_names_file_and_field(tmp_path, doc, field):
     (est_doc([{"class": "chair", "x": 0, "y": 0}]), "'id'"),
     (est_doc([], removed=[est_obj(0, "person", 0, 0)]), "removed_ns"),
     (est_doc([], frame_id="odom"), "frame_id"),
+    (est_doc([est_obj(0, "tv", 0, 0, footprint={"yaw": 0.1, "length": 1.0})]),
+     "objects[0].footprint: missing field 'width'"),
+    (est_doc([est_obj(0, "tv", 0, 0, footprint=[0.1, 1.0, 0.2])]), "objects[0].footprint"),
 ])
 def test_malformed_estimates_name_file_and_field(tmp_path, doc, field):
     p = tmp_path / "objects.json"
@@ -270,3 +275,27 @@ def test_unobservable_truths_count_neither_way(tmp_path):
     assert everything["static"]["overall"]["fn"] == 2 and everything["static"]["overall"]["tp"] == 2
     with pytest.raises(InputError, match=r"objects\[0\].*observable"):
         load_ground_truth(write(tmp_path / "bad.json", gt_doc([gt_obj(0, "chair", 0, 0, observable="no")])))
+
+
+def test_footprints_of_elongated_objects_are_scored(tmp_path):
+    """Direction of the length axis modulo 180 deg (a table at 175 deg is 5 deg off one at 0 deg) and the
+    length; round truths (chairs) and estimates without a footprint are not scored."""
+    gt = write(tmp_path / "gt.json", gt_doc([
+        gt_obj(0, "dining table", 0.0, 0.0, yaw=np.radians(3.0), shape="box", size=[1.6, 0.9, 0.75]),
+        gt_obj(1, "tv", 4.0, 0.0, yaw=np.radians(90.0), shape="box", size=[1.2, 0.2, 1.1]),
+        gt_obj(2, "chair", 0.0, 4.0, shape="circle", size=[0.5, 0.5, 0.9]),
+        gt_obj(3, "couch", 4.0, 4.0, shape="box", size=[2.0, 0.9, 0.8])]))
+    est = write(tmp_path / "objects.json", est_doc([
+        est_obj(0, "dining table", 0.05, 0.0,
+                footprint={"yaw": np.radians(-2.0), "length": 1.5, "width": 0.85}),
+        est_obj(1, "tv", 4.0, 0.05, footprint={"yaw": np.radians(-89.0), "length": 1.4, "width": 0.2}),
+        est_obj(2, "chair", 0.0, 4.0),
+        est_obj(3, "couch", 4.0, 4.0)]))
+    fp = evaluate_objects(load_estimates(est), load_ground_truth(gt))["static"]["footprints"]
+    assert fp["n"] == 2
+    assert fp["orientation_median_deg"] == pytest.approx(3.0)  # 5 and 1 deg
+    assert fp["orientation_max_deg"] == pytest.approx(5.0)
+    assert fp["length_error_median_m"] == pytest.approx(0.05)  # -0.1 and +0.2
+    assert fp["length_abs_error_max_m"] == pytest.approx(0.2)
+    report = format_eval(evaluate_objects(load_estimates(est), load_ground_truth(gt)))
+    assert "direction off by 3.0 deg" in report

@@ -115,3 +115,20 @@ def test_fast_renderer_equals_reference_on_random_scans():
     assert hit.sum() > 50
     np.testing.assert_array_equal(f2.reshape(shape), free)
     np.testing.assert_array_equal(h2.reshape(shape), hit)
+
+
+def test_map_png_outlines_object_footprints(tmp_path):
+    """A footprint (x, y, yaw, length, width) is drawn as its rectangle: the corner of a 2 x 1 m table turned
+    by 90 deg is coloured, the same corner unturned stays free space."""
+    import cv2
+
+    tri = np.zeros((100, 100), np.int8)  # 5 x 5 m of free space at 0.05 m, origin (0, 0)
+    png = write_map_png(tmp_path / "map.png", tri, 0.05, (0.0, 0.0), scale=1,
+                        footprints=[(2.5, 2.5, np.pi / 2, 2.0, 1.0)])
+    img = cv2.imread(str(png))
+
+    def px(x: float, y: float) -> np.ndarray:
+        return img[int(round(100 - y / 0.05)), int(round(x / 0.05))]
+
+    assert tuple(px(2.0, 3.5)) != tuple(px(1.0, 1.0))  # corner (-0.5, +1.0) of the turned rectangle
+    assert tuple(px(1.5, 3.0)) == tuple(px(1.0, 1.0))  # corner (-1.0, +0.5) of the unturned one: free

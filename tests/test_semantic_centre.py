@@ -307,3 +307,22 @@ def test_nanquantile_columns_is_numpys_nanquantile(q: float):
     block[rng.random(block.shape) < 0.3] = np.nan
     block[:-1, 7] = np.nan  # a column with a single value
     assert np.array_equal(nanquantile_columns(block, q), np.nanquantile(block, q, axis=0))
+
+
+def test_an_object_behind_an_occluder_is_seen_on_both_its_sides():
+    """A TV half hidden by a plant in front of its middle: behind the plant the TV shows left and right of
+    it; both parts are one surface (its plane continued across the plant), not only the one nearer the box
+    centre."""
+    tv = prism("tv", 4.4, 0.0, np.pi / 2, "box", 1.4, 0.25, 1.15, oid=0)
+    plant = prism("potted plant", 3.3, 0.0, 0.0, "circle", 0.5, 0.5, 1.25, oid=1)
+    pose = np.array([0.0, 0.0, 0.0])
+    dets, depth, info = camera_frame([tv, plant], pose)
+    by_class = {d.class_id: d for d in dets.detections}
+    args = (CAM.k, (1.0, 1.0), t_base_optical(), 0.8, 0.2)
+    p, t = by_class["potted plant"], by_class["tv"]
+    front = surface_outline(depth.depth_m, (p.cx, p.cy, p.w, p.h), *args, 0.72, CAM.width)
+    behind = surface_outline(depth.depth_m, (t.cx, t.cy, t.w, t.h), *args, 1.17, CAM.width, occluders=[front])
+    assert behind is not None
+    y = behind.points[:, 1]
+    assert (y > 0.3).sum() >= 5 and (y < -0.3).sum() >= 5  # both sides of the plant's shadow
+    assert np.all(np.abs(behind.points[:, 0] - 4.275) < 0.02)  # on the TV's face

@@ -108,7 +108,7 @@ def _obs(t_s: float, h: FootprintHypotheses) -> ObjectObservation:
 def test_memory_promotes_and_refines_at_the_agreed_orientation(joint: bool, refine: bool):
     flags = [f"semantic.centre.joint_orientation={str(joint).lower()}",
              f"semantic.refine_positions={str(refine).lower()}"]
-    cfg = load_config(overrides=["semantic.mode=graphmap", *flags])
+    cfg = load_config(overrides=["semantic.mode=graphmap", "semantic.centre.length_scales=[1.0]", *flags])
     joint = joint and refine  # a refinement: frozen objects keep the mean of their promoting sightings
     mem = SemanticMemory(cfg.semantic)
     views = [two_way(3, i % 5 < 3) for i in range(30)]
@@ -124,9 +124,41 @@ def test_memory_promotes_and_refines_at_the_agreed_orientation(joint: bool, refi
     o = mem.get(oid)
     err = np.hypot(o.x - TRUE[0], o.y - TRUE[1])
     assert (err < 1e-9) if joint else (err > 0.05)
+    prior = cfg.semantic.prior("dining table")
+    if joint:
+        assert o.footprint is not None
+        assert (o.footprint.yaw, o.footprint.length, o.footprint.width) == pytest.approx(
+            (3 * np.pi / DIRECTIONS, prior.length, prior.width))
+    else:
+        assert o.footprint is None
+    assert mem.objects()[0].footprint == o.footprint
     if joint:  # re-anchored 1 m along x: the placements move with it (or the next sighting pulls it back)
         mem.move(oid, o.x + 1.0, o.y)
         h = two_way(3, False)
         mem.update([_obs(5.0, FootprintHypotheses(h.cost, h.centre + [1.0, 0.0]))])
         o = mem.get(oid)
         assert (o.x, o.y) == pytest.approx((TRUE[0] + 1.0, TRUE[1]))
+
+
+def test_views_along_a_long_tv_agree_on_its_length():
+    """Office seed 4's 1.42 m TV (prior 1.0 x 0.2) seen end-first while walking towards it: placed at the
+    prior's length from its near end every view lands ~0.2 m short along it; the far end's bearing says
+    where it ends, and the sightings' summed costs over length multiples agree on ~1.4 x the prior."""
+    truth, yaw = np.array([7.38, 11.54]), 1.569
+    tv = prism("tv", *truth, yaw, "box", 1.42, 0.26, 1.12)
+    scales = load_config().semantic.centre.length_scales
+    prior_only, free = JointFootprint(DIRECTIONS, 0.1), JointFootprint(DIRECTIONS, 0.1, scales, 0.2)
+    for y in np.arange(7.3, 8.65, 0.1):
+        pose = np.array([8.5, y, 1.57])
+        outline = outline_of([tv], pose, 1.0, 0.2)
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        for fp, sc in ((prior_only, [1.0]), (free, scales)):
+            cost, centres = rect_hypotheses(outline, 1.0, 0.2, 0.3, float(pose[2]), sc, 0.05)
+            fp.add(FootprintHypotheses(cost, centres @ np.array([[c, -s], [s, c]]).T + pose[:2]))
+    err_prior = np.linalg.norm(np.array(prior_only.position()) - truth)
+    err_free = np.linalg.norm(np.array(free.position()) - truth)
+    assert err_prior > 0.12
+    assert err_free < 0.06
+    axis, length, width = free.rectangle()
+    assert length == pytest.approx(1.4, abs=0.1) and width == 0.2
+    assert abs(axis - (yaw - np.pi)) < np.radians(5)  # the axis' direction in [-pi/2, pi/2)

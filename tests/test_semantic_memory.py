@@ -174,7 +174,8 @@ def test_json_round_trip():
     data = json.loads(json.dumps(objects_to_json(mem.objects(), 42)))
     assert data["frame_id"] == "map" and data["stamp_ns"] == 42
     assert set(data["objects"][0]) == {"id", "class", "x", "y", "yaw", "confidence", "hits", "first_seen_ns",
-                                       "last_seen_ns", "confirmed_ns", "anchor"}
+                                       "last_seen_ns", "confirmed_ns", "anchor", "footprint"}
+    assert data["objects"][0]["footprint"] is None  # round objects have none
     assert data["objects"][0]["confirmed_ns"] == 1 * NS  # promoted at the 10th sighting
     assert data["objects"][0]["anchor"] is None
     assert data["objects"][1]["anchor"] == {"keyframe": 12, "relative": [0.5, -0.25, 1.0]}
@@ -184,6 +185,11 @@ def test_json_round_trip():
     for o in back:
         restored.insert(o)
     assert objects_to_json(restored.objects(), 42) == data
+    data["objects"][1]["footprint"] = {"yaw": -0.5, "length": 1.5, "width": 0.85}  # kept as is when restored
+    again = memory()
+    for o in objects_from_json(data):
+        again.insert(o)
+    assert objects_to_json(again.objects(), 42) == data
 
 
 def test_candidate_next_to_a_confirmed_object_is_merged_not_duplicated():

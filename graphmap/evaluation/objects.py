@@ -63,6 +63,7 @@ class TrueObject:
     t_start_ns: int | None = None
     t_end_ns: int | None = None
     observable: bool = True
+    size: tuple[float, float] | None = None  # footprint length >= width [m] along / across yaw, when known
 
     def positions(self, t_ns: np.ndarray) -> np.ndarray:
         """(N, 2) positions at stamps (no bounds check against the time span)."""
@@ -107,6 +108,7 @@ class EstimatedObject:
     removed_ns: int | None = None
     in_final_map: bool = True
     map_stamp_ns: int | None = None
+    footprint: tuple[float, float, float] | None = None  # (yaw of the length axis, length, width)
 
 
 # ---------------------------------------------------------------------------------------------- loading
@@ -211,7 +213,7 @@ def load_ground_truth(path: str | Path) -> list[TrueObject]:
         if not isinstance(observable, bool):
             raise f.fail("observable", "expected true or false")
         if static:
-            out.append(TrueObject(ident, cls, x, y, yaw, observable=observable))
+            out.append(TrueObject(ident, cls, x, y, yaw, observable=observable, size=_size(f, item)))
             continue
         raw_path = item.get("path") or []
         if not isinstance(raw_path, list) or not all(
@@ -233,6 +235,31 @@ def load_ground_truth(path: str | Path) -> list[TrueObject]:
         pts = tuple((float(a), float(b)) for a, b in raw_path)
         out.append(TrueObject(ident, cls, x, y, yaw, False, pts, speed, t_start, t_end))
     return out
+
+
+def _size(f: _Fields, item: dict[str, Any]) -> tuple[float, float] | None:
+    """A truth's optional `size` [length, width, ...] (length along its yaw), when it is a box."""
+    size = item.get("size")
+    if size is None or item.get("shape", "box") != "box":
+        return None
+    if not (isinstance(size, list) and len(size) >= 2 and all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+            for v in size)):
+        raise f.fail("size", "expected [length, width, ...] in metres")
+    return float(size[0]), float(size[1])
+
+
+def _footprint(f: _Fields, item: dict[str, Any]) -> tuple[float, float, float] | None:
+    """An estimate's optional `footprint` {yaw, length, width}."""
+    fp = item.get("footprint")
+    if fp is None:
+        return None
+    if not isinstance(fp, dict):
+        raise f.fail("footprint", "expected {yaw, length, width} or null")
+    g = _Fields(f.path, f"{f.where}.footprint", fp)
+    yaw, length, width = (g.num(k, required=True) for k in ("yaw", "length", "width"))
+    assert yaw is not None and length is not None and width is not None
+    return yaw, length, width
 
 
 def load_estimates(path_or_run_dir: str | Path, expected_frame: str | None = "map") -> list[EstimatedObject]:
@@ -268,7 +295,7 @@ def load_estimates(path_or_run_dir: str | Path, expected_frame: str | None = "ma
             out.append(EstimatedObject(
                 f.ident(), f.cls(), x, y, f.num("yaw"), f.num("confidence"),
                 None if hits is None else int(hits), f.stamp("first_seen_ns"), f.stamp("last_seen_ns"),
-                f.stamp("confirmed_ns"), removed_ns if gone else None, not gone, stamp,
+                f.stamp("confirmed_ns"), removed_ns if gone else None, not gone, stamp, _footprint(f, item),
             ))
     return out
 
@@ -460,6 +487,7 @@ def evaluate_objects(estimates: Sequence[EstimatedObject], truths: Sequence[True
     static["unmatched_est"] = [{"est_id": e.id, "class": e.cls} for e in static_e if id(e) not in matched]
     static["unobservable_true"] = len(unobservable)
     static["ignored_estimates"] = len(ignored)
+    static["footprints"] = _footprint_errors([(e, matched[id(e)][0]) for e in static_e if id(e) in matched])
 
     dyn_objects = []
     for t in dynamic_t:
@@ -511,6 +539,25 @@ def evaluate_objects(estimates: Sequence[EstimatedObject], truths: Sequence[True
     }
 
 
+ELONGATED = 1.25  # a truth longer than this times its width has a direction to score
+
+
+def _footprint_errors(pairs: Sequence[tuple[EstimatedObject, TrueObject]]) -> dict[str, Any]:
+    """Published footprints of matched elongated truths of known size: the error of the length axis'
+    direction (modulo 180 deg) and of the length."""
+    rows = [(e.footprint, t) for e, t in pairs if e.footprint is not None and t.size is not None
+            and t.size[0] >= ELONGATED * t.size[1]]
+    turn = np.array([abs((fp[0] - t.yaw + 0.5 * np.pi) % np.pi - 0.5 * np.pi) for fp, t in rows])
+    length = np.array([fp[1] - t.size[0] for fp, t in rows if t.size is not None])
+    if not rows:
+        return {"n": 0, "orientation_median_deg": None, "orientation_max_deg": None,
+                "length_error_median_m": None, "length_abs_error_max_m": None}
+    return {"n": len(rows), "orientation_median_deg": float(np.degrees(np.median(turn))),
+            "orientation_max_deg": float(np.degrees(np.max(turn))),
+            "length_error_median_m": float(np.median(length)),
+            "length_abs_error_max_m": float(np.max(np.abs(length)))}
+
+
 # ------------------------------------------------------------------------------------------ formatting
 
 
@@ -543,6 +590,12 @@ def format_eval(result: dict[str, Any]) -> str:
     if st.get("unobservable_true"):
         out.append(f"not counted: {st['unobservable_true']} true objects never in view (observable: false), "
                    f"{st['ignored_estimates']} estimates paired with them")
+    fp = st.get("footprints") or {}
+    if fp.get("n"):
+        out.append(f"footprints of {fp['n']} elongated objects: direction off by "
+                   f"{fp['orientation_median_deg']:.1f} deg (median, max {fp['orientation_max_deg']:.1f}), "
+                   f"length off by {fp['length_error_median_m']:+.2f} m (median, max "
+                   f"|{fp['length_abs_error_max_m']:.2f}| m)")
     bar = result["bar"]
     out.append(f"Bar (F1 >= {bar['f1_min']}, RMSE <= {bar['rmse_max_m']} m, "
                f"duplicates <= {bar['duplicates_max']}): "

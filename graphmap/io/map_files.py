@@ -91,9 +91,11 @@ def write_map_png(
     path: Path, trinary: np.ndarray, resolution: float, origin: tuple[float, float],
     trajectory_xy: np.ndarray | None = None, keyframes_xy: np.ndarray | None = None, scale: int = 2,
     objects: list[tuple[float, float, str]] | None = None,
+    footprints: list[tuple[float, float, float, float, float]] | None = None,
 ) -> Path:
     """A picture of the map (black walls, white free space, grey unknown) with the trajectory drawn on it and,
-    like the paper's RViz view, a marker per object labelled (e.g. with class and hits)."""
+    like the paper's RViz view, a marker per object labelled (e.g. with class and hits); `footprints`
+    (x, y, yaw, length, width) are outlined."""
     grey = trinary_to_pgm(trinary)
     img = cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
     img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
@@ -109,6 +111,11 @@ def write_map_png(
     if keyframes_xy is not None:
         for x, y in to_px(keyframes_xy):
             cv2.circle(img, (int(x), int(y)), 2, (200, 120, 0), -1, cv2.LINE_AA)
+    for x, y, yaw, length, width in footprints or []:
+        c, s = np.cos(yaw), np.sin(yaw)
+        local = 0.5 * np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * [length, width]
+        corners = np.array([[x, y]]) + local @ np.array([[c, s], [-s, c]])
+        cv2.polylines(img, [to_px(corners)], True, (230, 90, 20), 1, cv2.LINE_AA)
     for x, y, label in objects or []:
         (px, py), = to_px(np.array([[x, y]]))
         half = max(3, int(0.15 / resolution * scale))

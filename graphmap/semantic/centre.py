@@ -10,7 +10,8 @@ Per detection:
    object, background seen beside it (the wall behind a plant, a table behind a chair) is dropped, as are
    depths farther than the prior's diagonal (+ band) behind the nearest. When that run is the surface of
    another detection of the frame (a larger overlapping box of another class: a table in front of a
-   chair), the pixels at and in front of it are masked and the object is looked for behind.
+   chair), the pixels at and in front of it are masked and the object is looked for behind -- on both
+   sides of it where the surface behind continues as one plane (`same_surface`: a TV behind a plant).
 2. `footprint_centre`: near-round priors (length / width < 1.25: chair, person, plant) use a circle: the
    visible surface on the box-centre ray pushed back by half the visible width (the box's angular extent at
    the centre range), bounded by the prior's half width and half length; a box cut by the image border fits a
@@ -37,13 +38,16 @@ Per detection:
 Geometry is planar in base_link (x forward, y left), rays from the optical centre. Errors left: the prior
 size vs the true size on the hidden side (a 1.2 x 0.7 table with the 1.5 x 0.85 prior: up to 0.15 m; less
 on sides a silhouette measures), which sightings from several viewpoints average (the confirmed object's
-running mean, `memory`); a single oblique view that fits the prior better turned by 90 deg, which the
-sightings' summed costs per direction overrule (`footprint`).
+running mean, `memory`) and, for objects longer than their prior, the lengths their sightings agree on
+(`rect_hypotheses` with `length_scales`, fused in `footprint`; shorter ones stay: a rectangle shorter than
+the object is hardly penalised); a single oblique view that fits the prior better turned by 90 deg, which
+the sightings' summed costs per direction overrule (`footprint`).
 The depth rows assume objects are roughly vertical prisms (furniture seen from a low camera).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -181,7 +185,21 @@ def _behind_occluder(depth_m: np.ndarray, window: tuple[float, float, float, flo
     if len(z) == 0:
         return cols, z
     seg = centre_segment(cols, z, centre_col, jump_m)
-    return cols[seg], z[seg]
+    keep = seg | same_surface(cols, z, seg)
+    return cols[keep], z[keep]
+
+
+def same_surface(cols: np.ndarray, z: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """Columns outside the run `seg` on the continuation of its surface (its plane: 1 / depth affine in the
+    column, within SAME_SURFACE_M + 3 sigma of the depth noise): the object seen on the occluder's other
+    side too (a TV half hidden behind a plant in front of its middle)."""
+    if seg.sum() < 3 or seg.all():
+        return np.zeros(len(z), bool)
+    slope, icpt = np.polyfit(cols[seg].astype(float), 1.0 / z[seg], 1)
+    inv = slope * cols + icpt
+    with np.errstate(divide="ignore", invalid="ignore"):
+        expected = np.where(inv > 0, 1.0 / inv, np.inf)
+    return ~seg & (np.abs(z - expected) <= SAME_SURFACE_M + 3 * 0.002 * z ** 2)
 
 
 def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float], k: np.ndarray,
@@ -473,21 +491,26 @@ def _box_edge_point(outline: Outline) -> np.ndarray:
 
 
 def rect_hypotheses(outline: Outline, length: float, width: float, size_tolerance: float = 0.0,
-                    yaw_offset: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                    yaw_offset: float = 0.0, length_scales: Sequence[float] = (1.0,),
+                    length_penalty_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The prior rectangle placed against the outline for each of `DIRECTIONS` directions of its length
     axis, theta_k = k pi / DIRECTIONS - `yaw_offset` in base_link (k pi / DIRECTIONS in a frame rotated by
     `yaw_offset`, e.g. the map's with the base yaw: sightings from several viewpoints then share the
-    directions): (costs (DIRECTIONS,) [m], centres (DIRECTIONS, 2) in base_link). See the module doc."""
+    directions), and for each of `length_scales` x the prior's length (the fit cost plus `length_penalty_m`
+    x |log scale|): (costs (S * DIRECTIONS,) [m], centres (S * DIRECTIONS, 2) in base_link), hypothesis
+    s * DIRECTIONS + k for scale s and direction k. See the module doc."""
     left, right = outline.bearing_left, outline.bearing_right  # left > right (y left)
     pts = outline.points
     if outline.truncated_left != outline.truncated_right and outline.columns is not None:
         pts = np.vstack([pts, _box_edge_point(outline)])  # a camera outline stops at the box core
     tol = size_tolerance if outline.ends_seen else 0.0
-    yaws = np.pi * np.arange(DIRECTIONS) / DIRECTIONS - yaw_offset
-    costs, centres = _rect_costs(pts, outline.origin, yaws, np.tile([length, width], (DIRECTIONS, 1)),
-                                 (left, right), (outline.truncated_left, outline.truncated_right), tol,
+    scales = np.asarray(length_scales, float)
+    yaws = np.tile(np.pi * np.arange(DIRECTIONS) / DIRECTIONS - yaw_offset, len(scales))
+    ext = np.repeat(np.stack([scales * length, np.full(len(scales), width)], axis=1), DIRECTIONS, axis=0)
+    costs, centres = _rect_costs(pts, outline.origin, yaws, ext, (left, right),
+                                 (outline.truncated_left, outline.truncated_right), tol,
                                  (outline.reach_left, outline.reach_right))
-    return costs, centres
+    return costs + length_penalty_m * np.repeat(np.abs(np.log(scales)), DIRECTIONS), centres
 
 
 def rect_centre(outline: Outline, length: float, width: float, size_tolerance: float = 0.0) -> np.ndarray:

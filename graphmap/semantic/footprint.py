@@ -10,11 +10,15 @@ robust running mean of the centres placed at that direction (`JointFootprint`). 
 the direction of least summed cost: every sighting counts at the orientation all of them agree on best. A
 sighting's cost counts as its excess over its own best fit, capped at `VOTE_CAP_M`: a soft vote, so a few
 views whose outline is not the object's alone (cost high everywhere but one odd direction) cannot outvote
-the rest.
+the rest. With `centre.length_scales` the hypotheses are directions x lengths (multiples of the prior's): a
+view's far end bearing says where a table or TV longer than the prior ends, which the prior-length
+placement from its near end cannot follow. The agreed hypothesis is the object's published footprint
+(`rectangle`: the direction of its length axis, its length, the prior's width).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,14 +45,20 @@ class FootprintHypotheses:
 
 
 class JointFootprint:
-    """Summed (capped) fit-cost excesses and per-direction Huber running means of the centres of an
-    object's sightings."""
+    """Summed (capped) fit-cost excesses and per-hypothesis Huber running means of the centres of an
+    object's sightings. Hypothesis h is the rectangle of length `lengths[h // directions]` and `width`
+    [m] with its length axis at theta = pi (h % directions) / directions in the map."""
 
-    def __init__(self, directions: int, huber_m: float) -> None:
+    def __init__(self, directions: int, huber_m: float, lengths: Sequence[float] = (1.0,),
+                 width: float = 1.0) -> None:
         self.huber_m = huber_m
-        self.cost = np.zeros(directions)
-        self.xy = np.zeros((directions, 2))
-        self.weight = np.zeros(directions)
+        self.directions = directions
+        self.lengths = tuple(float(v) for v in lengths)
+        self.width = float(width)
+        n = directions * len(self.lengths)
+        self.cost = np.zeros(n)
+        self.xy = np.zeros((n, 2))
+        self.weight = np.zeros(n)
 
     def add(self, h: FootprintHypotheses, weight: float = 1.0) -> None:
         """Fold in one sighting (its weight: how much of the object it saw)."""
@@ -63,14 +73,22 @@ class JointFootprint:
         self.xy += (w / self.weight)[:, None] * d
 
     def direction(self) -> int:
-        """Index of the direction of least summed cost."""
+        """Index of the hypothesis of least summed cost."""
         return int(np.argmin(self.cost))
 
     def position(self) -> tuple[float, float]:
-        """The mean centre at the agreed direction."""
+        """The mean centre at the agreed hypothesis."""
         x, y = self.xy[self.direction()]
         return float(x), float(y)
 
+    def rectangle(self) -> tuple[float, float, float]:
+        """The agreed footprint: (yaw of its length axis in the map in [-pi/2, pi/2) [rad], length, width
+        [m])."""
+        h = self.direction()
+        theta = np.pi * (h % self.directions) / self.directions
+        yaw = (theta + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+        return float(yaw), self.lengths[h // self.directions], self.width
+
     def shift(self, dx: float, dy: float) -> None:
-        """Move every direction's mean with the object (re-anchoring after an optimisation)."""
+        """Move every hypothesis' mean with the object (re-anchoring after an optimisation)."""
         self.xy += (dx, dy)

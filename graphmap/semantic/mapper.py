@@ -38,8 +38,8 @@ from graphmap.config import Semantic
 from graphmap.geometry import se2_between, se2_compose
 from graphmap.records import CameraInfo, Depth, Detection, Detections, Scan
 from graphmap.semantic.anchors import KeyframeSightings
-from graphmap.semantic.centre import (ROUND_RATIO, Outline, footprint_centre, rect_hypotheses, scale_outline,
-                                      surface_outline, surface_range)
+from graphmap.semantic.centre import (DIRECTIONS, ROUND_RATIO, Outline, footprint_centre, rect_hypotheses,
+                                      scale_outline, surface_outline, surface_range)
 from graphmap.semantic.evidence import NegativeEvidence, expected_visible
 from graphmap.semantic.filters import filter_by_confidence, suppress_near_duplicates
 from graphmap.semantic.footprint import FootprintHypotheses
@@ -318,10 +318,16 @@ class SemanticMapper:
                     continue
             hypotheses = None
             if elongated and cfg.centre.joint_orientation and len(outline.points) >= 3:
+                scales = cfg.centre.length_scales
                 costs, centres = rect_hypotheses(outline, prior.length, prior.width,
-                                                 cfg.centre.size_tolerance, yaw_offset=float(base_pose[2]))
+                                                 cfg.centre.size_tolerance, float(base_pose[2]), scales,
+                                                 cfg.centre.length_penalty_m)
                 hypotheses = FootprintHypotheses(costs, centres @ rot.T + base_pose[:2])
-                centre_b = centres[int(np.argmin(costs))]
+                # the sighting's own centre: its best placement at the prior's length (one view's length
+                # is ill-conditioned seen obliquely; the object's sightings agree on one, `footprint`)
+                unit = int(np.argmin(np.abs(np.asarray(scales) - 1.0)))
+                at_prior = slice(DIRECTIONS * unit, DIRECTIONS * (unit + 1))
+                centre_b = centres[at_prior][int(np.argmin(costs[at_prior]))]
             else:
                 centre_b = footprint_centre(outline, prior.length, prior.width, cfg.centre.size_tolerance)
             if centre_b is None:

@@ -39,8 +39,9 @@ from typing import Generic, TypeVar
 import numpy as np
 
 from graphmap.config import Semantic
+from graphmap.semantic.centre import DIRECTIONS
 from graphmap.semantic.footprint import JointFootprint
-from graphmap.semantic.objects import Anchor, Candidate, ConfirmedObject, ObjectObservation
+from graphmap.semantic.objects import Anchor, Candidate, ConfirmedObject, Footprint, ObjectObservation
 
 T = TypeVar("T")
 NS = 1_000_000_000
@@ -197,6 +198,7 @@ class LongTermMemory:
         self.anchors: dict[int, Anchor] = {}
         self.removed: dict[int, str] = {}
         self.footprints: dict[int, JointFootprint] = {}  # slot -> joint orientation of an elongated object
+        self.restored_footprints: dict[int, Footprint] = {}  # slot -> footprint of an object inserted as is
         self._alloc(64)
 
     def _alloc(self, cap: int) -> None:
@@ -309,6 +311,7 @@ class LongTermMemory:
         self.alive[s] = False
         self.anchors.pop(object_id, None)
         self.footprints.pop(s, None)
+        self.restored_footprints.pop(s, None)
         self.removed[object_id] = reason
         return obj
 
@@ -324,7 +327,12 @@ class LongTermMemory:
             seen_from=None if np.isnan(seen[0]) else (float(seen[0]), float(seen[1]), float(seen[2])),
             seen_range_m=None if math.isnan(rng) else rng,
             confirmed_ns=None if self.confirmed_ns[s] < 0 else int(self.confirmed_ns[s]),
-            speed_mps=None if np.isnan(self.speed[s]) else float(self.speed[s]))
+            speed_mps=None if np.isnan(self.speed[s]) else float(self.speed[s]), footprint=self.footprint(s))
+
+    def footprint(self, s: int) -> Footprint | None:
+        """The rectangle an elongated object's sightings agree on (None without a joint footprint)."""
+        fp = self.footprints.get(s)
+        return self.restored_footprints.get(s) if fp is None else Footprint(*fp.rectangle())
 
 
 class ShortTermBuffer:
@@ -577,7 +585,10 @@ class SemanticMemory:
                   if o.hypotheses is not None]
         if not placed or sum(w for _, w in placed) <= 0:
             return None
-        fp = JointFootprint(len(placed[0][0].cost), cfg.refine_huber_m)
+        prior = cfg.prior(sightings[0].class_id)
+        lengths = [prior.length * v for v in cfg.centre.length_scales]
+        assert len(placed[0][0].cost) == DIRECTIONS * len(lengths), "placements: one per direction and length"
+        fp = JointFootprint(DIRECTIONS, cfg.refine_huber_m, lengths, prior.width)
         for h, w in placed:
             fp.add(h, w)
         return fp
@@ -592,6 +603,8 @@ class SemanticMemory:
             confirmed_ns=obj.confirmed_ns, speed_mps=obj.speed_mps)
         if obj.anchor is not None:
             self.long_term.anchors[oid] = obj.anchor
+        if obj.footprint is not None:
+            self.long_term.restored_footprints[self.long_term.slot_of[oid]] = obj.footprint
         return oid
 
     def remove(self, object_id: int, reason: str) -> ConfirmedObject:
@@ -643,14 +656,16 @@ class SemanticMemory:
         names, anchors = lt.class_names, lt.anchors
         confirmed = [None if v < 0 else v for v in lt.confirmed_ns[slots].tolist()]
         speed = [None if np.isnan(v) else v for v in lt.speed[slots].tolist()]
+        shapes = [lt.footprint(s) for s in slots.tolist()]
         return [
             ConfirmedObject(id=i, class_id=names[c], x=x, y=y, yaw=yaw, confidence=cf, hits=h,
                             first_seen_ns=f, last_seen_ns=last, anchor=anchors.get(i), dynamic=dyn,
-                            seen_from=sf, seen_range_m=r, confirmed_ns=cn, speed_mps=v)
-            for i, c, x, y, yaw, cf, h, f, last, dyn, sf, r, cn, v in zip(
+                            seen_from=sf, seen_range_m=r, confirmed_ns=cn, speed_mps=v, footprint=fp)
+            for i, c, x, y, yaw, cf, h, f, last, dyn, sf, r, cn, v, fp in zip(
                 lt.ids[slots].tolist(), lt.cls[slots].tolist(), lt.x[slots].tolist(), lt.y[slots].tolist(),
                 lt.yaw[slots].tolist(), conf, hits.tolist(), lt.first_ns[slots].tolist(),
-                lt.last_ns[slots].tolist(), lt.dynamic[slots].tolist(), seen_list, rng, confirmed, speed)
+                lt.last_ns[slots].tolist(), lt.dynamic[slots].tolist(), seen_list, rng, confirmed, speed,
+                shapes)
         ]
 
     @property

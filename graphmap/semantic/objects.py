@@ -73,6 +73,17 @@ class Anchor:
 
 
 @dataclass(frozen=True, slots=True)
+class Footprint:
+    """An elongated object's footprint rectangle in the map (graphmap mode): the direction of its length axis
+    `yaw` in [-pi/2, pi/2) [rad] and its `length` x `width` [m] -- the class prior's, at the length multiple
+    its sightings agree on (`centre.length_scales`)."""
+
+    yaw: float
+    length: float
+    width: float
+
+
+@dataclass(frozen=True, slots=True)
 class ConfirmedObject:
     """A long-term object: stable id, pose in the map, hit count and mean confidence of its sightings.
 
@@ -96,6 +107,7 @@ class ConfirmedObject:
     confirmed_ns: int | None = None  # stamp of the frame it was promoted in
     # drift speed of the sightings it was promoted from (walking: > 0.3); internal, not in objects.json
     speed_mps: float | None = field(default=None, compare=False)
+    footprint: Footprint | None = None  # elongated objects whose sightings agree on one (graphmap mode)
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,6 +133,8 @@ def _object_json(o: ConfirmedObject) -> dict[str, Any]:
         "confirmed_ns": None if o.confirmed_ns is None else int(o.confirmed_ns),
         "anchor": None if o.anchor is None else
         {"keyframe": int(o.anchor.keyframe), "relative": [float(v) for v in o.anchor.relative]},
+        "footprint": None if (f := o.footprint) is None else
+        {"yaw": float(f.yaw), "length": float(f.length), "width": float(f.width)},
     }
 
 
@@ -160,8 +174,10 @@ def _object_from_json(o: dict[str, Any], dynamic_classes: Sequence[str]) -> Conf
     if a is not None:
         r = [float(v) for v in a["relative"]]
         anchor = Anchor(int(a["keyframe"]), (r[0], r[1], r[2]))
+    f = o.get("footprint")
+    footprint = None if f is None else Footprint(float(f["yaw"]), float(f["length"]), float(f["width"]))
     return ConfirmedObject(
         id=int(o["id"]), class_id=str(o["class"]), x=float(o["x"]), y=float(o["y"]), yaw=float(o["yaw"]),
         confidence=float(o["confidence"]), hits=int(o["hits"]), first_seen_ns=int(o["first_seen_ns"]),
         last_seen_ns=int(o["last_seen_ns"]), anchor=anchor, dynamic=o["class"] in dynamic_classes,
-        confirmed_ns=None if o.get("confirmed_ns") is None else int(o["confirmed_ns"]))
+        confirmed_ns=None if o.get("confirmed_ns") is None else int(o["confirmed_ns"]), footprint=footprint)
