@@ -545,13 +545,13 @@ ELONGATED = 1.25  # a truth longer than this times its width has a direction to 
 def _footprint_errors(pairs: Sequence[tuple[EstimatedObject, TrueObject]]) -> dict[str, Any]:
     """Published footprints of matched elongated truths of known size: the error of the length axis'
     direction (modulo 180 deg) and of the length."""
-    rows = [(e.footprint, t) for e, t in pairs if e.footprint is not None and t.size is not None
+    rows = [(e.footprint, t.yaw, t.size) for e, t in pairs if e.footprint is not None and t.size is not None
             and t.size[0] >= ELONGATED * t.size[1]]
-    turn = np.array([abs((fp[0] - t.yaw + 0.5 * np.pi) % np.pi - 0.5 * np.pi) for fp, t in rows])
-    length = np.array([fp[1] - t.size[0] for fp, t in rows if t.size is not None])
     if not rows:
         return {"n": 0, "orientation_median_deg": None, "orientation_max_deg": None,
                 "length_error_median_m": None, "length_abs_error_max_m": None}
+    turn = np.array([abs((fp[0] - yaw + 0.5 * np.pi) % np.pi - 0.5 * np.pi) for fp, yaw, _ in rows])
+    length = np.array([fp[1] - size[0] for fp, _, size in rows])
     return {"n": len(rows), "orientation_median_deg": float(np.degrees(np.median(turn))),
             "orientation_max_deg": float(np.degrees(np.max(turn))),
             "length_error_median_m": float(np.median(length)),

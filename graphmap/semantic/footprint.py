@@ -90,5 +90,6 @@ class JointFootprint:
         return float(yaw), self.lengths[h // self.directions], self.width
 
     def shift(self, dx: float, dy: float) -> None:
-        """Move every hypothesis' mean with the object (re-anchoring after an optimisation)."""
+        """Move every hypothesis' mean with the object (re-anchoring after an optimisation; the directions
+        stay as they are in the map: a closure's turn of the anchor keyframe is not applied to them)."""
         self.xy += (dx, dy)

@@ -330,7 +330,8 @@ class LongTermMemory:
             speed_mps=None if np.isnan(self.speed[s]) else float(self.speed[s]), footprint=self.footprint(s))
 
     def footprint(self, s: int) -> Footprint | None:
-        """The rectangle an elongated object's sightings agree on (None without a joint footprint)."""
+        """The rectangle an elongated object's sightings agree on (a restored object: the one it was saved
+        with; None for others)."""
         fp = self.footprints.get(s)
         return self.restored_footprints.get(s) if fp is None else Footprint(*fp.rectangle())
 
