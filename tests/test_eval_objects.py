@@ -278,8 +278,8 @@ def test_unobservable_truths_count_neither_way(tmp_path):
 
 
 def test_footprints_of_elongated_objects_are_scored(tmp_path):
-    """Direction of the length axis modulo 180 deg (a table at 175 deg is 5 deg off one at 0 deg) and the
-    length; round truths (chairs) and estimates without a footprint are not scored."""
+    """Direction of the length axis modulo 180 deg (a TV's axis at -89 deg is 1 deg off one at 90 deg) and
+    the length; round truths (chairs) and estimates without a footprint are not scored."""
     gt = write(tmp_path / "gt.json", gt_doc([
         gt_obj(0, "dining table", 0.0, 0.0, yaw=np.radians(3.0), shape="box", size=[1.6, 0.9, 0.75]),
         gt_obj(1, "tv", 4.0, 0.0, yaw=np.radians(90.0), shape="box", size=[1.2, 0.2, 1.1]),
