@@ -318,7 +318,8 @@ class SemanticMapper:
                     continue
             hypotheses = None
             if elongated and cfg.centre.joint_orientation and len(outline.points) >= 3:
-                scales = cfg.centre.length_scales
+                # lengths other than the prior's only count in the joint footprint, which refines objects
+                scales = cfg.centre.length_scales if cfg.refine_positions else [1.0]
                 costs, centres = rect_hypotheses(outline, prior.length, prior.width,
                                                  cfg.centre.size_tolerance, float(base_pose[2]), scales,
                                                  cfg.centre.length_penalty_m)
