@@ -60,6 +60,7 @@ ROWS_TOP, ROWS_BOTTOM = 0.05, 0.55  # rows of the box used (fractions from its t
 # an occluder at a box edge is looked for within this fraction of the box width of it (detectors' box edges
 # are off by a few % of the box size)
 EDGE_STRIP = 0.1
+DEPTH_SIGMA_PER_M2 = 0.002  # D435 RMS depth error ~ 0.002 z^2: jumps and surface continuations allow 3 sigma
 
 
 @dataclass(frozen=True)
@@ -138,7 +139,7 @@ def centre_segment(cols: np.ndarray, z: np.ndarray, centre_col: float, jump_m: f
     n = len(z)
     if n < 2:
         return np.ones(n, bool)
-    gate = jump_m + 3 * 0.002 * np.minimum(z[1:], z[:-1]) ** 2
+    gate = jump_m + 3 * DEPTH_SIGMA_PER_M2 * np.minimum(z[1:], z[:-1]) ** 2
     split = (np.abs(np.diff(z)) > gate) | (np.diff(cols) > 3)
     label = np.concatenate([[0], np.cumsum(split)])
     chosen = label[int(np.argmin(np.abs(cols - centre_col)))]
@@ -199,7 +200,7 @@ def same_surface(cols: np.ndarray, z: np.ndarray, seg: np.ndarray) -> np.ndarray
     inv = slope * cols + icpt
     with np.errstate(divide="ignore", invalid="ignore"):
         expected = np.where(inv > 0, 1.0 / inv, np.inf)
-    return ~seg & (np.abs(z - expected) <= SAME_SURFACE_M + 3 * 0.002 * z ** 2)
+    return ~seg & (np.abs(z - expected) <= SAME_SURFACE_M + 3 * DEPTH_SIGMA_PER_M2 * z ** 2)
 
 
 def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float], k: np.ndarray,
@@ -297,7 +298,7 @@ def side_end(depth_m: np.ndarray, rows: tuple[float, float], near_quantile: floa
     for c, zc in zip(cols, z):
         if not np.isfinite(zc):
             continue
-        gate = jump_m + 3 * 0.002 * min(zc, prev) ** 2
+        gate = jump_m + 3 * DEPTH_SIGMA_PER_M2 * min(zc, prev) ** 2
         if zc > prev + gate:
             return "end", None  # background beyond the end
         if zc < prev - gate:
