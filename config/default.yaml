@@ -111,6 +111,9 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
   footprint_merge: null       # null = by mode (graphmap on, paper off): a candidate whose mean lies closer than its
                               # class prior's width to a confirmed same-class object is that object (two
                               # footprints cannot overlap), not a second copy of a large object
+  distinct_in_frame: null     # null = by mode (graphmap on, paper off): two same-class detections of a frame
+                              # farther apart than the class prior's length are two objects: a confirmed
+                              # object takes only the nearer; the other feeds a candidate never merged into it
   revisit:                    # promotion over several visits (graphmap): hits of earlier visits count
     enabled: null             # null = by mode
     min_hits_per_visit: 5     # a candidate with this many hits is kept for keep_s (else candidate_expiry_s)

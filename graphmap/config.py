@@ -169,9 +169,11 @@ class Revisit(_Section):
 _MODE_DEFAULTS: dict[str, dict[str, Any]] = {
     # paper: Table I behaviour only
     "paper": {"refine_positions": False, "anchoring": "frozen", "centre": False, "lidar": False,
-              "evidence": False, "revisit": False, "confusion_ratio": 0.0, "footprint_merge": False},
+              "evidence": False, "revisit": False, "confusion_ratio": 0.0, "footprint_merge": False,
+              "distinct_in_frame": False},
     "graphmap": {"refine_positions": True, "anchoring": "anchored", "centre": True, "lidar": True,
-                 "evidence": True, "revisit": True, "confusion_ratio": 3.0, "footprint_merge": True},
+                 "evidence": True, "revisit": True, "confusion_ratio": 3.0, "footprint_merge": True,
+                 "distinct_in_frame": True},
 }
 
 
@@ -202,6 +204,7 @@ class Semantic(_Section):
     revisit: Revisit
     confusion_ratio: float = Field(ge=0)  # class vote; 0 = off (paper)
     footprint_merge: bool  # a candidate within its class prior's width of a same-class object is that object
+    distinct_in_frame: bool  # same-class detections of a frame farther apart than the prior's length: two
 
     def cutoff(self, class_id: str) -> float:
         """Confidence cutoff of one class (its override, else the global cutoff)."""
@@ -221,7 +224,8 @@ class Semantic(_Section):
         if defaults is None:
             return data  # invalid mode: reported by field validation
         out = dict(data)
-        for key in ("refine_positions", "anchoring", "confusion_ratio", "footprint_merge"):
+        for key in ("refine_positions", "anchoring", "confusion_ratio", "footprint_merge",
+                    "distinct_in_frame"):
             if out.get(key) is None:
                 out[key] = defaults[key]
         for key in ("centre", "lidar", "evidence", "revisit"):

@@ -306,3 +306,37 @@ def test_static_near_lists_confirmed_static_objects_within_the_radius():
     assert sorted(zip(names, xy.tolist())) == [("chair", [1.0, 0.0]), ("dining table", [0.0, 2.9])]
     names, xy = mem.static_near(50.0, 0.0, 3.0)
     assert names == [] and xy.shape == (0, 2)
+
+
+@pytest.mark.parametrize(("distinct", "apart", "objects"), [(True, 0.7, 2), (False, 0.7, 1), (True, 0.5, 1)])
+def test_two_same_class_detections_of_one_frame_are_two_objects(distinct: bool, apart: float, objects: int):
+    """A confirmed chair and, in each of 10 frames, it and another chair `apart` m away (inside the 0.8 m
+    reuse radius). With distinct_in_frame the confirmed chair takes only the nearer detection; the other
+    feeds a candidate, promoted as a second chair and not merged back into the first. Detections closer
+    than the chair prior's length (0.55 m) may be one chair's two boxes: both stay sightings of it."""
+    mem = memory(f"semantic.distinct_in_frame={str(distinct).lower()}")
+    confirmed(mem)
+    for i in range(10):
+        mem.update([obs(i * 0.1, x=0.02), obs(i * 0.1, x=apart)])
+    objs = sorted(mem.objects(), key=lambda o: o.x)
+    assert len(objs) == objects
+    if objects == 2:
+        assert (objs[0].id, objs[0].hits) == (7, 20) and objs[1].hits == 10
+        assert objs[1].x == pytest.approx(apart)
+        up = mem.update([obs(1.5, x=apart + 0.05)])  # seen alone: the nearest object, the new chair
+        assert up.object_ids == (objs[1].id,)
+    else:
+        assert objs[0].hits == 30 and mem.candidates == []
+
+
+def test_a_candidate_seen_beside_an_object_keeps_its_lone_sightings():
+    """Frames alternate between both chairs and the second chair alone: its lone detections (nearer the
+    candidate seen beside the confirmed chair than the chair) go to the candidate, so it is promoted
+    after 10 of its sightings within the window instead of feeding the confirmed chair."""
+    mem = memory("semantic.distinct_in_frame=true")
+    confirmed(mem)
+    for i in range(10):
+        t = i * 0.15
+        mem.update([obs(t, x=0.0), obs(t, x=0.7)] if i % 2 == 0 else [obs(t, x=0.7)])
+    objs = sorted(mem.objects(), key=lambda o: o.x)
+    assert [o.hits for o in objs] == [15, 10] and objs[1].x == pytest.approx(0.7)

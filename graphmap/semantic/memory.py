@@ -13,7 +13,10 @@ a dynamic-class object follows its latest sighting instead), `revisit` (a candid
 kept across visits and its earlier hits count towards the gate), `confusion_ratio` (class vote: a
 candidate on top of a much better supported confirmed object of another class is not promoted),
 `footprint_merge` (a candidate closer than its class prior's width to a same-class confirmed object is merged
-into it: two footprints cannot overlap, so it is that object seen ~1 m off along its length), and
+into it: two footprints cannot overlap, so it is that object seen ~1 m off along its length),
+`distinct_in_frame` (one sighting per object and frame: of two same-class observations of a frame farther
+apart than the prior's length that share their nearest object, the farther one feeds a candidate that is
+never merged into that object -- two chairs 0.7 m apart, inside the reuse radius, stay two), and
 sighting weights (`ObjectObservation.weight`: a partial view of an object counts as a hit but pulls the
 candidate mean and the running mean only by its weight, and starts no candidate), and with
 `centre.joint_orientation` a refined elongated object placed at the direction of its length axis its
@@ -463,6 +466,9 @@ class SemanticMemory:
         x = np.array([o.x for o in observations])
         y = np.array([o.y for o in observations])
         slots = lt.nearest(cls, x, y)
+        rivals: dict[int, int] = {}
+        if self.cfg.distinct_in_frame:
+            slots, rivals = self._distinct_in_frame(slots, cls, observations)
         hit = slots >= 0
         ids = np.where(hit, lt.ids[np.maximum(slots, 0)], -1).tolist()
         if hit.all():
@@ -487,6 +493,8 @@ class SemanticMemory:
                 c = self.short_term.start(int(cls[i]), o)
             else:
                 self.short_term.update(c, o)
+            if i in rivals:
+                c.distinct_from.add(rivals[i])
             if self._promotable(c) and not self._confused(c):
                 merged = self._merge_into_confirmed(c)
                 if merged is not None:
@@ -496,6 +504,33 @@ class SemanticMemory:
                     promoted.append(ids[i])
                 fresh_ids.append(ids[i])
         return FrameUpdate(tuple(ids), tuple(promoted), expired)
+
+    def _distinct_in_frame(self, slots: np.ndarray, cls: np.ndarray, obs: Sequence[ObjectObservation]
+                           ) -> tuple[np.ndarray, dict[int, int]]:
+        """One object, one sighting per frame: of same-class observations of the frame farther apart than
+        the class prior's length whose nearest confirmed object is the same, only the one nearest to it is
+        a sighting of it; the others are another object (they go to the short-term buffer). So is an
+        observation nearer to a candidate already seen beside its nearest object than to that object.
+        Returns the slots (-1 where moved) and, per moved observation, the id of the object it is not."""
+        lt, slots, rivals = self.long_term, slots.copy(), {}
+        by_slot: dict[int, list[int]] = {}
+        for i, s in enumerate(slots.tolist()):
+            if s >= 0:
+                by_slot.setdefault(s, []).append(i)
+        if len(by_slot) < int(np.count_nonzero(slots >= 0)):  # an object nearest to two observations
+            for s, idx in ((s, v) for s, v in by_slot.items() if len(v) > 1):
+                keep = min(idx, key=lambda i: math.hypot(obs[i].x - lt.x[s], obs[i].y - lt.y[s]))
+                apart = self.cfg.prior(obs[keep].class_id).length
+                for i in idx:
+                    if math.hypot(obs[i].x - obs[keep].x, obs[i].y - obs[keep].y) > apart:
+                        slots[i], rivals[i] = -1, int(lt.ids[s])
+        if any(c.distinct_from for c in self.short_term.items):
+            for i in np.flatnonzero(slots >= 0).tolist():
+                c, s, o = self.short_term.nearest(int(cls[i]), obs[i]), int(slots[i]), obs[i]
+                if (c is not None and int(lt.ids[s]) in c.distinct_from
+                        and math.hypot(o.x - c.x, o.y - c.y) < math.hypot(o.x - lt.x[s], o.y - lt.y[s])):
+                    slots[i], rivals[i] = -1, int(lt.ids[s])
+        return slots, rivals
 
     def _near_fresh(self, fresh_ids: list[int], cls_idx: int, o: ObjectObservation) -> int | None:
         """Slot of the nearest object among `fresh_ids` of the class within the reuse radius, else None."""
@@ -548,7 +583,7 @@ class SemanticMemory:
         refine = self.cfg.refine_positions
         if s < 0 and self.cfg.footprint_merge:
             s, refine = lt.nearest_in_radius(cls_idx, c.x, c.y, self.cfg.prior(c.class_id).width), False
-        if s < 0:
+        if s < 0 or int(lt.ids[s]) in c.distinct_from:  # seen beside that object: another one
             return None
         self.short_term.discard(c)
         lt.seen_again(np.full(len(c.sightings), s), c.sightings, refine)

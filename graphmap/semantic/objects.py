@@ -58,6 +58,7 @@ class Candidate:
     score_sum: float = 0.0
     x: float = 0.0  # mean of `sightings`
     y: float = 0.0
+    distinct_from: set[int] = field(default_factory=set)  # confirmed objects seen beside it in one frame
 
 
 @dataclass(frozen=True, slots=True)
