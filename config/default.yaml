@@ -114,6 +114,7 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
   distinct_in_frame: null     # null = by mode (graphmap on, paper off): two same-class detections of a frame
                               # farther apart than the class prior's length are two objects: a confirmed
                               # object takes only the nearer; the other feeds a candidate never merged into it
+                              # (lone sightings beyond that length wait aside until a frame shows both)
   revisit:                    # promotion over several visits (graphmap): hits of earlier visits count
     enabled: null             # null = by mode
     min_hits_per_visit: 5     # a candidate with this many hits is kept for keep_s (else candidate_expiry_s)

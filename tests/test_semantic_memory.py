@@ -340,3 +340,22 @@ def test_a_candidate_seen_beside_an_object_keeps_its_lone_sightings():
         mem.update([obs(t, x=0.0), obs(t, x=0.7)] if i % 2 == 0 else [obs(t, x=0.7)])
     objs = sorted(mem.objects(), key=lambda o: o.x)
     assert [o.hits for o in objs] == [15, 10] and objs[1].x == pytest.approx(0.7)
+
+
+@pytest.mark.parametrize("distinct", [True, False])
+def test_lone_sightings_beyond_an_objects_size_count_once_a_frame_shows_both(distinct: bool):
+    """A confirmed chair; 10 frames of a lone chair 0.7 m away (inside the 0.8 m reuse radius, beyond the
+    chair prior's 0.55 m length): hits on the confirmed chair, and, with distinct_in_frame, sightings of a
+    candidate kept aside, never promoted alone. The frame that shows both promotes it at once: its earlier
+    sightings count (without them it would need 10 more frames)."""
+    mem = memory(f"semantic.distinct_in_frame={str(distinct).lower()}")
+    confirmed(mem)
+    ups = feed(mem, 10, 1.0, x=0.7)
+    assert all(u.promoted == () for u in ups) and mem.get(7).hits == 20
+    up = mem.update([obs(1.1, x=0.0), obs(1.1, x=0.7)])
+    objs = sorted(mem.objects(), key=lambda o: o.x)
+    if distinct:
+        assert len(objs) == 2 and up.promoted == (objs[1].id,) and objs[1].hits == 11
+        assert objs[1].x == pytest.approx(0.7)
+    else:
+        assert len(objs) == 1 and objs[0].hits == 22

@@ -16,7 +16,9 @@ candidate on top of a much better supported confirmed object of another class is
 into it: two footprints cannot overlap, so it is that object seen ~1 m off along its length),
 `distinct_in_frame` (one sighting per object and frame: of two same-class observations of a frame farther
 apart than the prior's length that share their nearest object, the farther one feeds a candidate that is
-never merged into that object -- two chairs 0.7 m apart, inside the reuse radius, stay two), and
+never merged into that object -- two chairs 0.7 m apart, inside the reuse radius, stay two; a sighting
+farther than the prior's length from its object also feeds a candidate kept aside, promoted only once a frame
+shows both, so the second chair's earlier lone sightings count for it), and
 sighting weights (`ObjectObservation.weight`: a partial view of an object counts as a hit but pulls the
 candidate mean and the running mean only by its weight, and starts no candidate), and with
 `centre.joint_orientation` a refined elongated object placed at the direction of its length axis its
@@ -446,6 +448,7 @@ class SemanticMemory:
                                           round(cfg.candidate_expiry_s * NS),
                                           rv.min_hits_per_visit if rv.enabled else 0, round(rv.keep_s * NS))
         self._cls_idx: dict[str, int] = {}
+        self._lengths: list[float] = []  # class index -> its size prior's length
         self._dynamic = frozenset(cfg.dynamic_classes)
 
     def class_index(self, class_id: str) -> int:
@@ -453,6 +456,7 @@ class SemanticMemory:
         if idx is None:
             idx = self._cls_idx[class_id] = len(self._cls_idx)
             self.long_term.class_names.append(class_id)
+            self._lengths.append(self.cfg.prior(class_id).length)
         return idx
 
     def update(self, observations: Sequence[ObjectObservation], stamp_ns: int | None = None) -> FrameUpdate:
@@ -467,16 +471,20 @@ class SemanticMemory:
         y = np.array([o.y for o in observations])
         slots = lt.nearest(cls, x, y)
         rivals: dict[int, int] = {}
+        aside: dict[int, int] = {}
         if self.cfg.distinct_in_frame:
             slots, rivals = self._distinct_in_frame(slots, cls, observations)
+            aside = self._beyond_size(slots, cls, x, y)
         hit = slots >= 0
         ids = np.where(hit, lt.ids[np.maximum(slots, 0)], -1).tolist()
         if hit.all():
             lt.seen_again(slots, observations, self.cfg.refine_positions)
+            self._keep_aside(aside, cls, observations)
             return FrameUpdate(tuple(ids), (), expired)
         if hit.any():
             idx = np.flatnonzero(hit)
             lt.seen_again(slots[idx], [observations[i] for i in idx.tolist()], self.cfg.refine_positions)
+            self._keep_aside(aside, cls, observations)
         promoted: list[int] = []
         fresh_ids: list[int] = []  # objects promoted or merged into earlier in this frame
         for i in np.flatnonzero(~hit).tolist():
@@ -495,7 +503,7 @@ class SemanticMemory:
                 self.short_term.update(c, o)
             if i in rivals:
                 c.distinct_from.add(rivals[i])
-            if self._promotable(c) and not self._confused(c):
+            if self._promotable(c) and not self._confused(c) and c.aside_from in c.distinct_from | {None}:
                 merged = self._merge_into_confirmed(c)
                 if merged is not None:
                     ids[i] = merged
@@ -504,6 +512,27 @@ class SemanticMemory:
                     promoted.append(ids[i])
                 fresh_ids.append(ids[i])
         return FrameUpdate(tuple(ids), tuple(promoted), expired)
+
+    def _beyond_size(self, slots: np.ndarray, cls: np.ndarray, x: np.ndarray, y: np.ndarray) -> dict[int, int]:
+        """Sightings (class indices, positions) of static objects farther from them than the class prior's
+        length: observation index -> object id (maybe a second object the reuse radius cannot tell apart)."""
+        lt, sl = self.long_term, np.maximum(slots, 0)
+        length = np.array([self._lengths[c] for c in cls.tolist()])
+        far = (slots >= 0) & ((lt.x[sl] - x) ** 2 + (lt.y[sl] - y) ** 2 > length ** 2) & ~lt.dynamic[sl]
+        if not far.any():
+            return {}
+        return {i: int(lt.ids[sl[i]]) for i in np.flatnonzero(far).tolist()}
+
+    def _keep_aside(self, aside: dict[int, int], cls: np.ndarray, obs: Sequence[ObjectObservation]) -> None:
+        """Also feed sightings beyond their object's size to a candidate kept aside from it: when a frame
+        then shows both (`_distinct_in_frame`), the second object's earlier sightings count for it."""
+        for i, oid in aside.items():
+            c = self.short_term.nearest(int(cls[i]), obs[i])
+            if c is None:
+                c = self.short_term.start(int(cls[i]), obs[i])
+                c.aside_from = oid
+            elif c.aside_from == oid:
+                self.short_term.update(c, obs[i])
 
     def _distinct_in_frame(self, slots: np.ndarray, cls: np.ndarray, obs: Sequence[ObjectObservation]
                            ) -> tuple[np.ndarray, dict[int, int]]:

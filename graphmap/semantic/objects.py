@@ -59,6 +59,9 @@ class Candidate:
     x: float = 0.0  # mean of `sightings`
     y: float = 0.0
     distinct_from: set[int] = field(default_factory=set)  # confirmed objects seen beside it in one frame
+    # sightings kept aside from this confirmed object (they lie beyond its size; they count on it too): not
+    # promoted unless a frame shows both (the object in `distinct_from`)
+    aside_from: int | None = None
 
 
 @dataclass(frozen=True, slots=True)
