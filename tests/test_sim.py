@@ -15,7 +15,7 @@ from graphmap.sim.camera import render
 from graphmap.sim.raycast import cast
 from graphmap.sim.sensors import sensor_pose
 from graphmap.sim.trajectory import build_trajectory
-from graphmap.sim.world import object_clearance, point_segment_distance, segments_cross
+from graphmap.sim.world import footprint_samples, object_clearance, point_segment_distance, segments_cross
 
 NS = 1_000_000_000
 
@@ -177,12 +177,27 @@ def test_procedural_worlds_differ_per_seed_and_hold_their_contract(make_world):
                 assert not segments_cross(o.footprint_segments(), w.walls).any(), (w.seed, o)
             else:
                 assert point_segment_distance(np.array([[o.x, o.y]]), w.walls).min() >= o.radius, (w.seed, o)
-            for p in static[i + 1:]:  # footprints do not overlap (centre distance beyond both radii
-                # for circles; boxes: no outline point of one inside the other's bounding radius)
-                if o.shape == p.shape == "circle":
-                    assert np.hypot(o.x - p.x, o.y - p.y) >= o.radius + p.radius
+        assert _overlapping(static) == [], w.seed
         classes |= {o.class_id for o in static}
     assert {"chair", "potted plant", "tv", "couch", "dining table"} <= classes
+
+
+def _overlapping(static: list) -> list[tuple[int, int]]:
+    """Ids of static pieces whose footprints overlap: an outline point of one inside or on the other."""
+    return [(a.id, b.id) for i, a in enumerate(static) for b in static[i + 1:]
+            if min(object_clearance(b, footprint_samples(a)).min(), object_clearance(a, footprint_samples(b)).min())
+            <= 0.0]
+
+
+def test_no_piece_of_furniture_stands_inside_another():
+    """Office seed 9 drew a 0.48 m plant 0.18 m from the centre of a 1.97 x 1.43 m bed: its outline was
+    farther than the furniture gap from the bed's edges, so the clearance (unsigned for boxes then) let it
+    stand inside the bed (seed 3 placed a bed around a plant: the check ran one way only). Clearance is
+    negative inside a box now and is checked both ways; the plant is placed elsewhere."""
+    static = [o for o in office_world(9).objects if o.static]
+    assert _overlapping(static) == []
+    bed = next(o for o in static if o.shape == "box" and o.length > 1.0)
+    assert object_clearance(bed, np.array([[bed.x, bed.y]]))[0] == pytest.approx(-min(bed.length, bed.width) / 2)
 
 
 def test_trajectory_loops_then_backtracks():

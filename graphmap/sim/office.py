@@ -214,8 +214,9 @@ def _clear(obj: WorldObject, objects: list[WorldObject], walls: np.ndarray, rout
         return False
     pts = footprint_samples(obj, per_edge=6, around=16)
     for o in objects:
-        if o.static:
-            gap = object_clearance(o, pts).min()
+        if o.static:  # both ways: a small piece inside a large one is far from its edges
+            gap = min(object_clearance(o, pts).min(),
+                      object_clearance(obj, footprint_samples(o, per_edge=6, around=16)).min())
         else:
             lane = np.array([o.path[:-1], o.path[1:]]).transpose(1, 0, 2)
             gap = point_segment_distance(pts, lane).min() - o.radius

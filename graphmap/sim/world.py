@@ -212,9 +212,13 @@ def segments_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def object_clearance(obj: WorldObject, points: np.ndarray, t_s: float = 0.0) -> np.ndarray:
-    """Distance from points (P, 2) to the object's footprint edge (negative inside a circle)."""
+    """Distance from points (P, 2) to the object's footprint edge, negative inside the footprint."""
     if obj.shape == "box":
-        return point_segment_distance(points, obj.footprint_segments(t_s)).min(axis=1)
+        edge = point_segment_distance(points, obj.footprint_segments(t_s)).min(axis=1)
+        c, s = np.cos(obj.yaw), np.sin(obj.yaw)
+        d = np.asarray(points, float) - obj.position(t_s)
+        inside = (np.abs(d @ [c, s]) < obj.length / 2) & (np.abs(d @ [-s, c]) < obj.width / 2)
+        return np.where(inside, -edge, edge)
     return np.linalg.norm(np.asarray(points, float) - obj.position(t_s), axis=1) - obj.radius
 
 
