@@ -25,11 +25,11 @@ candidate mean and the running mean only by its weight, and starts no candidate)
 sightings agree on (`footprint.JointFootprint`, from its promoting sightings on; the candidate mean for
 association stays the plain one).
 
-The long-term NNS is a per-class spatial hash grid (`grid.py`) with cell = 2 x reuse radius (dict cell key -> slots;
-O(1) insert, move, remove): any object within the radius of a query lies in the 2x2 cells towards the
-quadrant of its cell the query falls in. A whole frame is one batch of 4 dict lookups per observation
-and one vectorised distance/argmin over the hits. The short-term buffer uses the same grid on the
-candidate means.
+The long-term NNS is a per-class spatial hash grid (`grid.py`) with cell = 2 x reuse radius (dict cell key
+-> slots; O(1) insert, move, remove): any object within the radius of a query lies in the 2x2 cells towards
+the quadrant of its cell the query falls in. A whole frame is one batch of 4 dict lookups per observation
+and one vectorised distance/argmin over the hits. The short-term buffer uses the same grid on the candidate
+means.
 Object state is kept column-wise in numpy arrays; `ConfirmedObject` snapshots are made on demand.
 """
 
@@ -470,7 +470,7 @@ class SemanticMemory:
         if len(by_slot) < int(np.count_nonzero(slots >= 0)):  # an object nearest to two observations
             for s, idx in ((s, v) for s, v in by_slot.items() if len(v) > 1):
                 keep = min(idx, key=lambda i: math.hypot(obs[i].x - lt.x[s], obs[i].y - lt.y[s]))
-                apart = self.cfg.prior(obs[keep].class_id).length
+                apart = self._lengths[int(cls[keep])]
                 for i in idx:
                     if math.hypot(obs[i].x - obs[keep].x, obs[i].y - obs[keep].y) > apart:
                         slots[i], rivals[i] = -1, int(lt.ids[s])
