@@ -214,6 +214,11 @@ class Semantic(_Section):
         """Size prior of one class (its own, else the default)."""
         return self.centre.priors.get(class_id, self.centre.default_prior)
 
+    def placement_scales(self) -> list[float]:
+        """Multiples of an elongated class prior's length its sightings are placed at: `centre.length_scales`
+        where objects are refined (other lengths count only in the joint footprint), else the prior's."""
+        return [float(v) for v in self.centre.length_scales] if self.refine_positions else [1.0]
+
     @model_validator(mode="before")
     @classmethod
     def _mode_defaults(cls, data: Any) -> Any:

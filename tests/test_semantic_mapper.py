@@ -266,6 +266,37 @@ def test_a_confirmed_neighbour_is_not_part_of_a_silhouette():
     assert np.hypot(t.x - table.x, t.y - table.y) > 0.1
 
 
+def _tv_behind_a_refrigerator(fridge_first: bool) -> tuple[SemanticMapper, object]:
+    """A refrigerator stands in front of a TV's left half; seen from the right, its side face lies within
+    the TV box's depth band. The robot confirms the refrigerator alone (or not), then sees the TV past it in
+    frames where the refrigerator is not detected."""
+    tv = prism("tv", 3.0, 0.0, np.pi / 2, "box", 1.0, 0.2, 1.1, oid=0)
+    fridge = prism("refrigerator", 2.45, 0.35, 0.0, "box", 0.67, 0.65, 1.86, oid=1)
+    mapper = SemanticMapper(load_config().semantic)
+    frames = [(np.array([0.8, 1.6, -0.45]), i, "refrigerator") for i in range(12)] if fridge_first else []
+    frames += [(np.array([0.6, -1.6, 0.55]), 12 + i, "tv") for i in range(14)]
+    for pose, i, shown in frames:
+        dets, depth, info = camera_frame([tv, fridge], pose, round(i / 15 * NS))
+        assert shown == "refrigerator" or {d.class_id for d in dets.detections} == {"tv", "refrigerator"}
+        dets = Detections(dets.topic, dets.stamp_ns, dets.frame_id,
+                          tuple(d for d in dets.detections if d.class_id == shown))
+        mapper.add_frame(dets, depth, info, t_base_optical(), pose, 0, np.zeros(3))
+    return mapper, tv
+
+
+def test_a_confirmed_neighbours_whole_face_is_not_part_of_an_outline():
+    """The refrigerator's side face reaches past the disc of half its smaller side around its centre (its
+    corners): all of it is taken out of the TV's outline, and the TV is placed at its centre; without the
+    refrigerator confirmed, its face pulls the TV ~0.2 m off."""
+    mapper, tv = _tv_behind_a_refrigerator(fridge_first=True)
+    got = {o.class_id: o for o in mapper.objects()}
+    assert set(got) == {"tv", "refrigerator"}
+    assert np.hypot(got["tv"].x - tv.x, got["tv"].y - tv.y) < 0.05
+    alone, _ = _tv_behind_a_refrigerator(fridge_first=False)
+    (t,) = alone.objects()
+    assert np.hypot(t.x - tv.x, t.y - tv.y) > 0.15
+
+
 def test_a_chair_seen_past_an_undetected_post_is_looked_for_behind_it():
     """A thin post (no detection: part of the building) in front of the chair's box centre: the nearest
     surface there is 1.4 m away, too near for a box that wide, so not the chair's. The outline is looked for

@@ -302,10 +302,11 @@ def test_static_near_lists_confirmed_static_objects_within_the_radius():
     confirmed(mem, "person", 0.5, 0.5, oid=4)  # dynamic: it moves, its place says nothing
     confirmed(mem, "potted plant", -1.0, 0.0, oid=5)
     mem.remove(5, "test")
-    names, xy = mem.static_near(0.0, 0.0, 3.0)
+    names, xy, yaw = mem.static_near(0.0, 0.0, 3.0)
     assert sorted(zip(names, xy.tolist())) == [("chair", [1.0, 0.0]), ("dining table", [0.0, 2.9])]
-    names, xy = mem.static_near(50.0, 0.0, 3.0)
-    assert names == [] and xy.shape == (0, 2)
+    assert np.isnan(yaw).all()  # confirmed without sightings: no agreed footprint
+    names, xy, yaw = mem.static_near(50.0, 0.0, 3.0)
+    assert names == [] and xy.shape == (0, 2) and yaw.shape == (0,)
 
 
 @pytest.mark.parametrize(("distinct", "apart", "objects"), [(True, 0.7, 2), (False, 0.7, 1), (True, 0.5, 1)])
@@ -359,3 +360,24 @@ def test_lone_sightings_beyond_an_objects_size_count_once_a_frame_shows_both(dis
         assert objs[1].x == pytest.approx(0.7)
     else:
         assert len(objs) == 1 and objs[0].hits == 22
+
+
+def test_a_candidates_footprint_is_where_its_placements_agree_in_any_mode():
+    """Paper mode does not refine (no joint footprint on confirmed objects), but an elongated candidate's
+    placements still say where it stands, for the neighbour filter; a candidate without placements: None."""
+    from graphmap.semantic.centre import DIRECTIONS
+    from graphmap.semantic.footprint import FootprintHypotheses
+
+    mem = memory()
+    theta = np.pi * np.arange(DIRECTIONS) / DIRECTIONS
+    cost = np.abs(np.sin(theta - np.pi / 4))  # the length axis at 45 deg fits best
+    centre = np.tile([2.0, 3.0], (DIRECTIONS, 1))
+    for i in range(3):
+        sighting = obs(i * 0.1, "dining table", 2.0, 3.0)
+        mem.update([replace(sighting, hypotheses=FootprintHypotheses(cost, centre))])
+    mem.update([obs(0.3, "chair", 6.0, 0.0)])
+    by_class = {c.class_id: c for c in mem.candidates}
+    x, y, fp = mem.candidate_footprint(by_class["dining table"])
+    assert (x, y) == (2.0, 3.0) and fp.yaw == pytest.approx(np.pi / 4)
+    assert (fp.length, fp.width) == (1.5, 0.85)
+    assert mem.candidate_footprint(by_class["chair"]) is None

@@ -17,11 +17,12 @@ re-expressed from its anchor, so a loop closure moves it with the map.
   hidden only behind occluders, from its camera outline, which may not reach past their ends; cut by the
   border without a silhouette it is a partial view: a hit that moves positions with the small
   `centre.partial_weight` and places no object alone; the surface of a confirmed object of another
-  class -- camera outline points and LiDAR returns within half its prior's smaller side -- is not the
-  object's: a silhouette ends at it, or goes on hidden behind it; with the class vote
-  (`confusion_ratio`), a sighting nearer a confirmed object of another class than to the same-class object
-  or candidate it would join is that object misclassified and dropped; an elongated object's sightings carry
-  their placements for every direction of its length axis, fused over the sightings by `footprint`),
+  class -- camera outline points and LiDAR returns on it (`neighbours`) -- is not the object's: a
+  silhouette ends at it, or goes on hidden behind it, and an outline that is all of it is looked for behind
+  it; with the class vote (`confusion_ratio`), a sighting nearer a confirmed object of another class than
+  to the same-class object or candidate it would join is that object misclassified and dropped; an
+  elongated object's sightings carry their placements for every direction of its length axis, fused over
+  the sightings by `footprint`),
   confirmed objects refined by a robust running mean of their sightings (`memory.refine_positions`; the
   anchor is updated with the refined pose, so a re-anchoring keeps it), and negative evidence removing
   objects that should have been seen but were not (`evidence`; `removed()` lists them).
@@ -45,7 +46,8 @@ from graphmap.semantic.filters import filter_by_confidence, suppress_near_duplic
 from graphmap.semantic.footprint import FootprintHypotheses
 from graphmap.semantic.lidar import DepthScale, beam_cluster, beam_points, lidar_scale, silhouette_ends
 from graphmap.semantic.memory import FrameUpdate, SemanticMemory
-from graphmap.semantic.objects import Anchor, ConfirmedObject, ObjectObservation, RemovedObject
+from graphmap.semantic.neighbours import Neighbours, on_neighbours
+from graphmap.semantic.objects import Anchor, Candidate, ConfirmedObject, ObjectObservation, RemovedObject
 from graphmap.semantic.projection import planar_to_matrix, project_detections
 from graphmap.trajectory import interpolate_poses
 
@@ -54,7 +56,6 @@ POSE_HISTORY = 32  # base poses kept to place the LiDAR scan in time
 MAX_POSE_EXTRAPOLATION_NS = 200_000_000
 FILLS_BOX = 0.6  # an outline over this fraction of its box's core columns is the detection's own surface
 MIN_SIZE_RATIO = 0.6  # box width at the measured depth below this x the prior's smaller side: occluded
-NEIGHBOUR_MARGIN_M = 0.05  # a confirmed object's surface: within half its prior's smaller side + this
 
 
 def _overlap(a: Detection, b: Detection) -> bool:
@@ -70,15 +71,6 @@ def too_near_for_its_box(outline: Outline, range_m: float, min_size_m: float) ->
         return False
     width = 2.0 * range_m * float(np.tan(0.5 * abs(outline.bearing_left - outline.bearing_right)))
     return width < MIN_SIZE_RATIO * min_size_m
-
-
-def outside_neighbours(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
-    """Mask of the points (n, 2) outside every disc (centres (m, 2), radii (m,)): not the surface of a known
-    neighbouring object."""
-    if len(centres) == 0 or len(points) == 0:
-        return np.ones(len(points), bool)
-    d2 = ((points[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
-    return np.all(d2 > radii[None, :] ** 2, axis=1)
 
 
 def _fills_box(outline: Outline, det: Detection, scale_u: float, core: float) -> bool:
@@ -105,6 +97,7 @@ class SemanticStats:
     lidar_silhouettes: int = 0
     partial_views: int = 0  # elongated objects cut by the image border placed without a silhouette
     behind_unknown: int = 0  # outlines looked for behind an undetected occluder (too near for the box)
+    behind_neighbour: int = 0  # outlines looked for behind a confirmed object of another class
     removed: int = 0
     depth_scale: float = 1.0
     skipped: dict[str, int] = field(default_factory=dict)
@@ -246,11 +239,14 @@ class SemanticMapper:
         cam_xy = rot @ t_base_optical[:2, 3] + base_pose[:2]
         cam = (float(cam_xy[0]), float(cam_xy[1]), yaw)
         base = (float(base_pose[0]), float(base_pose[1]), float(base_pose[2]))
-        names, near_map = self.memory.static_near(base[0], base[1], cfg.depth.max_m + 2.0)
+        reach = cfg.depth.max_m + 2.0  # objects and candidates that may be in view
+        names, near_map, near_yaw = self.memory.static_near(base[0], base[1], reach)
         near_classes = np.array(names, dtype=object)
-        near_base = (near_map - base_pose[:2]) @ rot  # map -> base_link
-        near_r = NEIGHBOUR_MARGIN_M + np.array([0.5 * min(cfg.prior(n).length, cfg.prior(n).width)
-                                                for n in names])
+        near = Neighbours.from_priors((near_map - base_pose[:2]) @ rot,  # map -> base_link
+                                      np.array([(cfg.prior(n).length, cfg.prior(n).width) for n in names]),
+                                      near_yaw - base_pose[2])
+        cands = [cand for cand in self.memory.candidates
+                 if (cand.x - base[0]) ** 2 + (cand.y - base[1]) ** 2 <= reach ** 2]
         out: list[ObjectObservation] = []
         kept = [d for d in detections.detections if d.score >= cfg.cutoff(d.class_id) - 1e-6]  # cut anyway
         first = [self._outline(d, depth, k, scale_uv, t_base_optical, info.width) for d in kept]
@@ -265,9 +261,18 @@ class SemanticMapper:
             if outline is None:
                 self.stats.skip("no depth in the box")
                 continue
-            other = near_classes != d.class_id
-            neighbours = (near_base[other], near_r[other])
-            free = outside_neighbours(outline.points, *neighbours)
+            neighbours = near.subset(near_classes != d.class_id)
+            own = self._own_region(d.class_id, outline, near.subset(near_classes == d.class_id), cands,
+                                   base_pose)
+            free = ~on_neighbours(outline.points, neighbours, own)
+            if free.sum() < 3 and not free.all():
+                # the surface at the box is a confirmed neighbour's (in front of part of the object): look
+                # behind it, as behind a detected occluder
+                behind = self._outline(d, depth, k, scale_uv, t_base_optical, info.width, [outline])
+                if behind is not None and surface_range(behind) > surface_range(outline) + 1e-6:
+                    outline = behind
+                    free = ~on_neighbours(outline.points, neighbours, own)
+                    self.stats.behind_neighbour += 1
             if 3 <= free.sum() < len(free):  # points on a confirmed neighbour (a chair at a table's end)
                 outline = replace(outline, points=outline.points[free],
                                   columns=None if outline.columns is None else outline.columns[free],
@@ -307,7 +312,7 @@ class SemanticMapper:
                 # does not cut; without one, a side hidden behind an occluder is bounded by the
                 # occluder's end, one cut by the border only by the border (a partial view)
                 silhouette = self._lidar_outline(scan, beams_agree, laser_map, base_pose, outline,
-                                                 float(np.hypot(prior.length, prior.width)), neighbours)
+                                                 float(np.hypot(prior.length, prior.width)), neighbours, own)
                 if silhouette is not None:
                     outline = silhouette
                 elif outline.border_cut and cfg.centre.partial_weight > 0:
@@ -319,7 +324,7 @@ class SemanticMapper:
             hypotheses = None
             if elongated and cfg.centre.joint_orientation and len(outline.points) >= 3:
                 # lengths other than the prior's only count in the joint footprint, which refines objects
-                scales = cfg.centre.length_scales if cfg.refine_positions else [1.0]
+                scales = cfg.placement_scales()
                 costs, centres = rect_hypotheses(outline, prior.length, prior.width,
                                                  cfg.centre.size_tolerance, float(base_pose[2]), scales,
                                                  cfg.centre.length_penalty_m)
@@ -364,6 +369,37 @@ class SemanticMapper:
             kept.append(o)
         return kept
 
+    def _own_region(self, class_id: str, outline: Outline, same: Neighbours, cands: list[Candidate],
+                    base_pose: np.ndarray) -> Neighbours | None:
+        """The detection's own object, where known (in base_link): the confirmed same-class object nearest
+        the outline, else an elongated class's nearest candidate with its sightings' agreed footprint --
+        within the reuse radius plus half the prior's diagonal of the outline's mean point."""
+        if len(outline.points) == 0:
+            return None
+        prior = self.cfg.prior(class_id)
+        reach = self.cfg.reuse_radius_m + 0.5 * float(np.hypot(prior.length, prior.width))
+        mid = outline.points.mean(axis=0)
+        if len(same):
+            dist = np.hypot(*(same.centres - mid).T)
+            j = int(np.argmin(dist))
+            if dist[j] <= reach:
+                return same.subset(np.array([j]))
+        if prior.length < ROUND_RATIO * prior.width:
+            return None
+        c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
+        mid_map = np.array([[c, -s], [s, c]]) @ mid + base_pose[:2]
+        mine = [(float(np.hypot(cand.x - mid_map[0], cand.y - mid_map[1])), k) for k, cand in enumerate(cands)
+                if cand.class_id == class_id]
+        if not mine or min(mine)[0] > reach:
+            return None
+        placed = self.memory.candidate_footprint(cands[min(mine)[1]])
+        if placed is None:
+            return None
+        x, y, fp = placed
+        rel = np.array([[x - base_pose[0], y - base_pose[1]]]) @ np.array([[c, -s], [s, c]])
+        return Neighbours.from_priors(rel, np.array([[fp.length, fp.width]]),
+                                      np.array([fp.yaw - base_pose[2]]))
+
     def _outline(self, d: Detection, depth: Depth, k: np.ndarray, scale_uv: tuple[float, float],
                  t_base_optical: np.ndarray, width: int,
                  occluders: list[Outline | None] | None = None) -> Outline | None:
@@ -374,27 +410,27 @@ class SemanticMapper:
 
     def _lidar_outline(self, scan: tuple[Scan, np.ndarray] | None, seeds: np.ndarray,
                        laser_map: np.ndarray | None, base_pose: np.ndarray, outline: Outline,
-                       diagonal: float, neighbours: tuple[np.ndarray, np.ndarray] | None = None
+                       diagonal: float, neighbours: Neighbours | None = None, own: Neighbours | None = None
                        ) -> Outline | None:
         """The object's LiDAR silhouette (beams connected to those agreeing with the camera outline) as an
         outline in base_link at the image stamp, cut at the box's uncut edge (the detector says the object
         ends there; beyond it lies what the object touches, e.g. a wall). A silhouette end hidden by
         something nearer is truncated there, up to where the occluder's shadow ends. None with fewer than
         5 beams or when it reaches farther than the prior's `diagonal` from the agreeing beams. Returns on
-        `neighbours` (discs in base_link: confirmed objects of other classes) are not the object's: it ends
-        at them, or goes on behind a nearer one."""
+        `neighbours` (confirmed objects of other classes, in base_link) are not the object's: it ends at
+        them, or goes on behind a nearer one."""
         if scan is None or laser_map is None or len(seeds) < 3:
             return None
         cb, sb = np.cos(base_pose[2]), np.sin(base_pose[2])
         to_base = np.array([[cb, -sb], [sb, cb]])
         c, s = np.cos(laser_map[2]), np.sin(laser_map[2])
         blocked = None
-        if neighbours is not None and len(neighbours[0]):
+        if neighbours is not None and len(neighbours):
             with np.errstate(invalid="ignore"):  # beams without a return (inf) are on no neighbour
                 every = beam_points(scan[0], np.arange(len(scan[0].ranges))) @ np.array([[c, -s], [s, c]]).T
                 every = np.nan_to_num((every + laser_map[:2] - base_pose[:2]) @ to_base, nan=1e9, posinf=1e9,
                                       neginf=1e9)
-            blocked = ~outside_neighbours(every, *neighbours)
+            blocked = on_neighbours(every, neighbours, own)
             seeds = seeds[~blocked[seeds]]
             if len(seeds) < 3:
                 return None

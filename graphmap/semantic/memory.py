@@ -567,17 +567,32 @@ class SemanticMemory:
             return None
         if sightings[0].class_id in self._dynamic:
             return None
+        return self._placements(sightings)
+
+    def _placements(self, sightings: Sequence[ObjectObservation]) -> JointFootprint | None:
+        """The sightings' placements fused (in stamp order), in any mode; None when none carries any."""
         placed = [(o.hypotheses, o.weight) for o in sorted(sightings, key=lambda o: o.stamp_ns)
                   if o.hypotheses is not None]
         if not placed or sum(w for _, w in placed) <= 0:
             return None
-        prior = cfg.prior(sightings[0].class_id)
-        lengths = [prior.length * v for v in cfg.centre.length_scales]
+        prior = self.cfg.prior(sightings[0].class_id)
+        lengths = [prior.length * v for v in self.cfg.placement_scales()]
         assert len(placed[0][0].cost) == DIRECTIONS * len(lengths), "placements: one per direction and length"
-        fp = JointFootprint(DIRECTIONS, cfg.refine_huber_m, lengths, prior.width)
+        fp = JointFootprint(DIRECTIONS, self.cfg.refine_huber_m, lengths, prior.width)
         for h, w in placed:
             fp.add(h, w)
         return fp
+
+    def candidate_footprint(self, c: Candidate) -> tuple[float, float, Footprint] | None:
+        """Where an elongated candidate's sightings agree it stands: map centre and footprint rectangle (None
+        without placements), in any mode -- the candidate's own surface, for the neighbour filter."""
+        if not c.sightings:
+            return None
+        fp = self._placements(c.sightings)
+        if fp is None:
+            return None
+        x, y = fp.position()
+        return x, y, Footprint(*fp.rectangle())
 
     def insert(self, obj: ConfirmedObject) -> int:
         """Add a confirmed object as is (restoring a saved map); keeps its id."""
@@ -618,15 +633,17 @@ class SemanticMemory:
     def get(self, object_id: int) -> ConfirmedObject:
         return self.long_term.snapshot(self.long_term.slot_of[object_id])
 
-    def static_near(self, x: float, y: float, radius_m: float) -> tuple[list[str], np.ndarray]:
-        """Class names and (n, 2) map positions of the confirmed static objects within `radius_m` of (x, y)
-        (one vectorised distance over the columns)."""
+    def static_near(self, x: float, y: float, radius_m: float) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Class names, (n, 2) map positions and footprint yaws in the map (NaN: no agreed footprint) of the
+        confirmed static objects within `radius_m` of (x, y) (one vectorised distance over the columns)."""
         lt = self.long_term
         n = lt.n
         ok = lt.alive[:n] & ~lt.dynamic[:n] & ((lt.x[:n] - x) ** 2 + (lt.y[:n] - y) ** 2 <= radius_m ** 2)
         slots = np.flatnonzero(ok)
         names = [lt.class_names[c] for c in lt.cls[slots].tolist()]
-        return names, np.stack([lt.x[slots], lt.y[slots]], axis=1)
+        shapes = [lt.footprint(s) for s in slots.tolist()]
+        yaw = np.array([np.nan if f is None else f.yaw for f in shapes], float)
+        return names, np.stack([lt.x[slots], lt.y[slots]], axis=1), yaw
 
     def objects(self) -> list[ConfirmedObject]:
         """Snapshots of all confirmed objects, by id (column-wise gather: ~3 us per object)."""
