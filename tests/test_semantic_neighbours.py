@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from graphmap.semantic.neighbours import Neighbours, on_neighbours
 
@@ -65,3 +66,15 @@ def test_the_detections_own_object_keeps_its_surface_beside_a_neighbour():
     unknown = on_neighbours(pts, chair)
     in_outer = np.hypot(pts[:, 0], pts[:, 1]) <= chair.outer_r[0]
     assert unknown[in_outer].all() and not unknown[~in_outer].any() and in_outer[len(seat):].any()
+
+
+def test_an_elongated_neighbours_spine_is_its_length_axis_inside_the_footprint():
+    """The class vote measures to the spine: a point off a table's end is as near it as one off its middle."""
+    pts = np.array([[0.9, 0.0], [0.2, 0.3], [0.0, 0.0]])
+    sizes = np.array([[1.5, 0.85]])
+    agreed = Neighbours.from_priors(np.zeros((1, 2)), sizes, np.array([0.0])).spine_distance(pts)[:, 0]
+    assert agreed == pytest.approx([0.9 - (0.75 - 0.425), 0.3, 0.0])
+    turned = Neighbours.from_priors(np.zeros((1, 2)), sizes, np.array([np.pi / 2])).spine_distance(pts)[:, 0]
+    assert turned == pytest.approx([0.9, 0.2, 0.0])  # (0.2, 0.3): beside the spine, 0.2 m across
+    unknown = Neighbours.from_priors(np.zeros((1, 2)), sizes, np.array([np.nan])).spine_distance(pts)[:, 0]
+    assert unknown == pytest.approx(np.hypot(pts[:, 0], pts[:, 1]))

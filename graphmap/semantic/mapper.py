@@ -19,13 +19,13 @@ re-expressed from its anchor, so a loop closure moves it with the map.
   `centre.partial_weight` and places no object alone; the surface of a confirmed object of another
   class -- camera outline points and LiDAR returns on it (`neighbours`) -- is not the object's: a
   silhouette ends at it, or goes on hidden behind it, and an outline that is all of it is looked for behind
-  it; with the class vote (`confusion_ratio`), a sighting nearer a confirmed object of another class than
-  to the same-class object or candidate it would join is that object misclassified and dropped; an
-  elongated object's sightings carry their placements for every direction of its length axis, fused over
-  the sightings by `footprint`),
-  confirmed objects refined by a robust running mean of their sightings (`memory.refine_positions`; the
-  anchor is updated with the refined pose, so a re-anchoring keeps it), and negative evidence removing
-  objects that should have been seen but were not (`evidence`; `removed()` lists them).
+  it; with the class vote (`confusion_ratio`), a sighting nearer a confirmed object of another class (its
+  centre, an elongated one's spine) than to the same-class object or candidate it would join is that
+  object misclassified and dropped; an elongated object's sightings carry their placements for every
+  direction of its length axis, fused over the sightings by `footprint`), confirmed objects refined by a
+  robust running mean of their sightings (`memory.refine_positions`; the anchor is updated with the refined
+  pose, so a re-anchoring keeps it), and negative evidence removing objects that should have been seen but
+  were not (`evidence`; `removed()` lists them).
 """
 
 from __future__ import annotations
@@ -242,9 +242,9 @@ class SemanticMapper:
         reach = cfg.depth.max_m + 2.0  # objects and candidates that may be in view
         names, near_map, near_yaw = self.memory.static_near(base[0], base[1], reach)
         near_classes = np.array(names, dtype=object)
-        near = Neighbours.from_priors((near_map - base_pose[:2]) @ rot,  # map -> base_link
-                                      np.array([(cfg.prior(n).length, cfg.prior(n).width) for n in names]),
-                                      near_yaw - base_pose[2])
+        sizes = np.array([(cfg.prior(n).length, cfg.prior(n).width) for n in names])
+        near_in_map = Neighbours.from_priors(near_map, sizes, near_yaw)  # and in base_link:
+        near = Neighbours.from_priors((near_map - base_pose[:2]) @ rot, sizes, near_yaw - base_pose[2])
         cands = [cand for cand in self.memory.candidates
                  if (cand.x - base[0]) ** 2 + (cand.y - base[1]) ** 2 <= reach ** 2]
         out: list[ObjectObservation] = []
@@ -347,18 +347,20 @@ class SemanticMapper:
                 camera_pose=cam, base_pose=base, weight=weight, hypotheses=hypotheses))
         self.stats.depth_scale = self.depth_scale.factor
         if cfg.confusion_ratio > 0 and len(names):
-            out = self._not_nearer_another_class(out, near_classes, near_map)
+            out = self._not_nearer_another_class(out, near_classes, near_in_map)
         return out
 
     def _not_nearer_another_class(self, observations: list[ObjectObservation], near_classes: np.ndarray,
-                                  near_map: np.ndarray) -> list[ObjectObservation]:
+                                  near: Neighbours) -> list[ObjectObservation]:
         """Class vote for sightings: one that would be associated (a same-class confirmed object or candidate
         within the reuse radius) but lies nearer a confirmed object of another class is that object
-        misclassified (a table's box labelled chair), not a sighting of the first."""
+        misclassified (a table's box labelled chair), not a sighting of the first. Distances are to the
+        objects' centres, to an elongated object's spine where its footprint is agreed (`neighbours`): a
+        table's end is as near the table as its middle (near = map frame)."""
         kept = []
         candidates = self.memory.candidates
         for o in observations:
-            d = np.hypot(near_map[:, 0] - o.x, near_map[:, 1] - o.y)
+            d = near.spine_distance(np.array([[o.x, o.y]]))[0]
             same = near_classes == o.class_id
             d_same = min(d[same].tolist() + [float(np.hypot(c.x - o.x, c.y - o.y)) for c in candidates
                                              if c.class_id == o.class_id], default=np.inf)

@@ -60,6 +60,16 @@ class Neighbours:
         d2 = ((points[:, None, :] - self.centres[None, :, :]) ** 2).sum(axis=2)
         return d2 <= self.core_r[None, :] ** 2
 
+    def spine_distance(self, points: np.ndarray) -> np.ndarray:
+        """(n, m): distance from point i to neighbour j's spine -- the segment of its footprint's length axis
+        as far as the core disc stays inside (its centre where no footprint is agreed)."""
+        d = points[:, None, :] - self.centres[None, :, :]
+        reach = np.where(np.isfinite(self.yaw), np.maximum(self.half[:, 0] - self.half[:, 1], 0.0), 0.0)
+        yaw = np.nan_to_num(self.yaw)
+        along = d[..., 0] * np.cos(yaw) + d[..., 1] * np.sin(yaw)
+        across = -d[..., 0] * np.sin(yaw) + d[..., 1] * np.cos(yaw)
+        return np.hypot(np.maximum(np.abs(along) - reach, 0.0), across)
+
     def in_outer(self, points: np.ndarray) -> np.ndarray:
         """(n, m): point i is within neighbour j's outer region."""
         d = points[:, None, :] - self.centres[None, :, :]
