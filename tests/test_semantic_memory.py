@@ -8,8 +8,8 @@ import pytest
 
 from graphmap.config import load_config
 from graphmap.semantic.memory import SemanticMemory, promotion_gate
-from graphmap.semantic.objects import (Anchor, ConfirmedObject, ObjectObservation, objects_from_json,
-                                       objects_to_json)
+from graphmap.semantic.objects import (Anchor, ConfirmedObject, Footprint, ObjectObservation,
+                                       objects_from_json, objects_to_json)
 
 NS = 1_000_000_000
 
@@ -302,11 +302,15 @@ def test_static_near_lists_confirmed_static_objects_within_the_radius():
     confirmed(mem, "person", 0.5, 0.5, oid=4)  # dynamic: it moves, its place says nothing
     confirmed(mem, "potted plant", -1.0, 0.0, oid=5)
     mem.remove(5, "test")
-    names, xy, yaw = mem.static_near(0.0, 0.0, 3.0)
+    names, xy, rect = mem.static_near(0.0, 0.0, 3.0)
     assert sorted(zip(names, xy.tolist())) == [("chair", [1.0, 0.0]), ("dining table", [0.0, 2.9])]
-    assert np.isnan(yaw).all()  # confirmed without sightings: no agreed footprint
-    names, xy, yaw = mem.static_near(50.0, 0.0, 3.0)
-    assert names == [] and xy.shape == (0, 2) and yaw.shape == (0,)
+    assert np.isnan(rect).all()  # confirmed without sightings: no agreed footprint
+    names, xy, rect = mem.static_near(50.0, 0.0, 3.0)
+    assert names == [] and xy.shape == (0, 2) and rect.shape == (0, 2)
+    mem.insert(ConfirmedObject(id=9, class_id="bench", x=20.0, y=0.0, yaw=0.0, confidence=0.8, hits=10,
+                               first_seen_ns=0, last_seen_ns=0, footprint=Footprint(0.3, 1.65, 0.45)))
+    names, _, rect = mem.static_near(20.0, 0.0, 1.0)
+    assert names == ["bench"] and rect.tolist() == [[0.3, 1.65]]  # its agreed footprint: yaw, length
 
 
 @pytest.mark.parametrize(("distinct", "apart", "objects"), [(True, 0.7, 2), (False, 0.7, 1), (True, 0.5, 1)])

@@ -240,9 +240,11 @@ class SemanticMapper:
         cam = (float(cam_xy[0]), float(cam_xy[1]), yaw)
         base = (float(base_pose[0]), float(base_pose[1]), float(base_pose[2]))
         reach = cfg.depth.max_m + 2.0  # objects and candidates that may be in view
-        names, near_map, near_yaw = self.memory.static_near(base[0], base[1], reach)
+        names, near_map, near_rect = self.memory.static_near(base[0], base[1], reach)
         near_classes = np.array(names, dtype=object)
-        sizes = np.array([(cfg.prior(n).length, cfg.prior(n).width) for n in names])
+        near_yaw = near_rect[:, 0]
+        sizes = np.array([(cfg.prior(n).length if np.isnan(r[1]) else r[1], cfg.prior(n).width)
+                          for n, r in zip(names, near_rect)])
         near_in_map = Neighbours.from_priors(near_map, sizes, near_yaw)  # and in base_link:
         near = Neighbours.from_priors((near_map - base_pose[:2]) @ rot, sizes, near_yaw - base_pose[2])
         cands = [cand for cand in self.memory.candidates

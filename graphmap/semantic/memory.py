@@ -634,16 +634,17 @@ class SemanticMemory:
         return self.long_term.snapshot(self.long_term.slot_of[object_id])
 
     def static_near(self, x: float, y: float, radius_m: float) -> tuple[list[str], np.ndarray, np.ndarray]:
-        """Class names, (n, 2) map positions and footprint yaws in the map (NaN: no agreed footprint) of the
-        confirmed static objects within `radius_m` of (x, y) (one vectorised distance over the columns)."""
+        """Class names, (n, 2) map positions and (n, 2) agreed footprints (yaw in the map, length; NaN: none)
+        of the confirmed static objects within `radius_m` of (x, y) (one vectorised distance over the
+        columns)."""
         lt = self.long_term
         n = lt.n
         ok = lt.alive[:n] & ~lt.dynamic[:n] & ((lt.x[:n] - x) ** 2 + (lt.y[:n] - y) ** 2 <= radius_m ** 2)
         slots = np.flatnonzero(ok)
         names = [lt.class_names[c] for c in lt.cls[slots].tolist()]
         shapes = [lt.footprint(s) for s in slots.tolist()]
-        yaw = np.array([np.nan if f is None else f.yaw for f in shapes], float)
-        return names, np.stack([lt.x[slots], lt.y[slots]], axis=1), yaw
+        rect = np.array([(np.nan, np.nan) if f is None else (f.yaw, f.length) for f in shapes], float)
+        return names, np.stack([lt.x[slots], lt.y[slots]], axis=1), rect.reshape(-1, 2)
 
     def objects(self) -> list[ConfirmedObject]:
         """Snapshots of all confirmed objects, by id (column-wise gather: ~3 us per object)."""

@@ -25,9 +25,10 @@ NEIGHBOUR_GAP_M = 0.2  # consecutive outline points this close are one surface (
 
 @dataclass(frozen=True, slots=True)
 class Neighbours:
-    """Confirmed objects near the robot in one frame's base_link: centres (m, 2), core radii (m,), and
-    outer regions: the rectangle of half extents `half` (m, 2) (along, across its length axis at `yaw`
-    (m,)) where `yaw` is finite, else the disc of radius `outer_r` (m,)."""
+    """Confirmed objects near the robot, all in one frame (base_link for outlines, the map for the class
+    vote): centres (m, 2), core radii (m,), and outer regions: the rectangle of half extents `half` (m, 2)
+    (along, across its length axis at `yaw` (m,)) where `yaw` is finite, else the disc of radius `outer_r`
+    (m,). Sizes are the class priors', at an agreed footprint's length."""
 
     centres: np.ndarray
     core_r: np.ndarray
