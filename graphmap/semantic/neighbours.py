@@ -61,27 +61,27 @@ class Neighbours:
         d2 = ((points[:, None, :] - self.centres[None, :, :]) ** 2).sum(axis=2)
         return d2 <= self.core_r[None, :] ** 2
 
+    def _along_across(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n, m) coordinates of point i along and across neighbour j's footprint length axis (the map's x
+        axis where no footprint is agreed)."""
+        d = points[:, None, :] - self.centres[None, :, :]
+        yaw = np.nan_to_num(self.yaw)
+        c, s = np.cos(yaw), np.sin(yaw)
+        return d[..., 0] * c + d[..., 1] * s, -d[..., 0] * s + d[..., 1] * c
+
     def spine_distance(self, points: np.ndarray) -> np.ndarray:
         """(n, m): distance from point i to neighbour j's spine -- the segment of its footprint's length axis
         as far as the core disc stays inside (its centre where no footprint is agreed)."""
-        d = points[:, None, :] - self.centres[None, :, :]
+        along, across = self._along_across(points)
         reach = np.where(np.isfinite(self.yaw), np.maximum(self.half[:, 0] - self.half[:, 1], 0.0), 0.0)
-        yaw = np.nan_to_num(self.yaw)
-        along = d[..., 0] * np.cos(yaw) + d[..., 1] * np.sin(yaw)
-        across = -d[..., 0] * np.sin(yaw) + d[..., 1] * np.cos(yaw)
         return np.hypot(np.maximum(np.abs(along) - reach, 0.0), across)
 
     def in_outer(self, points: np.ndarray) -> np.ndarray:
         """(n, m): point i is within neighbour j's outer region."""
-        d = points[:, None, :] - self.centres[None, :, :]
-        c, s = np.cos(self.yaw), np.sin(self.yaw)  # NaN where no rectangle
-        along = np.abs(d[..., 0] * c + d[..., 1] * s)
-        across = np.abs(-d[..., 0] * s + d[..., 1] * c)
-        with np.errstate(invalid="ignore"):
-            rect = (along <= self.half[:, 0]) & (across <= self.half[:, 1])
-        disc = (d ** 2).sum(axis=2) <= self.outer_r ** 2
+        along, across = self._along_across(points)
+        rect = (np.abs(along) <= self.half[:, 0]) & (np.abs(across) <= self.half[:, 1])
+        disc = along ** 2 + across ** 2 <= self.outer_r ** 2
         return np.where(np.isfinite(self.yaw)[None, :], rect, disc)
-
 
 def on_neighbours(points: np.ndarray, neighbours: Neighbours, own: Neighbours | None = None,
                   gap_m: float = NEIGHBOUR_GAP_M) -> np.ndarray:
