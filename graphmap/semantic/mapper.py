@@ -265,7 +265,7 @@ class SemanticMapper:
                 continue
             neighbours = near.subset(near_classes != d.class_id)
             own = self._own_region(d.class_id, outline, near.subset(near_classes == d.class_id), cands,
-                                   base_pose)
+                                   base_pose, rot)
             free = ~on_neighbours(outline.points, neighbours, own)
             if free.sum() < 3 and not free.all():
                 # the surface at the box is a confirmed neighbour's (in front of part of the object): look
@@ -374,10 +374,11 @@ class SemanticMapper:
         return kept
 
     def _own_region(self, class_id: str, outline: Outline, same: Neighbours, cands: list[Candidate],
-                    base_pose: np.ndarray) -> Neighbours | None:
-        """The detection's own object, where known (in base_link): the confirmed same-class object nearest
-        the outline, else an elongated class's nearest candidate with its sightings' agreed footprint --
-        within the reuse radius plus half the prior's diagonal of the outline's mean point."""
+                    base_pose: np.ndarray, rot: np.ndarray) -> Neighbours | None:
+        """The detection's own object, where known (in base_link; `rot` turns base_link into the map): the
+        confirmed same-class object nearest the outline, else an elongated class's nearest candidate with its
+        sightings' agreed footprint -- within the reuse radius plus half the prior's diagonal of the
+        outline's mean point."""
         if len(outline.points) == 0:
             return None
         prior = self.cfg.prior(class_id)
@@ -390,8 +391,7 @@ class SemanticMapper:
                 return same.subset(np.array([j]))
         if prior.length < ROUND_RATIO * prior.width:
             return None
-        c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
-        mid_map = np.array([[c, -s], [s, c]]) @ mid + base_pose[:2]
+        mid_map = rot @ mid + base_pose[:2]
         mine = [(float(np.hypot(cand.x - mid_map[0], cand.y - mid_map[1])), k) for k, cand in enumerate(cands)
                 if cand.class_id == class_id]
         if not mine or min(mine)[0] > reach:
@@ -400,7 +400,7 @@ class SemanticMapper:
         if placed is None:
             return None
         x, y, fp = placed
-        rel = np.array([[x - base_pose[0], y - base_pose[1]]]) @ np.array([[c, -s], [s, c]])
+        rel = np.array([[x - base_pose[0], y - base_pose[1]]]) @ rot
         return Neighbours.from_priors(rel, np.array([[fp.length, fp.width]]),
                                       np.array([fp.yaw - base_pose[2]]))
 
