@@ -83,6 +83,7 @@ class Neighbours:
         disc = along ** 2 + across ** 2 <= self.outer_r ** 2
         return np.where(np.isfinite(self.yaw)[None, :], rect, disc)
 
+
 def on_neighbours(points: np.ndarray, neighbours: Neighbours, own: Neighbours | None = None,
                   gap_m: float = NEIGHBOUR_GAP_M) -> np.ndarray:
     """Mask of the points (n, 2), in outline order (by bearing), that are a neighbour's surface: within its
