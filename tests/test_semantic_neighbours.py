@@ -51,7 +51,6 @@ def test_an_elongated_neighbour_ends_at_its_footprint_rectangle():
     assert 0 < on_neighbours(pts, across)[: len(face)].sum() < len(face)
 
 
-
 def test_the_detections_own_object_keeps_its_surface_beside_a_neighbour():
     """A table's long face runs on into a chair pushed against it: seen as the table, the chair's surface is
     the chair's, but the table's face within the chair's outer disc stays the table's once the table itself
