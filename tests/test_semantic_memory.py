@@ -385,3 +385,38 @@ def test_a_candidates_footprint_is_where_its_placements_agree_in_any_mode():
     assert (x, y) == (2.0, 3.0) and fp.yaw == pytest.approx(np.pi / 4)
     assert (fp.length, fp.width) == (1.5, 0.85)
     assert mem.candidate_footprint(by_class["chair"]) is None
+
+
+def test_refining_a_frame_of_objects_at_once_is_each_objects_running_mean():
+    """Graphmap mode refines the distinct objects of a frame in one vectorised pass: per object the Huber
+    running mean of its sightings (far ones weighted huber / r), re-bucketed when it crosses a cell."""
+    mem = memory("semantic.mode=graphmap", "semantic.distinct_in_frame=false")
+    huber = mem.cfg.refine_huber_m
+    rng = np.random.default_rng(5)
+    xy = np.column_stack([np.arange(20) * 3.2 + 1.55, np.full(20, 0.05)])  # 5 cm below cell borders (1.6 m)
+    for i, (x, y) in enumerate(xy):
+        confirmed(mem, "chair", float(x), float(y), oid=i + 1)
+    confirmed(mem, "person", 0.0, 5.0, oid=21)  # dynamic, in the same frames: follows its latest sighting
+    want, weight = xy.copy(), np.full(20, 10.0)  # an inserted object weighs its hits
+    for k in range(30):
+        sight = xy + rng.normal(0.0, 0.1, xy.shape)
+        sight[:, 0] += 0.1 + 0.005 * k  # off and drifting: across cells
+        sight[:, 1] += 0.3 if k % 5 == 0 else 0.0  # and outliers
+        frame = [obs(1.0 + k / 15, x=float(p[0]), y=float(p[1])) for p in sight]
+        frame.insert(3, obs(1.0 + k / 15, "person", x=0.03 * k, y=5.0))
+        assert mem.update(frame).object_ids == (1, 2, 3, 21, *range(4, 21))
+        for i, (x, y) in enumerate(sight):  # the running mean, object by object
+            d = np.array([x, y]) - want[i]
+            w = 1.0 if np.hypot(*d) <= huber else huber / np.hypot(*d)
+            weight[i] += w
+            want[i] += w / weight[i] * d
+    *chairs, person = mem.objects()
+    got = np.array([(o.x, o.y) for o in chairs])
+    assert np.allclose(got, want, rtol=0, atol=1e-12) and [o.hits for o in chairs] == [40] * 20
+    assert (person.x, person.y, person.hits) == (0.03 * 29, 5.0, 40)
+    cell = mem.long_term.grid.cell_m
+    crossed = np.floor(xy[:, 0] / cell) != np.floor(got[:, 0] / cell)
+    assert crossed.sum() >= 5  # several objects changed cell
+    # the grid followed them: a sighting at each object's refined place finds it
+    last = [obs(9.0, x=float(x) + 0.75, y=float(y)) for x, y in got]
+    assert mem.update(last).object_ids == tuple(range(1, 21))

@@ -25,11 +25,12 @@ candidate mean and the running mean only by its weight, and starts no candidate)
 sightings agree on (`footprint.JointFootprint`, from its promoting sightings on; the candidate mean for
 association stays the plain one).
 
-The long-term NNS is a per-class spatial hash grid (`grid.py`) with cell = 2 x reuse radius (dict cell key
--> slots; O(1) insert, move, remove): any object within the radius of a query lies in the 2x2 cells towards
-the quadrant of its cell the query falls in. A whole frame is one batch of 4 dict lookups per observation
-and one vectorised distance/argmin over the hits. The short-term buffer uses the same grid on the candidate
-means.
+The long-term NNS is a per-class spatial hash grid (`grid.py`) with cell = 2 x reuse radius, each object
+filed under the four 2x2 blocks of cells holding its cell (O(1) insert, move, remove): any object within the
+radius of a query lies in one block. A whole frame is one dict lookup per observation and one vectorised
+distance/argmin over the hits; the frame's observations are read into columns once (`ObservationColumns`)
+and the re-seen objects of a frame refined in one vectorised pass. The short-term buffer uses the same grid
+on the candidate means.
 Object state is kept column-wise in numpy arrays; `ConfirmedObject` snapshots are made on demand.
 """
 
@@ -38,13 +39,14 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 
 from graphmap.config import Semantic
 from graphmap.semantic.centre import DIRECTIONS
 from graphmap.semantic.footprint import JointFootprint
-from graphmap.semantic.grid import RADIUS_TOL_M, ClassGrid, nearest_within
+from graphmap.semantic.grid import RADIUS_TOL_M, ClassGrid, cell_keys, nearest_within
 from graphmap.semantic.objects import Anchor, Candidate, ConfirmedObject, Footprint, ObjectObservation
 
 NS = 1_000_000_000
@@ -85,6 +87,29 @@ def sighting_speed(stamps_ns: Sequence[int], xs: Sequence[float], ys: Sequence[f
     vx = float(t @ (np.asarray(xs, float) - np.mean(xs))) / var
     vy = float(t @ (np.asarray(ys, float) - np.mean(ys))) / var
     return math.hypot(vx, vy)
+
+
+_X, _Y, _SCORE, _RANGE, _WEIGHT = range(5)  # columns of `ObservationColumns.values`
+_CAMERA = slice(5, 8)
+
+
+@dataclass(frozen=True, slots=True)
+class ObservationColumns:
+    """A frame's observations column-wise: `values` (n, 8) = x, y, score, range, weight, camera pose
+    (x, y, yaw); `stamps_ns` (n,)."""
+
+    values: np.ndarray
+    stamps_ns: np.ndarray
+
+    @classmethod
+    def of(cls, obs: Sequence[ObjectObservation]) -> ObservationColumns:
+        n = len(obs)
+        values = np.fromiter(chain.from_iterable([(o.x, o.y, o.score, o.range_m, o.weight, *o.camera_pose)
+                                                  for o in obs]), float, 8 * n)
+        return cls(values.reshape(n, 8), np.fromiter([o.stamp_ns for o in obs], np.int64, n))
+
+    def take(self, idx: np.ndarray) -> ObservationColumns:
+        return ObservationColumns(self.values[idx], self.stamps_ns[idx])
 
 
 class LongTermMemory:
@@ -169,6 +194,11 @@ class LongTermMemory:
 
     def nearest(self, cls_idx: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Slot of the nearest same-class object within the reuse radius per query, else -1."""
+        return self.nearest_with_distance(cls_idx, x, y)[0]
+
+    def nearest_with_distance(self, cls_idx: np.ndarray, x: np.ndarray, y: np.ndarray
+                              ) -> tuple[np.ndarray, np.ndarray]:
+        """`nearest`, and the squared distance to it (inf for none)."""
         owner, slot = self.grid.near_many(cls_idx, x, y)
         return nearest_within(x, y, owner, np.array(slot, dtype=np.int64), self.x, self.y, self.radius_m,
                               len(cls_idx))
@@ -184,17 +214,53 @@ class LongTermMemory:
         k = int(np.argmin(d))
         return int(cand[k]) if d[k] <= radius_m + RADIUS_TOL_M else -1
 
-    def seen_again(self, slots: np.ndarray, obs: Sequence[ObjectObservation], refine: bool) -> None:
-        """Count one hit per observation on its object; last seen, confidence, where it was seen from."""
-        scores = np.array([o.score for o in obs])
-        np.add.at(self.hits, slots, 1)
-        np.add.at(self.score_sum, slots, scores)
-        np.maximum.at(self.last_ns, slots, np.array([o.stamp_ns for o in obs], dtype=np.int64))
-        self.seen_from[slots] = [o.camera_pose for o in obs]
-        self.seen_range[slots] = [o.range_m for o in obs]
-        if refine:
-            for s, o in zip(slots.tolist(), obs):
-                self._refine(s, o.x, o.y, o.weight, o)
+    def seen_again(self, slots: np.ndarray, obs: Sequence[ObjectObservation], refine: bool,
+                   columns: ObservationColumns | None = None) -> None:
+        """Count one hit per observation on its object; last seen, confidence, where it was seen from
+        (`columns`: the observations' columns, when the caller has them)."""
+        cols = ObservationColumns.of(obs) if columns is None else columns
+        rows, stamps = cols.values, cols.stamps_ns
+        slot_list = slots.tolist()
+        distinct = len(set(slot_list)) == len(slot_list)
+        if distinct:
+            self.hits[slots] += 1
+            self.score_sum[slots] += rows[:, _SCORE]
+            self.last_ns[slots] = np.maximum(self.last_ns[slots], stamps)
+        else:
+            np.add.at(self.hits, slots, 1)
+            np.add.at(self.score_sum, slots, rows[:, _SCORE])
+            np.maximum.at(self.last_ns, slots, stamps)
+        self.seen_from[slots] = rows[:, _CAMERA]
+        self.seen_range[slots] = rows[:, _RANGE]
+        if not refine:
+            return
+        one_by_one = range(len(obs))
+        if distinct:  # static objects without a joint footprint in one pass, the others one by one
+            special = self.dynamic[slots]
+            if self.footprints:
+                special |= np.array([s in self.footprints and o.hypotheses is not None
+                                     for s, o in zip(slot_list, obs)], dtype=bool)
+            plain = np.flatnonzero(~special)
+            self._refine_many(slots[plain], rows[plain, _X], rows[plain, _Y], rows[plain, _WEIGHT])
+            one_by_one = np.flatnonzero(special).tolist()
+        for i in one_by_one:
+            o = obs[i]
+            self._refine(slot_list[i], o.x, o.y, o.weight, o)
+
+    def _refine_many(self, slots: np.ndarray, x: np.ndarray, y: np.ndarray, weight: np.ndarray) -> None:
+        """`_refine` of distinct static objects without a joint footprint, vectorised."""
+        dx, dy = x - self.x[slots], y - self.y[slots]
+        w = weight * np.minimum(1.0, self.huber_m / np.maximum(np.hypot(dx, dy), 1e-12))
+        self.weight[slots] += w
+        a = w / self.weight[slots]
+        nx, ny = self.x[slots] + a * dx, self.y[slots] + a * dy
+        keys = cell_keys(self.cls[slots], nx, ny, self.grid.cell_m)
+        for i in np.flatnonzero(keys != self.key[slots]).tolist():  # moved to another cell
+            s = int(slots[i])
+            self.grid.remove(int(self.key[s]), s)
+            self.grid.insert(int(keys[i]), s)
+        self.key[slots] = keys
+        self.x[slots], self.y[slots] = nx, ny
 
     def _refine(self, s: int, x: float, y: float, weight: float = 1.0,
                 o: ObjectObservation | None = None) -> None:
@@ -271,12 +337,27 @@ class ShortTermBuffer:
         self.expiry_ns = expiry_ns
         self.keep_min_hits = keep_min_hits  # revisit: candidates with this many hits expire after keep_ns
         self.keep_ns = keep_ns
-        self.items: list[Candidate] = []
+        self._items: dict[int, Candidate] = {}  # id(candidate) -> candidate, in start order
         self.grid: ClassGrid[Candidate] = ClassGrid(reuse_radius_m)
         self._where: dict[int, tuple[int, int]] = {}  # id(candidate) -> (class index, grid key)
+        self._rivalled: set[int] = set()  # ids of candidates seen beside a confirmed object
 
     def __len__(self) -> int:
-        return len(self.items)
+        return len(self._items)
+
+    @property
+    def items(self) -> list[Candidate]:
+        return list(self._items.values())
+
+    @property
+    def any_rivalled(self) -> bool:
+        """Whether some candidate was seen beside a confirmed object in one frame (`distinct_from`)."""
+        return bool(self._rivalled)
+
+    def seen_beside(self, c: Candidate, object_id: int) -> None:
+        """Record that `c` was seen in one frame beside confirmed object `object_id`: it is another one."""
+        c.distinct_from.add(object_id)
+        self._rivalled.add(id(c))
 
     def _expiry(self, c: Candidate) -> int:
         if self.keep_min_hits > 0 and c.hits >= self.keep_min_hits:
@@ -286,12 +367,11 @@ class ShortTermBuffer:
     def expire(self, now_ns: int) -> int:
         """Drop candidates not seen for longer than the expiry (revisit: the long expiry for candidates
         with enough hits); returns how many."""
-        old = [c for c in self.items if now_ns - c.last_seen_ns > self._expiry(c)]
-        if old:
-            for c in old:
-                self.discard(c, from_items=False)
-            gone = {id(c) for c in old}
-            self.items = [c for c in self.items if id(c) not in gone]
+        short = self.expiry_ns  # the shortest expiry: only candidates past it are checked further
+        old = [c for c in self._items.values()
+               if now_ns - c.last_seen_ns > short and now_ns - c.last_seen_ns > self._expiry(c)]
+        for c in old:
+            self.discard(c)
         return len(old)
 
     def nearest(self, cls_idx: int, o: ObjectObservation) -> Candidate | None:
@@ -307,7 +387,7 @@ class ShortTermBuffer:
         """A new short-term record from one sighting."""
         c = Candidate(class_id=o.class_id, first_seen_ns=o.stamp_ns, last_seen_ns=o.stamp_ns,
                       sightings=[o], hits=1, score_sum=o.score, x=o.x, y=o.y)
-        self.items.append(c)
+        self._items[id(c)] = c
         key = self.grid.key(cls_idx, c.x, c.y)
         self.grid.insert(key, c)
         self._where[id(c)] = (cls_idx, key)
@@ -331,12 +411,12 @@ class ShortTermBuffer:
             self.grid.insert(new, c)
             self._where[id(c)] = (cls_idx, new)
 
-    def discard(self, c: Candidate, from_items: bool = True) -> None:
+    def discard(self, c: Candidate) -> None:
         """Remove a candidate (promoted, merged or expired)."""
         _, key = self._where.pop(id(c))
         self.grid.remove(key, c)
-        if from_items:
-            self.items.remove(c)
+        del self._items[id(c)]
+        self._rivalled.discard(id(c))
 
 
 @dataclass(frozen=True, slots=True)
@@ -368,7 +448,7 @@ class SemanticMemory:
                                           round(cfg.candidate_expiry_s * NS),
                                           rv.min_hits_per_visit if rv.enabled else 0, round(rv.keep_s * NS))
         self._cls_idx: dict[str, int] = {}
-        self._lengths: list[float] = []  # class index -> its size prior's length
+        self._lengths = np.zeros(0)  # class index -> its size prior's length
         self._dynamic = frozenset(cfg.dynamic_classes)
 
     def class_index(self, class_id: str) -> int:
@@ -376,34 +456,42 @@ class SemanticMemory:
         if idx is None:
             idx = self._cls_idx[class_id] = len(self._cls_idx)
             self.long_term.class_names.append(class_id)
-            self._lengths.append(self.cfg.prior(class_id).length)
+            self._lengths = np.append(self._lengths, self.cfg.prior(class_id).length)
         return idx
+
+    def _class_indices(self, obs: Sequence[ObjectObservation]) -> np.ndarray:
+        get = self._cls_idx.get
+        idx = [get(o.class_id, -1) for o in obs]
+        if -1 in idx:
+            idx = [self.class_index(o.class_id) for o in obs]
+        return np.array(idx, dtype=np.int64)
 
     def update(self, observations: Sequence[ObjectObservation], stamp_ns: int | None = None) -> FrameUpdate:
         """Associate the (filtered, de-duplicated) observations of one frame, in order."""
-        stamps = [o.stamp_ns for o in observations] + ([] if stamp_ns is None else [stamp_ns])
-        expired = self.short_term.expire(max(stamps)) if stamps else 0
         if not observations:
-            return FrameUpdate((), (), expired)
+            return FrameUpdate((), (), 0 if stamp_ns is None else self.short_term.expire(stamp_ns))
+        cols = ObservationColumns.of(observations)
+        newest = int(cols.stamps_ns.max())
+        expired = self.short_term.expire(newest if stamp_ns is None else max(newest, stamp_ns))
         lt = self.long_term
-        cls = np.array([self.class_index(o.class_id) for o in observations], dtype=np.int64)
-        x = np.array([o.x for o in observations])
-        y = np.array([o.y for o in observations])
-        slots = lt.nearest(cls, x, y)
+        cls = self._class_indices(observations)
+        x, y = cols.values[:, _X], cols.values[:, _Y]
+        slots, d2 = lt.nearest_with_distance(cls, x, y)
         rivals: dict[int, int] = {}
         aside: dict[int, int] = {}
         if self.cfg.distinct_in_frame:
             slots, rivals = self._distinct_in_frame(slots, cls, observations)
-            aside = self._beyond_size(slots, cls, x, y)
+            aside = self._beyond_size(slots, cls, d2)
         hit = slots >= 0
         ids = np.where(hit, lt.ids[np.maximum(slots, 0)], -1).tolist()
         if hit.all():
-            lt.seen_again(slots, observations, self.cfg.refine_positions)
+            lt.seen_again(slots, observations, self.cfg.refine_positions, cols)
             self._keep_aside(aside, cls, observations)
             return FrameUpdate(tuple(ids), (), expired)
         if hit.any():
             idx = np.flatnonzero(hit)
-            lt.seen_again(slots[idx], [observations[i] for i in idx.tolist()], self.cfg.refine_positions)
+            lt.seen_again(slots[idx], [observations[i] for i in idx.tolist()], self.cfg.refine_positions,
+                          cols.take(idx))
             self._keep_aside(aside, cls, observations)
         promoted: list[int] = []
         fresh_ids: list[int] = []  # objects promoted or merged into earlier in this frame
@@ -422,7 +510,7 @@ class SemanticMemory:
             else:
                 self.short_term.update(c, o)
             if i in rivals:
-                c.distinct_from.add(rivals[i])
+                self.short_term.seen_beside(c, rivals[i])
             if self._promotable(c) and not self._confused(c) and c.aside_from in c.distinct_from | {None}:
                 merged = self._merge_into_confirmed(c)
                 if merged is not None:
@@ -433,13 +521,12 @@ class SemanticMemory:
                 fresh_ids.append(ids[i])
         return FrameUpdate(tuple(ids), tuple(promoted), expired)
 
-    def _beyond_size(self, slots: np.ndarray, cls: np.ndarray, x: np.ndarray, y: np.ndarray
-                     ) -> dict[int, int]:
-        """Sightings (class indices, positions) of static objects farther from them than the class prior's
-        length: observation index -> object id (maybe a second object the reuse radius cannot tell apart)."""
+    def _beyond_size(self, slots: np.ndarray, cls: np.ndarray, d2: np.ndarray) -> dict[int, int]:
+        """Sightings (class indices, squared distances to their objects) of static objects farther from them
+        than the class prior's length: observation index -> object id (maybe a second object the reuse radius
+        cannot tell apart)."""
         lt, sl = self.long_term, np.maximum(slots, 0)
-        length = np.array([self._lengths[c] for c in cls.tolist()])
-        far = (slots >= 0) & ((lt.x[sl] - x) ** 2 + (lt.y[sl] - y) ** 2 > length ** 2) & ~lt.dynamic[sl]
+        far = (slots >= 0) & (d2 > self._lengths[cls] ** 2) & ~lt.dynamic[sl]
         if not far.any():
             return {}
         return {i: int(lt.ids[sl[i]]) for i in np.flatnonzero(far).tolist()}
@@ -463,18 +550,19 @@ class SemanticMemory:
         observation nearer to a candidate already seen beside its nearest object than to that object.
         Returns the slots (-1 where moved) and, per moved observation, the id of the object it is not."""
         lt, slots, rivals = self.long_term, slots.copy(), {}
-        by_slot: dict[int, list[int]] = {}
-        for i, s in enumerate(slots.tolist()):
-            if s >= 0:
-                by_slot.setdefault(s, []).append(i)
-        if len(by_slot) < int(np.count_nonzero(slots >= 0)):  # an object nearest to two observations
+        seen = [s for s in slots.tolist() if s >= 0]
+        if len(set(seen)) < len(seen):  # an object nearest to two observations
+            by_slot: dict[int, list[int]] = {}
+            for i, s in enumerate(slots.tolist()):
+                if s >= 0:
+                    by_slot.setdefault(s, []).append(i)
             for s, idx in ((s, v) for s, v in by_slot.items() if len(v) > 1):
                 keep = min(idx, key=lambda i: math.hypot(obs[i].x - lt.x[s], obs[i].y - lt.y[s]))
-                apart = self._lengths[int(cls[keep])]
+                apart = float(self._lengths[int(cls[keep])])
                 for i in idx:
                     if math.hypot(obs[i].x - obs[keep].x, obs[i].y - obs[keep].y) > apart:
                         slots[i], rivals[i] = -1, int(lt.ids[s])
-        if any(c.distinct_from for c in self.short_term.items):
+        if self.short_term.any_rivalled:
             for i in np.flatnonzero(slots >= 0).tolist():
                 c, s, o = self.short_term.nearest(int(cls[i]), obs[i]), int(slots[i]), obs[i]
                 if (c is not None and int(lt.ids[s]) in c.distinct_from
@@ -674,4 +762,4 @@ class SemanticMemory:
 
     @property
     def candidates(self) -> list[Candidate]:
-        return list(self.short_term.items)
+        return self.short_term.items
