@@ -226,7 +226,7 @@ def _l_outline(x0: float, reach_left: float) -> Outline:
     pts = np.vstack([near, end])
     ang = np.arctan2(pts[:, 1], pts[:, 0])
     return Outline(pts, np.zeros(2), float(ang.max()), float(ang.min()), float(ang.mean()), True, False,
-                   reach_left=reach_left, ends_seen=True)
+                   reach_left=reach_left, ends_seen=True, occluded_left=True)
 
 
 def test_a_silhouette_seen_end_to_end_measures_the_side():
@@ -285,7 +285,8 @@ BG, RUN = (0, 200, 5.0), (60, 120, 3.0)  # background at 5 m, the object's surfa
 
 
 @pytest.mark.parametrize("case, segments, end, expected", [
-    ("background beyond", [BG, RUN], 109, ("end", None)),
+    ("background beyond the margin", [BG, RUN], 109, ("end", None)),
+    ("background within the margin (a depth edge)", [BG, (60, 111, 3.0)], 109, ("edge", None)),
     ("occluder straddling the edge", [BG, RUN, (110, 150, 2.0)], 109, ("occluded", 150)),
     ("occluder to the image border", [BG, RUN, (110, 200, 2.0)], 109, ("occluded", None)),
     ("occluder ending inside the margin", [BG, RUN, (110, 115, 2.0)], 109, ("end", None)),
@@ -326,3 +327,20 @@ def test_an_object_behind_an_occluder_is_seen_on_both_its_sides():
     y = behind.points[:, 1]
     assert (y > 0.3).sum() >= 5 and (y < -0.3).sum() >= 5  # both sides of the plant's shadow
     assert np.all(np.abs(behind.points[:, 0] - 4.275) < 0.02)  # on the TV's face
+
+
+def test_a_border_cut_object_seen_from_beside_is_placed_from_its_far_end():
+    """A 2 m couch's front face (y = 1, x 1..3, the couch behind it), seen from the origin along x: the image
+    border cuts it at x = 1.6, so the near end of the seen span is the border's, not the couch's -- it is
+    placed from its far end (x = 3), which the box edge shows. Taking the cut as its end would put it 0.6 m
+    too far."""
+    x = np.arange(1.6, 3.001, 0.05)
+    pts = np.stack([x, np.ones_like(x)], axis=1)
+    ang = np.arctan2(pts[:, 1], pts[:, 0])
+    cut = Outline(pts, np.zeros(2), float(ang.max()), float(ang.min()), float(ang.mean()), True, False,
+                  edge_right=True)
+    assert cut.border_cut and cut.far_end_seen
+    assert rect_centre(cut, 2.0, 0.9) == pytest.approx([2.0, 1.45], abs=0.03)
+    occluded = replace(cut, occluded_left=True)  # cut by a nearer occluder instead: it may end behind it
+    assert not occluded.far_end_seen
+    assert rect_centre(occluded, 2.0, 0.9)[0] > 2.3

@@ -180,7 +180,8 @@ def test_a_bench_half_behind_a_couch_is_placed_from_its_outline_with_modal_boxes
 def test_border_cut_couch_counts_as_a_partial_view():
     """A couch seen in full for 5 frames, then cut by the image border (no LiDAR scan: no silhouette):
     the cut views are partial sightings -- they complete the 10-hit gate but barely move the position;
-    with `partial_weight` 0 they are skipped and the couch stays a candidate."""
+    with `partial_weight` 0 they are skipped and the couch stays a candidate. Only ever seen cut, its far
+    end against the background, it is placed from that end."""
     couch = prism("couch", 3.0, 0.0, np.pi / 2, "box", 2.0, 0.9, 0.9)
     poses = [np.array([0.0, 0.0, 0.0])] * 5 + [np.array([0.0, 0.0, -0.55])] * 7
     mapper = SemanticMapper(load_config().semantic)
@@ -192,9 +193,10 @@ def test_border_cut_couch_counts_as_a_partial_view():
     run_frames(skipping, poses, objects=[couch])
     assert skipping.objects() == [] and skipping.stats.partial_views == 0
     assert skipping.stats.skipped["elongated object cut by the image border, no LiDAR silhouette"] == 7
-    alone = SemanticMapper(load_config().semantic)  # only ever seen cut: nothing is placed
+    alone = SemanticMapper(load_config().semantic)  # only ever seen cut
     run_frames(alone, poses[5:] * 2, objects=[couch])
-    assert alone.objects() == [] and alone.stats.partial_views == 14
+    (obj,) = alone.objects()
+    assert alone.stats.partial_views == 14 and np.hypot(obj.x - couch.x, obj.y - couch.y) < 0.06
 
 
 def test_border_cut_couch_against_a_wall_is_placed_from_its_silhouette_cut_at_the_box_edge():

@@ -19,7 +19,8 @@ Per detection:
    bed) use a rectangle of the prior's size (`rect_centre`): for every direction of its length axis
    (`rect_hypotheses`, 2.5 deg steps) it is placed against the outline -- along each axis, if the outline
    spans >= 75 % of the extent and the camera is in front of the span the centre is its middle, otherwise the
-   near face or, seen obliquely, the near end plus half the extent (or of the span, if longer) -- and costs
+   near face or, seen obliquely, the near end plus half the extent (or of the span, if longer; the far end
+   where the image border cuts the near one: the object goes on hidden towards the camera) -- and costs
    the RMS distance of the outline points to its boundary plus the mismatch of its angular extent with the
    box's (on a border-cut side it only has to reach beyond the border). The cheapest placement wins. Cut on
    one side, the box's other edge is a real end of the object: the outline is extended to it
@@ -29,7 +30,8 @@ Per detection:
    the surface run the depth jumps nearer within `EDGE_STRIP` of the box width of its edge -- a
    detector's modal box ends at the occluder; an amodal one reaching over it says where the object
    ends): that side is truncated, and the rectangle may go on behind the occluder but not past where it
-   ends (`reach_left` / `reach_right`). A surface that goes on to the image border is cut by the border,
+   ends (`reach_left` / `reach_right`); where the depth jumps farther instead, the object's end is seen
+   (`edge_left` / `edge_right`). A surface that goes on to the image border is cut by the border,
    whatever the box edge's last few pixels say. A LiDAR silhouette (the mapper's, for truncated boxes)
    is truncated the same way where its scan end is occluded. When both its ends are seen, a side it
    spans within `size_tolerance` of the prior is measured: the rectangle takes the seen length (plus
@@ -85,6 +87,9 @@ class Outline:
     # a truncated side ends at something nearer (an occluder), not at the image border
     occluded_left: bool = False
     occluded_right: bool = False
+    # an untruncated side ends at a depth edge to the background (the object's end seen, not only the box's)
+    edge_left: bool = False
+    edge_right: bool = False
 
     @property
     def border_cut(self) -> bool:
@@ -92,6 +97,15 @@ class Outline:
         ends -- or, itself cut by the border, leaves it to the prior's size as the border does)."""
         return ((self.truncated_left and not self.occluded_left)
                 or (self.truncated_right and not self.occluded_right))
+
+    @property
+    def far_end_seen(self) -> bool:
+        """Cut by the image border on one side, ending at a depth edge on the other: the object's end there
+        is seen (a partial view that can place the object from that end)."""
+        left_cut = self.truncated_left and not self.occluded_left
+        right_cut = self.truncated_right and not self.occluded_right
+        return ((left_cut and not self.truncated_right and self.edge_right)
+                or (right_cut and not self.truncated_left and self.edge_left))
 
 
 def column_depths(depth_m: np.ndarray, u0: float, u1: float, v0: float, v1: float, near_quantile: float,
@@ -264,9 +278,12 @@ def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float],
         b = bearing((end[1] + 0.5) / su - 0.5)
         return max(b, box_bearing) if side == 0 else min(b, box_bearing)
 
-    return Outline(pts, trans[:2].copy(), left, right, bearing(cx), end_l[0] != "end", end_r[0] != "end",
+    ends = ("end", "edge")
+    return Outline(pts, trans[:2].copy(), left, right, bearing(cx), end_l[0] not in ends,
+                   end_r[0] not in ends,
                    cols.copy(), z.copy(), reach(end_l, left, 0), reach(end_r, right, 1),
-                   occluded_left=end_l[0] == "occluded", occluded_right=end_r[0] == "occluded")
+                   occluded_left=end_l[0] == "occluded", occluded_right=end_r[0] == "occluded",
+                   edge_left=end_l[0] == "edge", edge_right=end_r[0] == "edge")
 
 
 def side_end(depth_m: np.ndarray, rows: tuple[float, float], near_quantile: float, end_col: int, end_z: float,
@@ -274,9 +291,11 @@ def side_end(depth_m: np.ndarray, rows: tuple[float, float], near_quantile: floa
     """How the surface run ending at depth column `end_col` (depth `end_z`) ends on one side, walking outward
     (`step` -1 left, +1 right) over the column depths of `rows`. The surface may go on continuously (within
     the run's jump gate) up to `margin` columns past the box edge `edge_col`; the first jump decides:
-    ("end", None) -- farther (the background), no jump before the margin, or an occluder that starts
-    more than half the margin inside the box (the detector drew the hidden part: an amodal box) or ends
-    before the margin (the object shows again within its box): the box edge is the object's end;
+    ("edge", None) -- farther: the background beyond the object's end, a depth edge seen there;
+    ("end", None) -- no jump before the margin (the surface goes on: what the object touches, or the
+    surface is not the object's), or an occluder that starts more than half the margin inside the box (the
+    detector drew the hidden part: an amodal box) or ends before the margin (the object shows again within
+    its box): the box edge is the object's end (the detector says so; the depth does not show it);
     ("occluded", col) -- nearer, an occluder straddling the box edge (a modal box ends at it): `col` is
     the depth column where it ends (the first one not nearer than the run's end again), None when it
     reaches the image border;
@@ -300,7 +319,7 @@ def side_end(depth_m: np.ndarray, rows: tuple[float, float], near_quantile: floa
             continue
         gate = jump_m + 3 * DEPTH_SIGMA_PER_M2 * min(zc, prev) ** 2
         if zc > prev + gate:
-            return "end", None  # background beyond the end
+            return "edge", None  # background beyond the end
         if zc < prev - gate:
             start = int(c)
             break
@@ -385,17 +404,19 @@ def seen_interval(local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.ndarray,
                 bearings: tuple[float, float], trunc: tuple[bool, bool] = (False, False),
-                size_tolerance: float = 0.0, reach: tuple[float, float] = (np.inf, -np.inf)
-                ) -> tuple[np.ndarray, np.ndarray]:
+                size_tolerance: float = 0.0, reach: tuple[float, float] = (np.inf, -np.inf),
+                border: tuple[bool, bool] = (False, False)) -> tuple[np.ndarray, np.ndarray]:
     """Place rectangles of extents `ext` (H, 2) (along yaw, across) at `yaws` (H,) against the outline
     (all hypotheses at once); returns (costs (H,) [m], centres (H, 2)). Along each axis: seen from in front
     of a span that covers >= 75 % of the extent, its middle; seen from beside it, the near face (or end) plus
-    half the extent (or of the span, if longer); partly seen from within and cut by the image border, the
-    span's middle or either end of it (the other end is hidden) -- every combination is tried, the cheapest
-    wins. With `size_tolerance`, an axis the outline spans (seen within that fraction of the extent) and does
-    not run along into a truncated side is as long as seen (plus half the point spacing at each end), within
-    that fraction (a 1.2 m table is not placed as the 1.5 m prior: its far end would overshoot the
-    silhouette), centred on the seen interval (the ends' point spacings differ: a far end seen obliquely)."""
+    half the extent (or of the span, if longer) -- the far one where the image border (`border`) cuts the
+    near end, as the object goes on hidden towards the camera there; partly seen from within and cut by the
+    image border, the span's middle or either end of it (the other end is hidden) -- every combination is
+    tried, the cheapest wins. With `size_tolerance`, an axis the outline spans (seen within that fraction of
+    the extent) and does not run along into a truncated side is as long as seen (plus half the point spacing
+    at each end), within that fraction (a 1.2 m table is not placed as the 1.5 m prior: its far end would
+    overshoot the silhouette), centred on the seen interval (the ends' point spacings differ: a far end seen
+    obliquely)."""
     n_h = len(yaws)
     c, s = np.cos(yaws), np.sin(yaws)
     axes = np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], 1)  # (H, 2, 2): rows are the unit axes
@@ -418,7 +439,10 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     in_front = full & (lo <= cam) & (cam <= hi)
     below, above = ~in_front & (cam < lo), ~in_front & (cam > hi)
     reach_out = 0.5 * np.maximum(ext, span)
-    beside = np.where(below, lo + reach_out, np.where(above, hi - reach_out, half_sum))
+    near_cut = _near_end_cut(pts, origin, axes, local, lo, hi, border)  # (H, 2 axes, from below / above)
+    below_from = np.where(near_cut[..., 0], hi - reach_out, lo + reach_out)
+    above_from = np.where(near_cut[..., 1], lo + reach_out, hi - reach_out)
+    beside = np.where(below, below_from, np.where(above, above_from, half_sum))
     first = np.where(in_front, middle, beside)
     either_end = ~in_front & ~below & ~above & (trunc[0] or trunc[1])
     options = np.stack([first, lo + 0.5 * ext, hi - 0.5 * ext], -1)  # (H, 2 axes, 3)
@@ -433,6 +457,27 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     best = np.argmin(cost, axis=1)
     rows = np.arange(n_h)
     return cost[rows, best], np.einsum("ha,haj->hj", centres[rows, best], axes)
+
+
+def _near_end_cut(pts: np.ndarray, origin: np.ndarray, axes: np.ndarray, local: np.ndarray, lo: np.ndarray,
+                  hi: np.ndarray, border: tuple[bool, bool]) -> np.ndarray:
+    """Per hypothesis and rectangle axis (axes (H, 2, 2)), whether the end of the span nearer the camera --
+    lo seen from below, hi seen from above: (H, 2, 2) -- is where the image border (`border`: left, right)
+    cuts the outline, which runs along that axis into it. That end is not the object's, which goes on
+    hidden towards the camera: its far end is."""
+    cut = np.zeros(lo.shape + (2,), bool)
+    if not (border[0] or border[1]) or len(pts) < 2:
+        return cut
+    rel = pts - origin
+    ang = np.arctan2(rel[:, 1], rel[:, 0])
+    tol = np.maximum(0.1 * (hi - lo), 0.02)
+    for side, i in ((0, int(np.argmax(ang))), (1, int(np.argmin(ang)))):
+        if border[side]:
+            at = local[:, i, :]  # (H, 2): where the cut point lies along each axis (not both ends of it)
+            runs = _runs_on(pts, origin, axes, (side == 0, side == 1))
+            cut[..., 0] |= runs & (at <= lo + tol) & (at < hi - tol)
+            cut[..., 1] |= runs & (at >= hi - tol) & (at > lo + tol)
+    return cut
 
 
 def _runs_on(pts: np.ndarray, origin: np.ndarray, axes: np.ndarray, trunc: tuple[bool, bool]) -> np.ndarray:
@@ -510,7 +555,9 @@ def rect_hypotheses(outline: Outline, length: float, width: float, size_toleranc
     ext = np.repeat(np.stack([scales * length, np.full(len(scales), width)], axis=1), DIRECTIONS, axis=0)
     costs, centres = _rect_costs(pts, outline.origin, yaws, ext, (left, right),
                                  (outline.truncated_left, outline.truncated_right), tol,
-                                 (outline.reach_left, outline.reach_right))
+                                 (outline.reach_left, outline.reach_right),
+                                 (outline.truncated_left and not outline.occluded_left,
+                                  outline.truncated_right and not outline.occluded_right))
     return costs + length_penalty_m * np.repeat(np.abs(np.log(scales)), DIRECTIONS), centres
 
 

@@ -16,7 +16,8 @@ re-expressed from its anchor, so a loop closure moves it with the map.
   truncated where an occluder hides it, its seen sides measured (`centre.size_tolerance`) -- or else,
   hidden only behind occluders, from its camera outline, which may not reach past their ends; cut by the
   border without a silhouette it is a partial view: a hit that moves positions with the small
-  `centre.partial_weight` and places no object alone; the surface of a confirmed object of another
+  `centre.partial_weight` and places no object alone unless the object's far end is seen against the
+  background (`Outline.far_end_seen`: placed from that end); the surface of a confirmed object of another
   class -- camera outline points and LiDAR returns on it (`neighbours`) -- is not the object's: a
   silhouette ends at it, or goes on hidden behind it, and an outline that is all of it is looked for behind
   it; with the class vote (`confusion_ratio`), a sighting nearer a confirmed object of another class (its
@@ -308,7 +309,7 @@ class SemanticMapper:
                     self.depth_scale.add(raw * global_factor)
                     self.stats.lidar_fused += 1
             elongated = prior.length >= ROUND_RATIO * prior.width
-            weight = 1.0
+            weight, starts = 1.0, True
             if elongated and (outline.truncated_left or outline.truncated_right):
                 # the camera sees part of it: take its silhouette in the LiDAR plane, which the border
                 # does not cut; without one, a side hidden behind an occluder is bounded by the
@@ -318,7 +319,8 @@ class SemanticMapper:
                 if silhouette is not None:
                     outline = silhouette
                 elif outline.border_cut and cfg.centre.partial_weight > 0:
-                    weight = cfg.centre.partial_weight
+                    # placed from the end it shows; alone it places an object only if that is seen to end
+                    weight, starts = cfg.centre.partial_weight, outline.far_end_seen
                     self.stats.partial_views += 1
                 elif outline.border_cut:
                     self.stats.skip("elongated object cut by the image border, no LiDAR silhouette")
@@ -346,7 +348,8 @@ class SemanticMapper:
                 stamp_ns=detections.stamp_ns, class_id=d.class_id, score=float(d.score),
                 x=float(centre_m[0]), y=float(centre_m[1]), yaw=yaw, range_m=float(surface_range(outline)),
                 bearing_rad=float(np.arctan2(centre_b[1], centre_b[0])), box=(d.cx, d.cy, d.w, d.h),
-                camera_pose=cam, base_pose=base, weight=weight, hypotheses=hypotheses))
+                camera_pose=cam, base_pose=base, weight=weight, starts_candidates=starts,
+                hypotheses=hypotheses))
         self.stats.depth_scale = self.depth_scale.factor
         if cfg.confusion_ratio > 0 and len(names):
             out = self._not_nearer_another_class(out, near_classes, near_in_map)

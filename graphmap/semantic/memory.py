@@ -20,7 +20,8 @@ never merged into that object -- two chairs 0.7 m apart, inside the reuse radius
 farther than the prior's length from its object also feeds a candidate kept aside, promoted only once a frame
 shows both, so the second chair's earlier lone sightings count for it), and
 sighting weights (`ObjectObservation.weight`: a partial view of an object counts as a hit but pulls the
-candidate mean and the running mean only by its weight, and starts no candidate), and with
+candidate mean and the running mean only by its weight, and starts no candidate unless it sees the object's
+far end: `ObjectObservation.starts_candidates`), and with
 `centre.joint_orientation` a refined elongated object placed at the direction of its length axis its
 sightings agree on (`footprint.JointFootprint`, from its promoting sightings on; the candidate mean for
 association stays the plain one).
@@ -503,7 +504,7 @@ class SemanticMemory:
                 ids[i] = int(lt.ids[fresh])
                 continue
             c = self.short_term.nearest(int(cls[i]), o)
-            if c is None and o.weight < 1.0:
+            if c is None and not o.starts_candidates:
                 continue  # a partial view adds hits to an object seen in full, it does not place one
             if c is None:
                 c = self.short_term.start(int(cls[i]), o)

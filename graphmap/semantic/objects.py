@@ -39,6 +39,8 @@ class ObjectObservation:
     camera_pose: Pose2
     base_pose: Pose2
     weight: float = 1.0  # how much the sighting pulls positions (a partial view of the object: < 1)
+    # whether it may start a candidate (a partial view only where it sees the object's far end)
+    starts_candidates: bool = True
     # an elongated object's placements for every direction of its length axis (`footprint`), when fitted
     hypotheses: FootprintHypotheses | None = None
 
