@@ -255,13 +255,10 @@ class LongTermMemory:
         self.weight[slots] += w
         a = w / self.weight[slots]
         nx, ny = self.x[slots] + a * dx, self.y[slots] + a * dy
-        keys = cell_keys(self.cls[slots], nx, ny, self.grid.cell_m)
-        for i in np.flatnonzero(keys != self.key[slots]).tolist():  # moved to another cell
-            s = int(slots[i])
-            self.grid.remove(int(self.key[s]), s)
-            self.grid.insert(int(keys[i]), s)
-        self.key[slots] = keys
+        moved = np.flatnonzero(cell_keys(self.cls[slots], nx, ny, self.grid.cell_m) != self.key[slots])
         self.x[slots], self.y[slots] = nx, ny
+        for i in moved.tolist():  # into another cell: re-bucketed
+            self.move_slot(int(slots[i]), float(nx[i]), float(ny[i]))
 
     def _refine(self, s: int, x: float, y: float, weight: float = 1.0,
                 o: ObjectObservation | None = None) -> None:
