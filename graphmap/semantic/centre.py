@@ -92,18 +92,22 @@ class Outline:
     edge_right: bool = False
 
     @property
+    def border_sides(self) -> tuple[bool, bool]:
+        """Per side (left, right): truncated by the image border, not by an occluder."""
+        return (self.truncated_left and not self.occluded_left,
+                self.truncated_right and not self.occluded_right)
+
+    @property
     def border_cut(self) -> bool:
         """Truncated by the image border on a side, not by an occluder (which bounds the hidden side where it
         ends -- or, itself cut by the border, leaves it to the prior's size as the border does)."""
-        return ((self.truncated_left and not self.occluded_left)
-                or (self.truncated_right and not self.occluded_right))
+        return any(self.border_sides)
 
     @property
     def far_end_seen(self) -> bool:
         """Cut by the image border on one side, ending at a depth edge on the other: the object's end there
         is seen (a partial view that can place the object from that end)."""
-        left_cut = self.truncated_left and not self.occluded_left
-        right_cut = self.truncated_right and not self.occluded_right
+        left_cut, right_cut = self.border_sides
         return ((left_cut and not self.truncated_right and self.edge_right)
                 or (right_cut and not self.truncated_left and self.edge_left))
 
@@ -555,9 +559,7 @@ def rect_hypotheses(outline: Outline, length: float, width: float, size_toleranc
     ext = np.repeat(np.stack([scales * length, np.full(len(scales), width)], axis=1), DIRECTIONS, axis=0)
     costs, centres = _rect_costs(pts, outline.origin, yaws, ext, (left, right),
                                  (outline.truncated_left, outline.truncated_right), tol,
-                                 (outline.reach_left, outline.reach_right),
-                                 (outline.truncated_left and not outline.occluded_left,
-                                  outline.truncated_right and not outline.occluded_right))
+                                 (outline.reach_left, outline.reach_right), outline.border_sides)
     return costs + length_penalty_m * np.repeat(np.abs(np.log(scales)), DIRECTIONS), centres
 
 
