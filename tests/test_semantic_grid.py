@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from graphmap.semantic.grid import ClassGrid, cell_keys, nearest_within
+from graphmap.semantic.grid import ClassGrid, cell_keys
 
 
 def filled(radius: float, pts: np.ndarray, cls: np.ndarray) -> ClassGrid[int]:
@@ -30,8 +30,7 @@ def test_a_query_block_holds_every_item_within_the_radius(radius: float):
         within = set(np.flatnonzero((d[i] <= radius) & (cls == qc[i])).tolist())
         assert within <= near, (q[i], within - near)
         assert all(cls[j] == qc[i] and d[i, j] <= 4 * radius * np.sqrt(2) for j in near)
-    owner, items = g.near_many(qc, q[:, 0], q[:, 1])
-    slots, d2 = nearest_within(q[:, 0], q[:, 1], owner, np.array(items), pts[:, 0], pts[:, 1], radius, len(q))
+    slots, d2 = g.nearest(qc, q[:, 0], q[:, 1], pts[:, 0], pts[:, 1], radius)
     dd = np.where(cls[None, :] == qc[:, None], d, np.inf)
     want = np.where(dd.min(axis=1) <= radius, dd.argmin(axis=1), -1)
     assert (slots == want).all() and (want >= 0).sum() > 100

@@ -1,7 +1,7 @@
 """Spatial hash for same-class nearest-neighbour search within a radius r: (class, cell) keys with cells of
 2 r. Every item is filed under the four 2x2 blocks of cells that contain its cell; the disc of radius r
 around a query lies in one block (the one whose centre is nearest the query), so a query is one dict
-lookup. Vectorised nearest-within for a frame's queries."""
+lookup."""
 
 from __future__ import annotations
 
@@ -34,28 +34,6 @@ def cell_keys(cls_idx: np.ndarray, x: np.ndarray, y: np.ndarray, cell_m: float) 
     return (np.asarray(cls_idx, np.int64) << _CLASS_SHIFT) + (ix << _BITS) + iy
 
 
-def nearest_within(qx: np.ndarray, qy: np.ndarray, owner: np.ndarray, slot: np.ndarray, px: np.ndarray,
-                   py: np.ndarray, radius_m: float, n_queries: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per query the nearest of its (owner, slot) pairs within `radius_m` (points px, py), else -1, and its
-    squared distance (inf for none)."""
-    out = np.full(n_queries, -1, dtype=np.int64)
-    out_d2 = np.full(n_queries, np.inf)
-    if len(slot) == 0:
-        return out, out_d2
-    d2 = (px[slot] - qx[owner]) ** 2 + (py[slot] - qy[owner]) ** 2
-    ok = d2 <= (radius_m + RADIUS_TOL_M) ** 2
-    if not ok.any():
-        return out, out_d2
-    owner, slot, d2 = owner[ok], slot[ok], d2[ok]
-    order = np.lexsort((d2, owner))
-    owner, slot, d2 = owner[order], slot[order], d2[order]
-    first = np.ones(len(owner), dtype=bool)
-    first[1:] = owner[1:] != owner[:-1]
-    out[owner[first]] = slot[first]
-    out_d2[owner[first]] = d2[first]
-    return out, out_d2
-
-
 class ClassGrid(Generic[T]):
     """Spatial hash over (class, cell) with cell = twice the search radius: block key -> items of its 2x2
     cells. A query is one lookup; insert, remove and move are O(1) (four lists each)."""
@@ -86,10 +64,27 @@ class ClassGrid(Generic[T]):
         """Items in the 2x2 cells around one point (do not modify the list)."""
         return self._blocks.get(block_key(cls_idx, x, y, self.cell_m), [])
 
-    def near_many(self, cls_idx: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, list[T]]:
-        """(owner query index, item) pairs of all items in the 2x2 cells around each query."""
-        get, empty, cell_m = self._blocks.get, (), self.cell_m
-        queries = zip(np.asarray(cls_idx).tolist(), np.asarray(x).tolist(), np.asarray(y).tolist())
-        blocks = [get(block_key(c, px, py, cell_m), empty) for c, px, py in queries]
-        owner = np.repeat(np.arange(len(blocks), dtype=np.int64), list(map(len, blocks)))
-        return owner, list(chain.from_iterable(blocks))
+    def nearest(self, cls_idx: np.ndarray, x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray,
+                radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per query the nearest item within `radius_m`, else -1, and its squared distance (inf for none);
+        items are indices into the points px, py. One dict lookup per query and a plain loop over its block
+        (a block holds a few items: cheaper than array calls at a frame's 20 queries)."""
+        get, empty, cm = self._blocks.get, (), self.cell_m
+        xs, ys = np.asarray(x, float).tolist(), np.asarray(y, float).tolist()
+        classes = np.asarray(cls_idx).tolist()
+        blocks = [get(block_key(c, qx, qy, cm), empty) for c, qx, qy in zip(classes, xs, ys)]
+        items = list(chain.from_iterable(blocks))
+        item_x, item_y = px[items].tolist(), py[items].tolist()
+        r2, inf = (radius_m + RADIUS_TOL_M) ** 2, math.inf
+        best_items, best_d2 = [], []
+        k = 0
+        for block, qx, qy in zip(blocks, xs, ys):
+            best, best_d = -1, r2
+            for j in range(k, k + len(block)):
+                d2 = (item_x[j] - qx) ** 2 + (item_y[j] - qy) ** 2
+                if d2 <= best_d:
+                    best, best_d = items[j], d2
+            k += len(block)
+            best_items.append(best)
+            best_d2.append(best_d if best >= 0 else inf)
+        return np.array(best_items, dtype=np.int64), np.array(best_d2)

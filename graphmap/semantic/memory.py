@@ -28,9 +28,10 @@ association stays the plain one).
 
 The long-term NNS is a per-class spatial hash grid (`grid.py`) with cell = 2 x reuse radius, each object
 filed under the four 2x2 blocks of cells holding its cell (O(1) insert, move, remove): any object within the
-radius of a query lies in one block. A whole frame is one dict lookup per observation and one vectorised
-distance/argmin over the hits; the frame's observations are read into columns once (`ObservationColumns`)
-and the re-seen objects of a frame refined in one vectorised pass. The short-term buffer uses the same grid
+radius of a query lies in one block. A whole frame is one dict lookup per observation and a plain loop over
+the few objects of its block; the frame's observations are read into columns once (`ObservationColumns`),
+and the re-seen objects' float columns read in one gather, refined in one vectorised pass and written back in
+one scatter. The short-term buffer uses the same grid
 on the candidate means.
 Object state is kept column-wise in numpy arrays; `ConfirmedObject` snapshots are made on demand.
 """
@@ -47,7 +48,7 @@ import numpy as np
 from graphmap.config import Semantic
 from graphmap.semantic.centre import DIRECTIONS
 from graphmap.semantic.footprint import JointFootprint
-from graphmap.semantic.grid import RADIUS_TOL_M, ClassGrid, cell_keys, nearest_within
+from graphmap.semantic.grid import RADIUS_TOL_M, ClassGrid, cell_keys
 from graphmap.semantic.objects import Anchor, Candidate, ConfirmedObject, Footprint, ObjectObservation
 
 NS = 1_000_000_000
@@ -92,6 +93,19 @@ def sighting_speed(stamps_ns: Sequence[int], xs: Sequence[float], ys: Sequence[f
 
 _X, _Y, _SCORE, _RANGE, _WEIGHT = range(5)  # columns of `ObservationColumns.values`
 _CAMERA = slice(5, 8)
+_FX, _FY, _FYAW, _FSCORE, _FWEIGHT, _FRANGE, _FSPEED = range(7)  # columns of `LongTermMemory.floats`
+_FSEEN, _NFLOATS = slice(7, 10), 10
+
+
+def huber_step(rows: np.ndarray, x: np.ndarray, y: np.ndarray, weight: np.ndarray, huber_m: float) -> None:
+    """One sighting (x, y, weight) per object row (`LongTermMemory.floats` rows, updated in place) into its
+    Huber-weighted running mean: a sighting farther than `huber_m` pulls with weight huber / r."""
+    dx, dy = x - rows[:, _FX], y - rows[:, _FY]
+    w = weight * np.minimum(1.0, huber_m / np.maximum(np.hypot(dx, dy), 1e-12))
+    rows[:, _FWEIGHT] += w
+    a = w / rows[:, _FWEIGHT]
+    rows[:, _FX] += a * dx
+    rows[:, _FY] += a * dy
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,25 +130,28 @@ class ObservationColumns:
 class LongTermMemory:
     """Confirmed objects, column-wise, with stable ids and a per-class hash grid for NNS."""
 
-    _COLUMNS = {"ids": np.int64, "cls": np.int64, "x": float, "y": float, "yaw": float, "hits": np.int64,
-                "score_sum": float, "first_ns": np.int64, "last_ns": np.int64, "weight": float,
-                "seen_range": float, "alive": bool, "dynamic": bool, "key": np.int64,
-                "confirmed_ns": np.int64, "speed": float}
+    # integer/bool columns, one array each; float columns are views into one (cap, 10) array, so a frame's
+    # re-seen objects are read and written back in one gather and one scatter (`seen_again`)
+    _COLUMNS = {"ids": np.int64, "cls": np.int64, "hits": np.int64, "first_ns": np.int64, "last_ns": np.int64,
+                "alive": bool, "dynamic": bool, "key": np.int64, "confirmed_ns": np.int64}
+    _FLOATS = {"x": _FX, "y": _FY, "yaw": _FYAW, "score_sum": _FSCORE, "weight": _FWEIGHT,
+               "seen_range": _FRANGE, "speed": _FSPEED, "seen_from": _FSEEN}
     ids: np.ndarray  # one entry per slot (slots are never reused; `alive` marks removed ones)
     cls: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    yaw: np.ndarray
     hits: np.ndarray
-    score_sum: np.ndarray
     first_ns: np.ndarray
     last_ns: np.ndarray
-    weight: np.ndarray  # refine mode: sum of Huber weights
-    seen_range: np.ndarray
     alive: np.ndarray
     dynamic: np.ndarray
     key: np.ndarray  # grid cell key
     confirmed_ns: np.ndarray  # promotion stamp (-1: unknown, e.g. restored without it)
+    floats: np.ndarray  # (cap, 10): the float columns below
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    score_sum: np.ndarray
+    weight: np.ndarray  # refine mode: sum of Huber weights
+    seen_range: np.ndarray
     speed: np.ndarray  # speed [m/s] of the sightings' drift when promoted (NaN: unknown)
     seen_from: np.ndarray  # (cap, 3) camera pose of the last sighting
 
@@ -158,10 +175,12 @@ class LongTermMemory:
             if self.n:
                 new[: self.n] = getattr(self, name)[: self.n]
             setattr(self, name, new)
-        seen = np.full((cap, 3), np.nan)
+        floats = np.full((cap, _NFLOATS), np.nan)
         if self.n:
-            seen[: self.n] = self.seen_from[: self.n]
-        self.seen_from = seen
+            floats[: self.n] = self.floats[: self.n]
+        self.floats = floats
+        for name, col in self._FLOATS.items():
+            setattr(self, name, floats[:, col])
 
     def __len__(self) -> int:
         return len(self.slot_of)
@@ -200,9 +219,7 @@ class LongTermMemory:
     def nearest_with_distance(self, cls_idx: np.ndarray, x: np.ndarray, y: np.ndarray
                               ) -> tuple[np.ndarray, np.ndarray]:
         """`nearest`, and the squared distance to it (inf for none)."""
-        owner, slot = self.grid.near_many(cls_idx, x, y)
-        return nearest_within(x, y, owner, np.array(slot, dtype=np.int64), self.x, self.y, self.radius_m,
-                              len(cls_idx))
+        return self.grid.nearest(cls_idx, x, y, self.x, self.y, self.radius_m)
 
     def nearest_in_radius(self, cls_idx: int, x: float, y: float, radius_m: float) -> int:
         """Slot of the nearest live same-class object within any `radius_m` (brute force: for the rare
@@ -220,45 +237,43 @@ class LongTermMemory:
         """Count one hit per observation on its object; last seen, confidence, where it was seen from
         (`columns`: the observations' columns, when the caller has them)."""
         cols = ObservationColumns.of(obs) if columns is None else columns
-        rows, stamps = cols.values, cols.stamps_ns
+        values, stamps = cols.values, cols.stamps_ns
         slot_list = slots.tolist()
-        distinct = len(set(slot_list)) == len(slot_list)
-        if distinct:
-            self.hits[slots] += 1
-            self.score_sum[slots] += rows[:, _SCORE]
-            self.last_ns[slots] = np.maximum(self.last_ns[slots], stamps)
-        else:
+        if len(set(slot_list)) < len(slot_list):  # an object seen twice: one by one
             np.add.at(self.hits, slots, 1)
-            np.add.at(self.score_sum, slots, rows[:, _SCORE])
+            np.add.at(self.score_sum, slots, values[:, _SCORE])
             np.maximum.at(self.last_ns, slots, stamps)
-        self.seen_from[slots] = rows[:, _CAMERA]
-        self.seen_range[slots] = rows[:, _RANGE]
-        if not refine:
+            self.seen_from[slots] = values[:, _CAMERA]
+            self.seen_range[slots] = values[:, _RANGE]
+            for i in range(len(obs)) if refine else ():
+                self._refine(slot_list[i], obs[i].x, obs[i].y, obs[i].weight, obs[i])
             return
-        one_by_one = range(len(obs))
-        if distinct:  # static objects without a joint footprint in one pass, the others one by one
-            special = self.dynamic[slots]
-            if self.footprints:
-                special |= np.array([s in self.footprints and o.hypotheses is not None
-                                     for s, o in zip(slot_list, obs)], dtype=bool)
-            plain = np.flatnonzero(~special)
-            self._refine_many(slots[plain], rows[plain, _X], rows[plain, _Y], rows[plain, _WEIGHT])
-            one_by_one = np.flatnonzero(special).tolist()
-        for i in one_by_one:
+        self.hits[slots] += 1
+        self.last_ns[slots] = np.maximum(self.last_ns[slots], stamps)
+        rows = self.floats[slots]
+        rows[:, _FSCORE] += values[:, _SCORE]
+        rows[:, _FRANGE] = values[:, _RANGE]
+        rows[:, _FSEEN] = values[:, _CAMERA]
+        # static objects without a joint footprint in one pass, the others one by one
+        fps = self.footprints
+        special = [i for i, (s, o) in enumerate(zip(slot_list, obs))
+                   if self.dynamic[s] or (o.hypotheses is not None and s in fps)] if refine else []
+        if refine and not special:
+            huber_step(rows, values[:, _X], values[:, _Y], values[:, _WEIGHT], self.huber_m)
+        elif refine:
+            plain = np.ones(len(slot_list), dtype=bool)
+            plain[special] = False
+            part = rows[plain]
+            huber_step(part, values[plain, _X], values[plain, _Y], values[plain, _WEIGHT], self.huber_m)
+            rows[plain] = part
+        self.floats[slots] = rows
+        if refine:  # objects refined into another cell are re-bucketed
+            keys = cell_keys(self.cls[slots], rows[:, _FX], rows[:, _FY], self.grid.cell_m)
+            for i in np.flatnonzero(keys != self.key[slots]).tolist():
+                self.move_slot(slot_list[i], float(rows[i, _FX]), float(rows[i, _FY]))
+        for i in special:
             o = obs[i]
             self._refine(slot_list[i], o.x, o.y, o.weight, o)
-
-    def _refine_many(self, slots: np.ndarray, x: np.ndarray, y: np.ndarray, weight: np.ndarray) -> None:
-        """`_refine` of distinct static objects without a joint footprint, vectorised."""
-        dx, dy = x - self.x[slots], y - self.y[slots]
-        w = weight * np.minimum(1.0, self.huber_m / np.maximum(np.hypot(dx, dy), 1e-12))
-        self.weight[slots] += w
-        a = w / self.weight[slots]
-        nx, ny = self.x[slots] + a * dx, self.y[slots] + a * dy
-        moved = np.flatnonzero(cell_keys(self.cls[slots], nx, ny, self.grid.cell_m) != self.key[slots])
-        self.x[slots], self.y[slots] = nx, ny
-        for i in moved.tolist():  # into another cell: re-bucketed
-            self.move_slot(int(slots[i]), float(nx[i]), float(ny[i]))
 
     def _refine(self, s: int, x: float, y: float, weight: float = 1.0,
                 o: ObjectObservation | None = None) -> None:
@@ -523,11 +538,11 @@ class SemanticMemory:
         """Sightings (class indices, squared distances to their objects) of static objects farther from them
         than the class prior's length: observation index -> object id (maybe a second object the reuse radius
         cannot tell apart)."""
-        lt, sl = self.long_term, np.maximum(slots, 0)
-        far = (slots >= 0) & (d2 > self._lengths[cls] ** 2) & ~lt.dynamic[sl]
+        lt = self.long_term
+        far = (d2 > self._lengths[cls] ** 2) & (slots >= 0)
         if not far.any():
             return {}
-        return {i: int(lt.ids[sl[i]]) for i in np.flatnonzero(far).tolist()}
+        return {i: int(lt.ids[slots[i]]) for i in np.flatnonzero(far).tolist() if not lt.dynamic[slots[i]]}
 
     def _keep_aside(self, aside: dict[int, int], cls: np.ndarray, obs: Sequence[ObjectObservation]) -> None:
         """Also feed sightings beyond their object's size to a candidate kept aside from it: when a frame
