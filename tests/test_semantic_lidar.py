@@ -112,6 +112,27 @@ def test_silhouette_ends_tell_background_occluder_and_open_ends_apart():
 
 
 
+def test_an_occluders_shadow_goes_on_past_a_dropout_on_it():
+    """A bed in front of the object's left part spans 30 beams; a single beam of it returns nothing (a
+    dropout, 2 % of beams on the simulated LiDAR). The shadow goes on to the bed's last beam: the object may
+    go on behind all of it. Two dropouts in a row, or a farther return after one, end the shadow there."""
+    r = np.full(N, 9.0)
+    obj = [beam(a) for a in np.deg2rad(np.arange(-6, 7))]
+    r[obj] = 3.0
+    bed = [beam(a) for a in np.deg2rad(np.arange(7, 37))]
+    r[bed] = 2.0
+    r[bed[10]] = np.inf
+    idx = beam_cluster(scan(r), np.array(obj[6:8]))
+    ends = {e.beam: e for e in silhouette_ends(scan(r), idx)}
+    assert ends[obj[-1]].kind == "occluded"
+    assert ends[obj[-1]].shadow_rad == pytest.approx(np.deg2rad(36.5), abs=1e-6)
+    r[bed[11]] = np.inf
+    ends = {e.beam: e for e in silhouette_ends(scan(r), idx)}
+    assert ends[obj[-1]].shadow_rad == pytest.approx(np.deg2rad(16.5), abs=1e-6)  # before the gap
+    r[bed[11]] = 9.0
+    ends = {e.beam: e for e in silhouette_ends(scan(r), idx)}
+    assert ends[obj[-1]].shadow_rad == pytest.approx(np.deg2rad(16.5), abs=1e-6)
+
 def test_blocked_returns_of_another_object_end_the_silhouette():
     """A chair against the object's left end at nearly its range (no jump: the cluster would run on into
     it), known to be another object (`blocked`): the cluster stops before it; a blocked return at about

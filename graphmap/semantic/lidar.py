@@ -208,7 +208,8 @@ class SilhouetteEnd:
 def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams: int = 90,
                     blocked: np.ndarray | None = None) -> list[SilhouetteEnd]:
     """The ends of the silhouette `idx` (a `beam_cluster` with the same `jump_m` and `blocked`), classified
-    by the next return outwards (past at most one dropout); see `SilhouetteEnd`. A `blocked` return (another
+    by the next return outwards (past at most one dropout; an occluder's shadow, too, goes on past single
+    dropouts on the occluder); see `SilhouetteEnd`. A `blocked` return (another
     object) next to an end and not farther than it (beyond the jump gate) is an occluder: the object may go
     on behind it (a table's end under a chair)."""
     r, valid = _valid_returns(scan)
@@ -239,12 +240,18 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams
             elif r[q] >= r[i] - tol and not other[q]:
                 ends.append(SilhouetteEnd(i, "open"))
             else:  # nearer, or another object's return next to it: it may go on behind
+                def occludes(b: int | None) -> bool:
+                    return b is not None and bool(valid[b]) and (
+                        r[b] <= r[i] + tol if other[b] else r[b] < r[i] - tol)
+
                 last, count = q, 0
-                while count < max_beams:  # the occluder's shadow
+                while count < max_beams:  # the occluder's shadow, past single dropouts on it
                     q2 = _neighbour(last, step, n, full)
-                    if q2 is None or not valid[q2] or (not other[q2] and r[q2] >= r[i] - tol) or (
-                            other[q2] and r[q2] > r[i] + tol):
+                    if q2 is not None and not valid[q2] and occludes(_neighbour(q2, step, n, full)):
+                        q2 = _neighbour(q2, step, n, full)
+                    if not occludes(q2):
                         break
+                    assert q2 is not None
                     last, count = q2, count + 1
                 shadow = scan.angle_min + scan.angle_increment * (last + 0.5 * step)
                 ends.append(SilhouetteEnd(i, "occluded", shadow))
