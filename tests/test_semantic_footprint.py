@@ -75,6 +75,30 @@ def test_per_direction_means_are_robust_and_move_with_the_object():
     assert fp.position() == pytest.approx((x + 0.5, y - 0.25))
 
 
+
+def test_a_direction_that_fits_a_view_badly_takes_little_of_its_centre():
+    """Ten first views (an occluded end) prefer the wrong turn and fit the right direction 0.8 m worse; their
+    centres there are 0.6 m off. Twenty-five good views then agree on the right direction. The object sits
+    within 0.1 m of their centre: the first views' centres count by their fit (with the 0.1 m Huber weight
+    alone the first views' mean held it 0.4 m off)."""
+    k, off = 36, TRUE + [0.0, -0.6]
+    first = []
+    for _ in range(10):
+        cost = np.full(DIRECTIONS, 1.0)
+        cost[0], cost[k] = 0.05, 0.85
+        centre = np.tile(off, (DIRECTIONS, 1))
+        first.append(FootprintHypotheses(cost, centre))
+    good = []
+    for _ in range(25):
+        cost = np.full(DIRECTIONS, 1.0)
+        cost[k], cost[0] = 0.02, 0.7
+        good.append(FootprintHypotheses(cost, np.tile(TRUE, (DIRECTIONS, 1))))
+    fp = JointFootprint(DIRECTIONS, 0.1)
+    for h in first + good:
+        fp.add(h)
+    assert fp.direction() == k
+    assert np.linalg.norm(np.array(fp.position()) - TRUE) < 0.1
+
 def test_views_around_a_short_table_agree_on_its_orientation():
     """The default world's 1.2 x 0.7 table (prior 1.5 x 0.85) seen from 3 m over a quarter turn round it: a
     third of the single views fit the prior better on a diagonal or turned by 90 deg (0.2-0.4 m off); the

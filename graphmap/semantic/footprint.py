@@ -6,7 +6,8 @@ each dining table took the wrong turn and landed 0.2-0.4 m off, and the running 
 a third of that. Each sighting therefore keeps its whole placement curve -- the fit cost and the centre for
 every direction of the length axis, theta_k = k pi / K in the map (`FootprintHypotheses`, from
 `centre.rect_hypotheses`) -- and the object sums the costs over its sightings and keeps, per direction, the
-robust running mean of the centres placed at that direction (`JointFootprint`). Its position is the mean at
+robust running mean of the centres placed at that direction, each weighted by how well the rectangle fits the
+view there (`JointFootprint`). Its position is the mean at
 the direction of least summed cost: every sighting counts at the orientation all of them agree on best. A
 sighting's cost counts as its excess over its own best fit, capped at `VOTE_CAP_M`: a soft vote, so a few
 views whose outline is not the object's alone (cost high everywhere but one odd direction) cannot outvote
@@ -29,6 +30,12 @@ import numpy as np
 # the votes became a head count, and the default world's seed-5 table, whose right views scatter over
 # +-20 deg while its wrong ones agree, went 0.36 m off)
 VOTE_CAP_M = 0.3
+# a sighting's centre at a hypothesis counts in that hypothesis' mean by 1 / (1 + (excess / FIT_M)^2): where
+# the rectangle fits the view 0.9 m worse than its best, its centre there says little (corridor_loop seed 2's
+# couch: ten first views, occluded, fit the true direction 0.5-0.9 m badly; their centres there, 0.6 m off,
+# made that direction's mean, and the 25 good views that then agreed on it moved it little through the
+# 0.1 m Huber weights)
+FIT_M = 0.1
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -64,11 +71,13 @@ class JointFootprint:
         """Fold in one sighting (its weight: how much of the object it saw)."""
         if weight <= 0:
             return
-        self.cost += weight * np.minimum(h.cost - h.cost.min(), VOTE_CAP_M)
+        excess = h.cost - h.cost.min()
+        self.cost += weight * np.minimum(excess, VOTE_CAP_M)
         d = h.centre - self.xy
         r = np.hypot(d[:, 0], d[:, 1])
-        w = weight * np.where((self.weight == 0) | (r <= self.huber_m), 1.0,
-                              self.huber_m / np.maximum(r, 1e-12))
+        fit = 1.0 / (1.0 + (excess / FIT_M) ** 2)  # a rectangle that fits the view badly places it badly
+        w = weight * fit * np.where((self.weight == 0) | (r <= self.huber_m), 1.0,
+                                    self.huber_m / np.maximum(r, 1e-12))
         self.weight += w
         self.xy += (w / self.weight)[:, None] * d
 
