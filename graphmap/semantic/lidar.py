@@ -240,18 +240,16 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams
             elif r[q] >= r[i] - tol and not other[q]:
                 ends.append(SilhouetteEnd(i, "open"))
             else:  # nearer, or another object's return next to it: it may go on behind
-                def occludes(b: int | None) -> bool:
-                    return b is not None and bool(valid[b]) and (
-                        r[b] <= r[i] + tol if other[b] else r[b] < r[i] - tol)
+                def occludes(b: int) -> bool:
+                    return bool(valid[b]) and (r[b] <= r[i] + tol if other[b] else r[b] < r[i] - tol)
 
                 last, count = q, 0
                 while count < max_beams:  # the occluder's shadow, past single dropouts on it
                     q2 = _neighbour(last, step, n, full)
-                    if q2 is not None and not valid[q2] and occludes(_neighbour(q2, step, n, full)):
+                    if q2 is not None and not valid[q2]:  # one dropout: the beam past it decides
                         q2 = _neighbour(q2, step, n, full)
-                    if not occludes(q2):
+                    if q2 is None or not occludes(q2):
                         break
-                    assert q2 is not None
                     last, count = q2, count + 1
                 shadow = scan.angle_min + scan.angle_increment * (last + 0.5 * step)
                 ends.append(SilhouetteEnd(i, "occluded", shadow))
