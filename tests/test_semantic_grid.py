@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from graphmap.semantic.grid import ClassGrid, cell_keys
+from graphmap.semantic.grid import ClassGrid
 
 
 def filled(radius: float, pts: np.ndarray, cls: np.ndarray) -> ClassGrid[int]:
@@ -48,12 +48,3 @@ def test_remove_and_reinsert_move_an_item_between_cells():
     k2 = g.key(0, 5.0, -3.0)
     g.insert(k2, "a")
     assert g.near(0, 5.7, -3.7) == ["a"] and g.near(0, 0.5, 0.5) == []
-
-
-def test_vectorised_cell_keys_match_the_scalar_key():
-    g: ClassGrid[int] = ClassGrid(0.8)
-    rng = np.random.default_rng(0)
-    x, y = rng.uniform(-1e4, 1e4, (2, 500))
-    c = rng.integers(0, 50, 500)
-    scalar = [g.key(int(a), float(b), float(d)) for a, b, d in zip(c, x, y)]
-    assert cell_keys(c, x, y, g.cell_m).tolist() == scalar

@@ -27,13 +27,6 @@ def block_key(cls_idx: int, x: float, y: float, cell_m: float) -> int:
     return (cls_idx << _CLASS_SHIFT) + (bx << _BITS) + by
 
 
-def cell_keys(cls_idx: np.ndarray, x: np.ndarray, y: np.ndarray, cell_m: float) -> np.ndarray:
-    """(n,) int64 (class, cell) keys of points, as `ClassGrid.key`."""
-    ix = np.floor(np.asarray(x, float) / cell_m).astype(np.int64) + _OFF
-    iy = np.floor(np.asarray(y, float) / cell_m).astype(np.int64) + _OFF
-    return (np.asarray(cls_idx, np.int64) << _CLASS_SHIFT) + (ix << _BITS) + iy
-
-
 class ClassGrid(Generic[T]):
     """Spatial hash over (class, cell) with cell = twice the search radius: block key -> items of its 2x2
     cells. A query is one lookup; insert, remove and move are O(1) (four lists each)."""

@@ -48,7 +48,7 @@ import numpy as np
 from graphmap.config import Semantic
 from graphmap.semantic.centre import DIRECTIONS
 from graphmap.semantic.footprint import JointFootprint
-from graphmap.semantic.grid import RADIUS_TOL_M, ClassGrid, cell_keys
+from graphmap.semantic.grid import RADIUS_TOL_M, ClassGrid
 from graphmap.semantic.objects import Anchor, Candidate, ConfirmedObject, Footprint, ObjectObservation
 
 NS = 1_000_000_000
@@ -133,7 +133,7 @@ class LongTermMemory:
     # integer/bool columns, one array each; float columns are views into one (cap, 10) array, so a frame's
     # re-seen objects are read and written back in one gather and one scatter (`seen_again`)
     _COLUMNS = {"ids": np.int64, "cls": np.int64, "hits": np.int64, "first_ns": np.int64, "last_ns": np.int64,
-                "alive": bool, "dynamic": bool, "key": np.int64, "confirmed_ns": np.int64}
+                "alive": bool, "key": np.int64, "confirmed_ns": np.int64}
     _FLOATS = {"x": _FX, "y": _FY, "yaw": _FYAW, "score_sum": _FSCORE, "weight": _FWEIGHT,
                "seen_range": _FRANGE, "speed": _FSPEED, "seen_from": _FSEEN}
     ids: np.ndarray  # one entry per slot (slots are never reused; `alive` marks removed ones)
@@ -142,7 +142,6 @@ class LongTermMemory:
     first_ns: np.ndarray
     last_ns: np.ndarray
     alive: np.ndarray
-    dynamic: np.ndarray
     key: np.ndarray  # grid cell key
     confirmed_ns: np.ndarray  # promotion stamp (-1: unknown, e.g. restored without it)
     floats: np.ndarray  # (cap, 10): the float columns below
@@ -167,6 +166,7 @@ class LongTermMemory:
         self.removed: dict[int, str] = {}
         self.footprints: dict[int, JointFootprint] = {}  # slot -> joint orientation of an elongated object
         self.restored_footprints: dict[int, Footprint] = {}  # slot -> footprint of an object inserted as is
+        self.dynamic_slots: set[int] = set()  # slots of dynamic-class objects (they follow their sightings)
         self._alloc(64)
 
     def _alloc(self, cap: int) -> None:
@@ -201,13 +201,15 @@ class LongTermMemory:
         key = self.grid.key(cls_idx, x, y)
         for name, value in (("ids", oid), ("cls", cls_idx), ("x", x), ("y", y), ("yaw", yaw), ("hits", hits),
                             ("score_sum", score_sum), ("first_ns", first_ns), ("last_ns", last_ns),
-                            ("weight", weight), ("alive", True), ("dynamic", dynamic), ("key", key),
+                            ("weight", weight), ("alive", True), ("key", key),
                             ("seen_range", np.nan if seen_range is None else seen_range),
                             ("confirmed_ns", -1 if confirmed_ns is None else confirmed_ns),
                             ("speed", np.nan if speed_mps is None else speed_mps)):
             getattr(self, name)[s] = value
         if seen_from is not None:
             self.seen_from[s] = seen_from
+        if dynamic:
+            self.dynamic_slots.add(s)
         self.grid.insert(key, s)
         self.slot_of[oid] = s
         return oid
@@ -255,9 +257,11 @@ class LongTermMemory:
         rows[:, _FRANGE] = values[:, _RANGE]
         rows[:, _FSEEN] = values[:, _CAMERA]
         # static objects without a joint footprint in one pass, the others one by one
-        fps = self.footprints
+        fps, dyn = self.footprints, self.dynamic_slots
         special = [i for i, (s, o) in enumerate(zip(slot_list, obs))
-                   if self.dynamic[s] or (o.hypotheses is not None and s in fps)] if refine else []
+                   if s in dyn or (s in fps and o.hypotheses is not None)] if refine and (fps or dyn) else []
+        if refine:
+            before = rows[:, :2].copy()
         if refine and not special:
             huber_step(rows, values[:, _X], values[:, _Y], values[:, _WEIGHT], self.huber_m)
         elif refine:
@@ -267,9 +271,10 @@ class LongTermMemory:
             huber_step(part, values[plain, _X], values[plain, _Y], values[plain, _WEIGHT], self.huber_m)
             rows[plain] = part
         self.floats[slots] = rows
-        if refine:  # objects refined into another cell are re-bucketed
-            keys = cell_keys(self.cls[slots], rows[:, _FX], rows[:, _FY], self.grid.cell_m)
-            for i in np.flatnonzero(keys != self.key[slots]).tolist():
+        if refine:  # objects refined into another cell are re-bucketed (cells as `ClassGrid.key` computes them)
+            cell_m = self.grid.cell_m
+            moved = (np.floor(rows[:, :2] / cell_m) != np.floor(before / cell_m)).any(axis=1)
+            for i in np.flatnonzero(moved).tolist():
                 self.move_slot(slot_list[i], float(rows[i, _FX]), float(rows[i, _FY]))
         for i in special:
             o = obs[i]
@@ -280,7 +285,7 @@ class LongTermMemory:
         """Huber-weighted running mean of the sightings: far sightings pull with weight huber / r (times
         the sighting's own weight). A dynamic object (it may walk) follows its latest sighting instead. An
         object with a joint footprint takes the sighting's placements and sits at their agreed direction."""
-        if self.dynamic[s]:
+        if s in self.dynamic_slots:
             self.move_slot(s, x, y)
             return
         fp = self.footprints.get(s)
@@ -313,6 +318,7 @@ class LongTermMemory:
         s = self.slot_of.pop(object_id)
         self.grid.remove(int(self.key[s]), s)
         self.alive[s] = False
+        self.dynamic_slots.discard(s)
         self.anchors.pop(object_id, None)
         self.footprints.pop(s, None)
         self.restored_footprints.pop(s, None)
@@ -327,7 +333,7 @@ class LongTermMemory:
             id=oid, class_id=self.class_names[int(self.cls[s])], x=float(self.x[s]), y=float(self.y[s]),
             yaw=float(self.yaw[s]), confidence=float(self.score_sum[s]) / max(hits, 1), hits=hits,
             first_seen_ns=int(self.first_ns[s]), last_seen_ns=int(self.last_ns[s]),
-            anchor=self.anchors.get(oid), dynamic=bool(self.dynamic[s]),
+            anchor=self.anchors.get(oid), dynamic=s in self.dynamic_slots,
             seen_from=None if np.isnan(seen[0]) else (float(seen[0]), float(seen[1]), float(seen[2])),
             seen_range_m=None if math.isnan(rng) else rng,
             confirmed_ns=None if self.confirmed_ns[s] < 0 else int(self.confirmed_ns[s]),
@@ -542,7 +548,8 @@ class SemanticMemory:
         far = (d2 > self._lengths[cls] ** 2) & (slots >= 0)
         if not far.any():
             return {}
-        return {i: int(lt.ids[slots[i]]) for i in np.flatnonzero(far).tolist() if not lt.dynamic[slots[i]]}
+        return {i: int(lt.ids[s]) for i, s in zip(np.flatnonzero(far).tolist(), slots[far].tolist())
+                if s not in lt.dynamic_slots}
 
     def _keep_aside(self, aside: dict[int, int], cls: np.ndarray, obs: Sequence[ObjectObservation]) -> None:
         """Also feed sightings beyond their object's size to a candidate kept aside from it: when a frame
@@ -740,8 +747,8 @@ class SemanticMemory:
         columns)."""
         lt = self.long_term
         n = lt.n
-        ok = lt.alive[:n] & ~lt.dynamic[:n] & ((lt.x[:n] - x) ** 2 + (lt.y[:n] - y) ** 2 <= radius_m ** 2)
-        slots = np.flatnonzero(ok)
+        ok = lt.alive[:n] & ((lt.x[:n] - x) ** 2 + (lt.y[:n] - y) ** 2 <= radius_m ** 2)
+        slots = np.array([s for s in np.flatnonzero(ok).tolist() if s not in lt.dynamic_slots], dtype=np.int64)
         names = [lt.class_names[c] for c in lt.cls[slots].tolist()]
         shapes = [lt.footprint(s) for s in slots.tolist()]
         rect = np.array([(np.nan, np.nan) if f is None else (f.yaw, f.length) for f in shapes], float)
@@ -761,7 +768,9 @@ class SemanticMemory:
         names, anchors = lt.class_names, lt.anchors
         confirmed = [None if v < 0 else v for v in lt.confirmed_ns[slots].tolist()]
         speed = [None if np.isnan(v) else v for v in lt.speed[slots].tolist()]
-        shapes = [lt.footprint(s) for s in slots.tolist()]
+        slot_list = slots.tolist()
+        shapes = [lt.footprint(s) for s in slot_list]
+        dynamic = [s in lt.dynamic_slots for s in slot_list]
         return [
             ConfirmedObject(id=i, class_id=names[c], x=x, y=y, yaw=yaw, confidence=cf, hits=h,
                             first_seen_ns=f, last_seen_ns=last, anchor=anchors.get(i), dynamic=dyn,
@@ -769,7 +778,7 @@ class SemanticMemory:
             for i, c, x, y, yaw, cf, h, f, last, dyn, sf, r, cn, v, fp in zip(
                 lt.ids[slots].tolist(), lt.cls[slots].tolist(), lt.x[slots].tolist(), lt.y[slots].tolist(),
                 lt.yaw[slots].tolist(), conf, hits.tolist(), lt.first_ns[slots].tolist(),
-                lt.last_ns[slots].tolist(), lt.dynamic[slots].tolist(), seen_list, rng, confirmed, speed,
+                lt.last_ns[slots].tolist(), dynamic, seen_list, rng, confirmed, speed,
                 shapes)
         ]
 
