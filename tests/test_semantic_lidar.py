@@ -111,7 +111,6 @@ def test_silhouette_ends_tell_background_occluder_and_open_ends_apart():
     assert {e.kind for e in silhouette_ends(scan(wall), idx)} == {"open"}
 
 
-
 def test_an_occluders_shadow_goes_on_past_a_dropout_on_it():
     """A bed in front of the object's left part spans 30 beams; a single beam of it returns nothing (a
     dropout, 2 % of beams on the simulated LiDAR). The shadow goes on to the bed's last beam: the object may
@@ -132,6 +131,7 @@ def test_an_occluders_shadow_goes_on_past_a_dropout_on_it():
     r[bed[11]] = 9.0
     ends = {e.beam: e for e in silhouette_ends(scan(r), idx)}
     assert ends[obj[-1]].shadow_rad == pytest.approx(np.deg2rad(16.5), abs=1e-6)
+
 
 def test_blocked_returns_of_another_object_end_the_silhouette():
     """A chair against the object's left end at nearly its range (no jump: the cluster would run on into
@@ -158,6 +158,7 @@ def test_blocked_returns_of_another_object_end_the_silhouette():
     assert [e.kind for e in silhouette_ends(scan(r), beam_cluster(scan(r), np.array(chair), blocked=blocked),
                                             blocked=blocked)] == []  # all seeds blocked: no silhouette
 
+
 @pytest.mark.parametrize("n_beams", [360, 1440])
 def test_beam_cluster_grows_to_a_size_not_a_beam_count(n_beams: int):
     """Along a continuous wall the silhouette stops 1 m from its seed with a 1 deg or a 0.25 deg LiDAR."""
@@ -169,3 +170,49 @@ def test_beam_cluster_grows_to_a_size_not_a_beam_count(n_beams: int):
     gap = np.hypot(*(pts - beam_points(wall, np.array([seed]))[0]).T)
     assert gap.max() <= 1.0 and gap.max() > 1.0 - 3.0 * 2 * np.pi / n_beams
     assert {e.kind for e in silhouette_ends(wall, idx)} == {"open"}
+
+
+def wall_along(y: float, x_end: float, behind: float = 9.0) -> np.ndarray:
+    """Ranges of a straight wall y = `y` from the laser's side out to x = `x_end` (nothing else but a
+    background `behind` m away), with 1.5 cm noise."""
+    ang = -np.pi + 2 * np.pi / N * np.arange(N)
+    with np.errstate(divide="ignore"):
+        r = np.where((ang > 0) & (ang < np.pi), y / np.sin(ang), np.inf)
+    on = (r * np.cos(ang) <= x_end) & np.isfinite(r)
+    return np.where(on, r + np.random.default_rng(0).normal(0.0, 0.015, N), behind)
+
+
+def test_a_wall_seen_at_a_grazing_angle_is_one_surface_to_its_end():
+    """A wall 1 m to the side, ending 4 m ahead (14 deg from the beams there): neighbouring beams' ranges
+    differ by up to 0.5 m, more than the jump gate, yet they lie on one line. The silhouette follows it to
+    its last beam, whose end is the background past it; it stopped 3.1 m ahead before (a false end)."""
+    r = wall_along(1.0, 4.0)
+    idx = beam_cluster(scan(r), np.array([beam(np.pi / 2)]), max_beams=N)
+    x = beam_points(scan(r), idx)[:, 0]
+    assert x.max() == pytest.approx(4.0, abs=0.25)
+    assert np.diff(r[idx]).max() > 0.3  # beyond the jump gate, one surface all the same
+    ends = {e.beam: e.kind for e in silhouette_ends(scan(r), idx)}
+    assert ends[int(idx[np.argmax(x)])] == "background"
+
+
+def test_a_wall_too_close_to_the_beam_to_follow_has_an_unknown_end():
+    """The same wall going on to 20 m: past 10 deg from the beams its range is not predicted; the
+    silhouette stops there and its end is open, not an object's end."""
+    r = wall_along(1.0, 20.0)
+    idx = beam_cluster(scan(r), np.array([beam(np.pi / 2)]), max_beams=N)
+    x = beam_points(scan(r), idx)[:, 0]
+    assert 4.5 < x.max() < 7.0  # 1 m / tan(10 deg) = 5.7 m
+    ends = {e.beam: e.kind for e in silhouette_ends(scan(r), idx)}
+    assert ends[int(idx[np.argmax(x)])] == "open"
+
+
+def test_a_nearer_object_past_a_grazing_wall_is_not_on_it():
+    """A box 0.3 m off the wall's line, past its end: off the line by more than the gate, it ends the
+    silhouette there (an occluder's nearer return, not more wall)."""
+    r = wall_along(1.0, 4.0)
+    past = [beam(a) for a in np.deg2rad(np.arange(10, 14))]
+    r[past] = 0.7 / np.sin(np.deg2rad(np.arange(10, 14)))
+    idx = beam_cluster(scan(r), np.array([beam(np.pi / 2)]), max_beams=N)
+    assert not set(past) & set(idx.tolist())
+    x = beam_points(scan(r), idx)[:, 0]
+    assert x.max() == pytest.approx(4.0, abs=0.25)

@@ -22,6 +22,9 @@ import numpy as np
 
 from graphmap.records import Scan
 
+GRAZING_MIN_RAD = np.deg2rad(10.0)  # surfaces seen closer to the beam than this are not followed
+GRAZING_SIN = float(np.sin(GRAZING_MIN_RAD))
+
 
 def depth_sigma(z: np.ndarray, sigma_per_m2: float, scale_sigma: float) -> np.ndarray:
     """1-sigma depth error at range z: random (k z^2) and scale (s z) parts in quadrature."""
@@ -141,6 +144,32 @@ def _valid_returns(scan: Scan) -> tuple[np.ndarray, np.ndarray]:
     return r, np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
 
 
+def _laser_points(scan: Scan, r: np.ndarray) -> np.ndarray:
+    """(n, 2) points of all beams in the laser frame (NaN or inf where there is no return)."""
+    ang = scan.angle_min + scan.angle_increment * np.arange(len(r))
+    with np.errstate(invalid="ignore"):
+        return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
+
+
+def continues(xy: np.ndarray, r: np.ndarray, prev: int | None, i: int, q: int, tol: float) -> bool | None:
+    """Whether beam q's return lies on the surface of beam i's: within `tol` of i's range, or -- a surface
+    seen at a grazing angle, where neighbouring beams' ranges differ by more than any gate -- within `tol`
+    of where the line through the returns of beams `prev` and i (both on the surface) meets beam q. None
+    (cannot tell) when that line runs within `GRAZING_MIN_RAD` of beam q and q's return is farther: the
+    surface may go on, too close to the beam for its range there to be predicted."""
+    if abs(r[q] - r[i]) <= tol:
+        return True
+    if prev is None:
+        return False
+    dx, dy = xy[i, 0] - xy[prev, 0], xy[i, 1] - xy[prev, 1]
+    ux, uy = xy[q, 0] / r[q], xy[q, 1] / r[q]
+    across = ux * dy - uy * dx  # |d| sin(angle between beam q and the line)
+    if abs(across) < GRAZING_SIN * np.hypot(dx, dy):
+        return None if r[q] > r[i] else False
+    along = (xy[prev, 0] * dy - xy[prev, 1] * dx) / across  # range along beam q to the line
+    return bool(along > 0 and abs(r[q] - along) <= tol)
+
+
 def _neighbour(i: int, step: int, n: int, full: bool) -> int | None:
     """The beam `step` from beam `i` (wrapping on a full circle); None past the scan's edge."""
     j = i + step
@@ -151,9 +180,10 @@ def _neighbour(i: int, step: int, n: int, full: bool) -> int | None:
 
 def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams: int = 180,
                  max_extent_m: float = np.inf, blocked: np.ndarray | None = None) -> np.ndarray:
-    """Indices of the beams connected to the `seeds` (neighbouring valid returns whose ranges differ by
-    less than `jump_m` + 1 % of the range): the object's silhouette in the laser plane, also where it
-    leaves the camera's view. It grows at most `max_beams` each way and stops before a return farther
+    """Indices of the beams connected to the `seeds` (neighbouring valid returns on one surface: ranges
+    within `jump_m` + 1 % of the range, or on the line of the last two returns -- a surface seen at a
+    grazing angle, see `continues`): the object's silhouette in the laser plane, also where it leaves the
+    camera's view. It grows at most `max_beams` each way and stops before a return farther
     than `max_extent_m` from the seeds' mean point (a size, whatever the LiDAR's resolution) and before a
     `blocked` beam (mask: returns from another object). Empty without seeds."""
     seeds = np.unique(np.asarray(seeds, np.int64))
@@ -168,28 +198,27 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
     full = _full_circle(scan)
     member = np.zeros(n, bool)
     member[seeds] = valid[seeds]
-    ang = scan.angle_min + scan.angle_increment * np.arange(n)
-    with np.errstate(invalid="ignore"):
-        xy = np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
+    xy = _laser_points(scan, r)
     centre = xy[seeds[valid[seeds]]].mean(axis=0) if valid[seeds].any() else np.zeros(2)
     for step in (1, -1):
         for s0 in seeds.tolist():
             i, count = s0, 0
+            back = _neighbour(i, -step, n, full)
+            prev = back if back is not None and member[back] else None
             while count < max_beams:
                 j = _neighbour(i, step, n, full)
                 if j is None or other[j]:
                     break
                 if not valid[j]:
-                    k = _neighbour(j, step, n, full)  # one dropout is bridged
-                    if k is None or not valid[k] or other[k] or abs(r[k] - r[i]) > jump_m + 0.01 * r[i]:
+                    j = _neighbour(j, step, n, full)  # one dropout is bridged
+                    if j is None or not valid[j] or other[j]:
                         break
-                    j = k
-                elif abs(r[j] - r[i]) > jump_m + 0.01 * r[i]:
-                    break
+                if not continues(xy, r, prev, i, j, jump_m + 0.01 * r[i]):
+                    break  # a range jump, or a surface too close to the beam to follow
                 if member[j] or np.hypot(*(xy[j] - centre)) > max_extent_m:
                     break
                 member[j] = True
-                i, count = j, count + 1
+                prev, i, count = i, j, count + 1
     return np.flatnonzero(member)
 
 
@@ -198,7 +227,8 @@ class SilhouetteEnd:
     """One end of a `beam_cluster` silhouette: its beam and what lies past it -- "background" (a farther
     return or none: the object's real end), "occluded" (a nearer return: the object may go on behind it,
     up to `shadow_rad`, the laser-frame angle where the occluder's shadow ends) or "open" (the cluster
-    stopped on a continuous surface, at `max_beams` or `max_extent_m`: the end is not known)."""
+    stopped on a continuous surface, at `max_beams` or `max_extent_m`, or on one running too close to the
+    beam to follow: the end is not known)."""
 
     beam: int
     kind: str
@@ -217,6 +247,7 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams
     n, full = len(r), _full_circle(scan)
     member = np.zeros(n, bool)
     member[np.asarray(idx, np.int64)] = True
+    xy = _laser_points(scan, r)
     ends: list[SilhouetteEnd] = []
     for i in np.flatnonzero(member).tolist():
         for step in (1, -1):
@@ -235,10 +266,12 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams
                     continue
                 q = q2
             tol = jump_m + 0.01 * r[i]
-            if r[q] > r[i] + tol:
+            back = _neighbour(i, -step, n, full)
+            prev = back if back is not None and member[back] else None
+            if not other[q] and continues(xy, r, prev, i, q, tol) is not False:
+                ends.append(SilhouetteEnd(i, "open"))  # the surface goes on, or may (grazing)
+            elif r[q] > r[i] + tol:
                 ends.append(SilhouetteEnd(i, "background"))
-            elif r[q] >= r[i] - tol and not other[q]:
-                ends.append(SilhouetteEnd(i, "open"))
             else:  # nearer, or another object's return next to it: it may go on behind
                 def occludes(b: int) -> bool:
                     return bool(valid[b]) and (r[b] <= r[i] + tol if other[b] else r[b] < r[i] - tol)
