@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from graphmap.records import Scan
-from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, depth_sigma, fuse_ranges,
-                                     lidar_scale, returns_at, silhouette_ends)
+from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, convex_part, depth_sigma,
+                                     fuse_ranges, lidar_scale, returns_at, silhouette_ends)
 
 N = 360
 
@@ -216,3 +216,78 @@ def test_a_nearer_object_past_a_grazing_wall_is_not_on_it():
     assert not set(past) & set(idx.tolist())
     x = beam_points(scan(r), idx)[:, 0]
     assert x.max() == pytest.approx(4.0, abs=0.25)
+
+
+Segment = tuple[tuple[float, float], tuple[float, float]]
+
+
+def cast(segments: list[Segment], noise_m: float = 0.015) -> np.ndarray:
+    """Ranges from the laser at the origin to the nearest of `segments` (9 m background), with noise."""
+    ang = -np.pi + 2 * np.pi / N * np.arange(N)
+    u = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    r = np.full(N, 9.0)
+    for (ax, ay), (bx, by) in segments:
+        d = np.array([bx - ax, by - ay])
+        den = u[:, 0] * d[1] - u[:, 1] * d[0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_ = (ax * d[1] - ay * d[0]) / den  # range along the beam
+            t = (ax * u[:, 1] - ay * u[:, 0]) / den  # position along the segment
+        hit = np.isfinite(s_) & (s_ > 0) & (t >= 0) & (t <= 1)
+        r = np.where(hit & (s_ < r), s_, r)
+    return r + np.random.default_rng(1).normal(0.0, noise_m, N)
+
+
+def test_a_silhouette_is_cut_where_it_turns_a_corner_onto_a_wall():
+    """A couch (1.9 x 0.9 m) with its back against a wall, seen from beside its front: the silhouette runs
+    along the front, round the (convex) front corner along the end face, then round the (concave) back
+    corner onto the wall, all without a range jump. It is cut at the back corner; the front corner stays."""
+    front, back = 1.0, 1.9  # couch from x = 1.0 to 1.9 m, y = 0.5 to 2.4 m; wall x = 1.9 m
+    couch = [((front, 0.5), (front, 2.4)), ((front, 0.5), (back, 0.5))]
+    wall = [((back, -3.0), (back, 0.5))]
+    r = cast(couch + wall)
+    seeds = np.array([beam(np.arctan2(y, front)) for y in (1.0, 1.2, 1.4)])
+    idx = beam_cluster(scan(r), seeds, max_beams=N, max_extent_m=2.5)
+    pts = beam_points(scan(r), idx)
+    assert (pts[:, 1] < 0.3).sum() >= 5  # it did run on along the wall
+    mask, cuts = convex_part(scan(r), idx, seeds)
+    kept = pts[mask]
+    assert kept[:, 1].min() > 0.5 - 0.1 and kept[:, 0].max() < back + 0.05  # couch only, end face included
+    assert ((kept[:, 0] > 1.5) & (kept[:, 1] < 0.6)).any()
+    assert len(cuts) == 1 and np.hypot(*(beam_points(scan(r), np.array(cuts))[0] - (back, 0.5))) < 0.15
+    no_wall = cast(couch)
+    idx = beam_cluster(scan(no_wall), seeds, max_beams=N, max_extent_m=2.5)
+    mask, cuts = convex_part(scan(no_wall), idx, seeds)
+    assert mask.all() and cuts == []  # a box's own corner is convex: nothing is cut
+
+
+def test_a_round_object_is_not_cut():
+    """A plant pot (0.25 m radius) 1.5 m away, as a 16-sided polygon, with 1.5 cm noise: no corner turns away
+    from the laser."""
+    c, rad = np.array([1.5, 0.3]), 0.25
+    k = np.linspace(0, 2 * np.pi, 17)
+    poly = c + rad * np.stack([np.cos(k), np.sin(k)], axis=1)
+    r = cast([(tuple(a), tuple(b)) for a, b in zip(poly[:-1], poly[1:])])
+    seeds = np.array([beam(np.arctan2(0.3, 1.25))])
+    idx = beam_cluster(scan(r), seeds, max_beams=N, max_extent_m=1.0)
+    assert len(idx) >= 8
+    mask, cuts = convex_part(scan(r), idx, seeds)
+    assert mask.all() and cuts == []
+
+
+def test_stray_returns_on_a_noisy_wall_are_no_corner():
+    """A straight wall 3.5 m away seen by a 0.25 deg LiDAR with 2 cm noise (UST-10LX class): single returns
+    5-7 cm off the line are common among its ~200 beams. With the simplification at 4 sigma and sides of at
+    least three beams and 0.1 m, nothing is cut; at 0.05 m with single-beam sides it was."""
+    n = 1440
+    ang = -np.pi + 2 * np.pi / n * np.arange(n)
+    with np.errstate(divide="ignore"):
+        r = np.where(np.abs(ang) < np.deg2rad(25), 3.5 / np.cos(ang), 9.0)
+    r = r + np.random.default_rng(3).normal(0.0, 0.02, n)
+    wall = Scan("/scan", 0, "laser", -np.pi, 2 * np.pi / n, 0.1, 20.0, r.astype(np.float32))
+    seeds = np.array([n // 2])
+    idx = beam_cluster(wall, seeds, max_beams=n, max_extent_m=2.0)
+    assert len(idx) > 190  # the whole wall
+    mask, cuts = convex_part(wall, idx, seeds, tol_m=0.08)
+    assert mask.all() and cuts == []
+    _, cuts = convex_part(wall, idx, seeds, tol_m=0.05, min_side_m=0.0, min_side_beams=1)
+    assert cuts  # the stray returns the defaults are there for

@@ -257,7 +257,9 @@ def _table_beside_a_chair(chair_first: bool) -> tuple[SemanticMapper, object]:
 def test_a_confirmed_neighbour_is_not_part_of_a_silhouette():
     """The table's LiDAR silhouette runs on into the chair against its end (no range jump between them).
     With the chair already confirmed, its returns are not the table's: the silhouette ends there, hidden
-    behind it, and the table is placed at its centre; without, the chair makes the table ~0.3 m too long."""
+    behind it, and the table is placed at its centre. Without, the silhouette turns a concave corner where
+    the chair's round back meets the table's end (`lidar.convex_part`): cut there, the table is placed as
+    well (before that cut, the chair made it ~0.3 m too long)."""
     mapper, table = _table_beside_a_chair(chair_first=True)
     got = {o.class_id: o for o in mapper.objects()}
     assert {"chair", "dining table"} <= set(got)
@@ -265,7 +267,7 @@ def test_a_confirmed_neighbour_is_not_part_of_a_silhouette():
     assert np.hypot(got["dining table"].x - table.x, got["dining table"].y - table.y) < 0.06
     alone, _ = _table_beside_a_chair(chair_first=False)
     (t,) = alone.objects()
-    assert np.hypot(t.x - table.x, t.y - table.y) > 0.1
+    assert np.hypot(t.x - table.x, t.y - table.y) < 0.06
 
 
 def _tv_behind_a_refrigerator(fridge_first: bool) -> tuple[SemanticMapper, object]:

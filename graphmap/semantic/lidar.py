@@ -294,3 +294,64 @@ def beam_points(scan: Scan, idx: np.ndarray) -> np.ndarray:
     ang = scan.angle_min + scan.angle_increment * np.asarray(idx, float)
     r = np.asarray(scan.ranges, float)[idx]
     return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
+
+
+def _simplify(points: np.ndarray, tol_m: float) -> list[int]:
+    """Vertex indices of the Douglas-Peucker simplification of a polyline (n, 2) within `tol_m`."""
+    keep = [0, len(points) - 1]
+    stack = [(0, len(points) - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b - a < 2:
+            continue
+        d = points[b] - points[a]
+        rel = points[a + 1:b] - points[a]
+        length = float(np.hypot(*d))
+        off = (np.abs(rel[:, 0] * d[1] - rel[:, 1] * d[0]) / length if length > 1e-9
+               else np.hypot(rel[:, 0], rel[:, 1]))
+        k = int(np.argmax(off))
+        if off[k] > tol_m:
+            keep.append(a + 1 + k)
+            stack += [(a, a + 1 + k), (a + 1 + k, b)]
+    return sorted(keep)
+
+
+def convex_part(scan: Scan, idx: np.ndarray, seeds: np.ndarray, tol_m: float = 0.05,
+                min_turn_rad: float = np.deg2rad(25.0), min_side_m: float = 0.1,
+                min_side_beams: int = 3) -> tuple[np.ndarray, list[int]]:
+    """The part of the silhouette `idx` (sorted beam indices) that can be one convex object: seen from the
+    laser, a convex outline in the order of the beams only ever turns towards the laser (clockwise); where
+    the polyline (simplified within `tol_m`: a few sigma of the range noise) turns away by more than
+    `min_turn_rad` between sides of at least `min_side_m` and `min_side_beams` (not a stray return), it has
+    gone on onto another surface (the wall a couch stands against, round its back corner). Returns the mask
+    over `idx` of the stretch between such corners that holds the most `seeds`, and the beams where it was
+    cut."""
+    idx = np.asarray(idx, np.int64)
+    n = len(scan.ranges)
+    order = np.arange(len(idx))
+    if _full_circle(scan) and len(idx) > 1:  # start after the largest gap (the cluster may wrap past 0)
+        gaps = np.diff(np.append(idx, idx[0] + n))
+        order = np.roll(order, -(int(np.argmax(gaps)) + 1))
+    pts = beam_points(scan, idx[order])
+    mask = np.ones(len(idx), bool)
+    if len(pts) < 3:
+        return mask, []
+    verts = _simplify(pts, tol_m)
+    corners = []
+    for a, v, b in zip(verts, verts[1:], verts[2:]):
+        d1, d2 = pts[v] - pts[a], pts[b] - pts[v]
+        if min(v - a, b - v) < min_side_beams or min(np.hypot(*d1), np.hypot(*d2)) < min_side_m:
+            continue
+        turn = np.arctan2(d1[0] * d2[1] - d1[1] * d2[0], d1 @ d2)  # > 0: counter-clockwise, away
+        if turn > min_turn_rad:
+            corners.append(v)
+    if not corners:
+        return mask, []
+    bounds = [0, *corners, len(pts) - 1]
+    is_seed = np.isin(idx[order], np.asarray(seeds, np.int64))
+    best = max(range(len(bounds) - 1), key=lambda k: (int(is_seed[bounds[k]:bounds[k + 1] + 1].sum()), -k))
+    lo, hi = bounds[best], bounds[best + 1]
+    mask[order[:lo]] = False
+    mask[order[hi + 1:]] = False
+    cuts = [int(idx[order[j]]) for j, c in ((lo, best > 0), (hi, best + 1 < len(bounds) - 1)) if c]
+    return mask, cuts

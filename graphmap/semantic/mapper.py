@@ -10,20 +10,20 @@ re-expressed from its anchor, so a loop closure moves it with the map.
 
 - `paper` (Table I only): box-centre depth (`projection`), pose frozen at promotion, frozen anchoring,
   no LiDAR, no negative evidence.
-- `graphmap`: the footprint centre from the visible outline and the class size prior (`centre`), the
-  outline's range corrected by the LiDAR (`lidar`; an elongated object cut by the image border or hidden
-  behind an occluder at a box edge is placed from its LiDAR silhouette -- cut at the box's uncut edge,
-  truncated where an occluder hides it, its seen sides measured (`centre.size_tolerance`) -- or else,
-  hidden only behind occluders, from its camera outline, which may not reach past their ends; cut by the
-  border without a silhouette it is a partial view: a hit that moves positions with the small
-  `centre.partial_weight` and places no object alone unless the object's far end is seen against the
-  background (`Outline.far_end_seen`: placed from that end); the surface of a confirmed object of another
-  class -- camera outline points and LiDAR returns on it (`neighbours`) -- is not the object's: a
-  silhouette ends at it, or goes on hidden behind it, and an outline that is all of it is looked for behind
-  it; with the class vote (`confusion_ratio`), a sighting nearer a confirmed object of another class (its
-  centre, an elongated one's spine) than to the same-class object or candidate it would join is that
-  object misclassified and dropped; an elongated object's sightings carry their placements for every
-  direction of its length axis, fused over the sightings by `footprint`), confirmed objects refined by a
+- `graphmap`: the footprint centre from the visible outline and the class size prior (`centre`), the outline's
+  range corrected by the LiDAR (`lidar`; an elongated object cut by the image border or hidden behind an
+  occluder at a box edge is placed from its LiDAR silhouette -- cut at the box's uncut edge and at a concave
+  corner onto the surface it touches (`lidar.convex_part`), truncated where an occluder hides it, its seen
+  sides measured (`centre.size_tolerance`) -- or else, hidden only behind occluders, from its camera outline,
+  which may not reach past their ends; cut by the border without a silhouette it is a partial view: a hit that
+  moves positions with the small `centre.partial_weight` and places no object alone unless the object's far
+  end is seen against the background (`Outline.far_end_seen`: placed from that end); the surface of a
+  confirmed object of another class -- camera outline points and LiDAR returns on it (`neighbours`) -- is not
+  the object's: a silhouette ends at it, or goes on hidden behind it, and an outline that is all of it is
+  looked for behind it; with the class vote (`confusion_ratio`), a sighting nearer a confirmed object of
+  another class (its centre, an elongated one's spine) than to the same-class object or candidate it would
+  join is that object misclassified and dropped; an elongated object's sightings carry their placements for
+  every direction of its length axis, fused over the sightings by `footprint`), confirmed objects refined by a
   robust running mean of their sightings (`memory.refine_positions`; the anchor is updated with the refined
   pose, so a re-anchoring keeps it), and negative evidence removing objects that should have been seen but
   were not (`evidence`; `removed()` lists them).
@@ -45,7 +45,8 @@ from graphmap.semantic.centre import (DIRECTIONS, ROUND_RATIO, Outline, footprin
 from graphmap.semantic.evidence import NegativeEvidence, expected_visible
 from graphmap.semantic.filters import filter_by_confidence, suppress_near_duplicates
 from graphmap.semantic.footprint import FootprintHypotheses
-from graphmap.semantic.lidar import DepthScale, beam_cluster, beam_points, lidar_scale, silhouette_ends
+from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, convex_part, lidar_scale,
+                                     silhouette_ends)
 from graphmap.semantic.memory import FrameUpdate, SemanticMemory
 from graphmap.semantic.neighbours import Neighbours, on_neighbours
 from graphmap.semantic.objects import Anchor, Candidate, ConfirmedObject, ObjectObservation, RemovedObject
@@ -461,6 +462,10 @@ class SemanticMapper:
             keep, uncut = ang <= outline.bearing_left + margin, 0
         elif outline.truncated_left and not outline.truncated_right:
             keep, uncut = ang >= outline.bearing_right - margin, 1
+        # not round a corner onto the wall it touches
+        tol = max(0.05, 4.0 * self.cfg.lidar.lidar_sigma_m)  # simplified within a few sigma of the noise
+        convex, corners = convex_part(scan[0], idx, seeds, tol_m=tol)
+        keep &= convex
         if keep.sum() < 5:
             return None
         seed_mean = beam_points(scan[0], seeds).mean(axis=0)
@@ -471,6 +476,9 @@ class SemanticMapper:
         known = [False, False]
         if uncut is not None and not keep.all():
             known[uncut] = True  # cut at the box edge: the object ends there
+        for beam in corners:  # cut at a corner onto another surface: the object ends there
+            a = ang[int(np.searchsorted(idx, beam))]
+            known[0 if abs(a - left) < abs(a - right) else 1] = True
         for end in silhouette_ends(scan[0], idx, blocked=blocked):
             i = int(np.searchsorted(idx, end.beam))
             if not keep[i]:
