@@ -144,13 +144,6 @@ def _valid_returns(scan: Scan) -> tuple[np.ndarray, np.ndarray]:
     return r, np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
 
 
-def _laser_points(scan: Scan, r: np.ndarray) -> np.ndarray:
-    """(n, 2) points of all beams in the laser frame (NaN or inf where there is no return)."""
-    ang = scan.angle_min + scan.angle_increment * np.arange(len(r))
-    with np.errstate(invalid="ignore"):
-        return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
-
-
 def continues(xy: np.ndarray, r: np.ndarray, prev: int | None, i: int, q: int, tol: float) -> bool | None:
     """Whether beam q's return lies on the surface of beam i's: within `tol` of i's range, or -- a surface
     seen at a grazing angle, where neighbouring beams' ranges differ by more than any gate -- within `tol`
@@ -198,7 +191,7 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
     full = _full_circle(scan)
     member = np.zeros(n, bool)
     member[seeds] = valid[seeds]
-    xy = _laser_points(scan, r)
+    xy = beam_points(scan, np.arange(n))
     centre = xy[seeds[valid[seeds]]].mean(axis=0) if valid[seeds].any() else np.zeros(2)
     for step in (1, -1):
         for s0 in seeds.tolist():
@@ -247,7 +240,7 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams
     n, full = len(r), _full_circle(scan)
     member = np.zeros(n, bool)
     member[np.asarray(idx, np.int64)] = True
-    xy = _laser_points(scan, r)
+    xy = beam_points(scan, np.arange(n))
     ends: list[SilhouetteEnd] = []
     for i in np.flatnonzero(member).tolist():
         for step in (1, -1):
@@ -290,10 +283,11 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams
 
 
 def beam_points(scan: Scan, idx: np.ndarray) -> np.ndarray:
-    """(n, 2) points of beams `idx` in the laser frame."""
+    """(n, 2) points of beams `idx` in the laser frame (NaN or inf where a beam has no return)."""
     ang = scan.angle_min + scan.angle_increment * np.asarray(idx, float)
     r = np.asarray(scan.ranges, float)[idx]
-    return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
+    with np.errstate(invalid="ignore"):
+        return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
 
 
 def _simplify(points: np.ndarray, tol_m: float) -> list[int]:
@@ -353,5 +347,5 @@ def convex_part(scan: Scan, idx: np.ndarray, seeds: np.ndarray, tol_m: float = 0
     lo, hi = bounds[best], bounds[best + 1]
     mask[order[:lo]] = False
     mask[order[hi + 1:]] = False
-    cuts = [int(idx[order[j]]) for j, c in ((lo, best > 0), (hi, best + 1 < len(bounds) - 1)) if c]
+    cuts = [int(idx[order[j]]) for j in (lo, hi) if 0 < j < len(pts) - 1]  # at a corner, not a cluster end
     return mask, cuts
