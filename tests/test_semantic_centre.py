@@ -11,8 +11,8 @@ import pytest
 from graphmap.config import load_config
 from graphmap.geometry import quat_from_rpy, se3
 from graphmap.records import CameraInfo, Depth, Detection, Detections
-from graphmap.semantic.centre import (Outline, circle_fit, footprint_centre, nanquantile_columns, rect_centre,
-                                      round_centre, side_end, surface_outline)
+from graphmap.semantic.centre import (DIRECTIONS, Outline, circle_fit, footprint_centre, nanquantile_columns,
+                                      rect_centre, rect_hypotheses, round_centre, side_end, surface_outline)
 from graphmap.semantic.projection import project_detections
 from graphmap.sim.camera import CameraModel, render
 from graphmap.sim.detector import object_outline, project, visible_box
@@ -235,6 +235,23 @@ def test_a_silhouette_seen_end_to_end_measures_the_side():
     measured = rect_centre(_l_outline(2.4, 0.62), 1.5, 0.85, size_tolerance=0.3)
     assert measured[0] == pytest.approx(3.0, abs=0.03)
     assert rect_centre(_l_outline(2.4, 0.62), 1.5, 0.85)[0] == pytest.approx(3.15, abs=0.03)
+
+
+def test_a_rectangle_that_fits_only_stretched_pays_for_the_stretch():
+    """A bed's 2 m face seen straight on, both ends seen: it is the 2.05 m prior's length, or its 1.5 m width
+    stretched to 1.95 m by the size tolerance (30 %). The stretched rectangle pays the length penalty per
+    unit |log ratio| of the stretch (corridor_loop seed 2's bed was confirmed turned by 90 deg, 0.24 m off);
+    the one that fits as the prior is does not."""
+    ys = np.arange(-1.0, 1.001, 0.05)
+    pts = np.stack([np.full(len(ys), 2.0), ys], axis=1)
+    ang = np.arctan2(pts[:, 1], pts[:, 0])
+    face = Outline(pts, np.zeros(2), float(ang.max()), float(ang.min()), float(ang.mean()), False, False,
+                   ends_seen=True)
+    free, _ = rect_hypotheses(face, 2.05, 1.5, size_tolerance=0.3)
+    paid, _ = rect_hypotheses(face, 2.05, 1.5, size_tolerance=0.3, length_penalty_m=0.05)
+    along, across = DIRECTIONS // 2, 0  # length axis along the face (y), or across it (x)
+    assert paid[along] == pytest.approx(free[along], abs=1e-3)
+    assert paid[across] - free[across] == pytest.approx(0.05 * np.log(1.3), abs=1e-3)
 
 
 def test_a_side_seen_within_the_tolerance_is_measured():

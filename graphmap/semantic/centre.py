@@ -409,7 +409,8 @@ def seen_interval(local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.ndarray,
                 bearings: tuple[float, float], trunc: tuple[bool, bool] = (False, False),
                 size_tolerance: float = 0.0, reach: tuple[float, float] = (np.inf, -np.inf),
-                border: tuple[bool, bool] = (False, False)) -> tuple[np.ndarray, np.ndarray]:
+                border: tuple[bool, bool] = (False, False),
+                size_penalty_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Place rectangles of extents `ext` (H, 2) (along yaw, across) at `yaws` (H,) against the outline
     (all hypotheses at once); returns (costs (H,) [m], centres (H, 2)). Along each axis: seen from in front
     of a span that covers >= 75 % of the extent, its middle; seen from beside it, the near face (or end) plus
@@ -420,7 +421,8 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     the extent) and does not run along into a truncated side is as long as seen (plus half the point spacing
     at each end), within that fraction (a 1.2 m table is not placed as the 1.5 m prior: its far end would
     overshoot the silhouette), centred on the seen interval (the ends' point spacings differ: a far end seen
-    obliquely)."""
+    obliquely). A side measured longer or shorter than the hypothesis' extent costs `size_penalty_m` per unit
+    |log ratio| (a rectangle the view fits only stretched is the less likely one)."""
     n_h = len(yaws)
     c, s = np.cos(yaws), np.sin(yaws)
     axes = np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], 1)  # (H, 2, 2): rows are the unit axes
@@ -460,7 +462,8 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
                                     reach)
     best = np.argmin(cost, axis=1)
     rows = np.arange(n_h)
-    return cost[rows, best], np.einsum("ha,haj->hj", centres[rows, best], axes)
+    stretch = size_penalty_m * np.abs(np.log(ext / prior)).sum(axis=1)
+    return cost[rows, best] + stretch, np.einsum("ha,haj->hj", centres[rows, best], axes)
 
 
 def _near_end_cut(pts: np.ndarray, origin: np.ndarray, axes: np.ndarray, local: np.ndarray, lo: np.ndarray,
@@ -547,7 +550,7 @@ def rect_hypotheses(outline: Outline, length: float, width: float, size_toleranc
     axis, theta_k = k pi / DIRECTIONS - `yaw_offset` in base_link (k pi / DIRECTIONS in a frame rotated by
     `yaw_offset`, e.g. the map's with the base yaw: sightings from several viewpoints then share the
     directions), and for each of `length_scales` x the prior's length (the fit cost plus `length_penalty_m`
-    x |log scale|): (costs (S * DIRECTIONS,) [m], centres (S * DIRECTIONS, 2) in base_link), hypothesis
+    x |log scale|, and as much per unit |log ratio| of a side measured within `size_tolerance`): (costs (S * DIRECTIONS,) [m], centres (S * DIRECTIONS, 2) in base_link), hypothesis
     s * DIRECTIONS + k for scale s and direction k. See the module doc."""
     left, right = outline.bearing_left, outline.bearing_right  # left > right (y left)
     pts = outline.points
@@ -559,7 +562,8 @@ def rect_hypotheses(outline: Outline, length: float, width: float, size_toleranc
     ext = np.repeat(np.stack([scales * length, np.full(len(scales), width)], axis=1), DIRECTIONS, axis=0)
     costs, centres = _rect_costs(pts, outline.origin, yaws, ext, (left, right),
                                  (outline.truncated_left, outline.truncated_right), tol,
-                                 (outline.reach_left, outline.reach_right), outline.border_sides)
+                                 (outline.reach_left, outline.reach_right), outline.border_sides,
+                                 length_penalty_m)
     return costs + length_penalty_m * np.repeat(np.abs(np.log(scales)), DIRECTIONS), centres
 
 
