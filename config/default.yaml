@@ -61,7 +61,8 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
     # bearing shows a table or TV longer than its prior, while a rectangle shorter than the object is hardly
     # penalised (the outline stops at the box core, the far part is hidden), so shorter views are no evidence
     length_scales: [1.0, 1.1, 1.2, 1.3, 1.4, 1.5]
-    length_penalty_m: 0.05    # fit cost [m] per unit |log multiple| (the prior's length is preferred)
+    length_penalty_m: 0.05    # fit cost [m] per unit |log multiple|, and per unit |log ratio| of a side
+                              # measured within size_tolerance (the prior's size is preferred)
     # Typical horizontal footprints [m] (length >= width) of COCO classes, from common furniture and
     # anthropometric dimensions (e.g. Neufert; dining table 4-6 seats 1.2-1.8 x 0.75-1.0 m).
     default_prior: {length: 0.4, width: 0.4}
