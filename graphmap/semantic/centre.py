@@ -35,7 +35,9 @@ Per detection:
    whatever the box edge's last few pixels say. A LiDAR silhouette (the mapper's, for truncated boxes)
    is truncated the same way where its scan end is occluded. When both its ends are seen, a side it
    spans within `size_tolerance` of the prior is measured: the rectangle takes the seen length (plus
-   half the beam spacing at each end), within that tolerance -- unless it runs into a truncated end.
+   half the beam spacing at each end), within that tolerance -- unless it runs into a truncated end. A
+   measured side pays the length penalty per unit |log ratio| to the prior's: of two rectangles that fit
+   a face, one as the prior's length and one as its width stretched, the first is taken.
 
 Geometry is planar in base_link (x forward, y left), rays from the optical centre. Errors left: the prior
 size vs the true size on the hidden side (a 1.2 x 0.7 table with the 1.5 x 0.85 prior: up to 0.15 m; less
@@ -550,8 +552,9 @@ def rect_hypotheses(outline: Outline, length: float, width: float, size_toleranc
     axis, theta_k = k pi / DIRECTIONS - `yaw_offset` in base_link (k pi / DIRECTIONS in a frame rotated by
     `yaw_offset`, e.g. the map's with the base yaw: sightings from several viewpoints then share the
     directions), and for each of `length_scales` x the prior's length (the fit cost plus `length_penalty_m`
-    x |log scale|, and as much per unit |log ratio| of a side measured within `size_tolerance`): (costs (S * DIRECTIONS,) [m], centres (S * DIRECTIONS, 2) in base_link), hypothesis
-    s * DIRECTIONS + k for scale s and direction k. See the module doc."""
+    x |log scale|, and as much per unit |log ratio| of a side measured within `size_tolerance`): (costs
+    (S * DIRECTIONS,) [m], centres (S * DIRECTIONS, 2) in base_link), hypothesis s * DIRECTIONS + k for
+    scale s and direction k. See the module doc."""
     left, right = outline.bearing_left, outline.bearing_right  # left > right (y left)
     pts = outline.points
     if outline.truncated_left != outline.truncated_right and outline.columns is not None:
