@@ -171,6 +171,13 @@ def _neighbour(i: int, step: int, n: int, full: bool) -> int | None:
     return j if 0 <= j < n else None
 
 
+def _member_before(i: int, step: int, member: np.ndarray, n: int, full: bool) -> int | None:
+    """The beam before `i` in walking direction `step` if it is on the silhouette (`member`), else None: the
+    second point of the line `continues` extends."""
+    back = _neighbour(i, -step, n, full)
+    return back if back is not None and member[back] else None
+
+
 def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams: int = 180,
                  max_extent_m: float = np.inf, blocked: np.ndarray | None = None) -> np.ndarray:
     """Indices of the beams connected to the `seeds` (neighbouring valid returns on one surface: ranges
@@ -196,8 +203,7 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
     for step in (1, -1):
         for s0 in seeds.tolist():
             i, count = s0, 0
-            back = _neighbour(i, -step, n, full)
-            prev = back if back is not None and member[back] else None
+            prev = _member_before(i, step, member, n, full)
             while count < max_beams:
                 j = _neighbour(i, step, n, full)
                 if j is None or other[j]:
@@ -259,8 +265,7 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams
                     continue
                 q = q2
             tol = jump_m + 0.01 * r[i]
-            back = _neighbour(i, -step, n, full)
-            prev = back if back is not None and member[back] else None
+            prev = _member_before(i, step, member, n, full)
             if not other[q] and continues(xy, r, prev, i, q, tol) is not False:
                 ends.append(SilhouetteEnd(i, "open"))  # the surface goes on, or may (grazing)
             elif r[q] > r[i] + tol:

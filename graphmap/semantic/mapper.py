@@ -476,14 +476,18 @@ class SemanticMapper:
         known = [False, False]
         if uncut is not None and not keep.all():
             known[uncut] = True  # cut at the box edge: the object ends there
-        for beam in corners:  # cut at a corner onto another surface: the object ends there
+
+        def side_of(beam: int) -> int:  # 0: the left end of the kept silhouette, 1: the right one
             a = ang[int(np.searchsorted(idx, beam))]
-            known[0 if abs(a - left) < abs(a - right) else 1] = True
+            return 0 if abs(a - left) < abs(a - right) else 1
+
+        for beam in corners:  # cut at a corner onto another surface: the object ends there
+            known[side_of(beam)] = True
         for end in silhouette_ends(scan[0], idx, blocked=blocked):
             i = int(np.searchsorted(idx, end.beam))
             if not keep[i]:
                 continue  # cut off at the box edge
-            side = 0 if abs(ang[i] - left) < abs(ang[i] - right) else 1
+            side = side_of(end.beam)
             known[side] = known[side] or end.kind != "open"
             if end.kind != "occluded":
                 continue
