@@ -291,3 +291,28 @@ def test_stray_returns_on_a_noisy_wall_are_no_corner():
     assert mask.all() and cuts == []
     _, cuts = convex_part(wall, idx, seeds, tol_m=0.05, min_side_m=0.0, min_side_beams=1)
     assert cuts  # the stray returns the defaults are there for
+
+
+def test_a_silhouette_goes_on_where_its_surface_reappears_past_an_occluder():
+    """A couch's face seen obliquely (3.5 m long, nearest to the laser 1.66 m away at 60 deg) with a chair in
+    front of it at 19-34 deg. Past the chair's shadow the face reappears on the line of the silhouette's last
+    straight stretch -- nearer than its end beside the chair by more than the jump gate, so it is not more
+    shadow: the silhouette goes on along it to the face's far end, and the gap is no end. Without the line
+    tolerance, or where what reappears lies off the line (a wall 0.3 m behind), it ends at the chair."""
+    face = ((3.0, 0.2), (-0.5, 2.2))
+    chair = ((1.418, 0.488), (1.244, 0.839))  # 19 to 34 deg, 1.5 m away
+    r = cast([face, chair])
+    seeds = np.array([beam(np.deg2rad(a)) for a in (5, 8, 11)])
+    on_face = [beam(np.deg2rad(a)) for a in (40, 60, 90)]
+    idx = beam_cluster(scan(r), seeds, max_beams=N, max_extent_m=4.0, line_tol_m=0.05)
+    assert set(on_face) <= set(idx.tolist())
+    assert not {beam(np.deg2rad(a)) for a in (24, 28)} & set(idx.tolist())  # the chair is not the couch
+    ends = silhouette_ends(scan(r), idx)
+    assert sorted(e.kind for e in ends) == ["background", "background"]  # the face's two ends, no gap end
+    plain = beam_cluster(scan(r), seeds, max_beams=N, max_extent_m=4.0)
+    assert not set(on_face) & set(plain.tolist())
+    assert "occluded" in {e.kind for e in silhouette_ends(scan(r), plain)}
+    behind = cast([((3.0, 0.2), (2.04, 0.74)), ((1.85, 1.20), (-0.44, 2.52)), chair])  # past the chair: 0.3 m back
+    idx = beam_cluster(scan(behind), seeds, max_beams=N, max_extent_m=4.0, line_tol_m=0.05)
+    assert not set(on_face) & set(idx.tolist())
+    assert "occluded" in {e.kind for e in silhouette_ends(scan(behind), idx)}

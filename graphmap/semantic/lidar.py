@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from itertools import takewhile
 
 import numpy as np
 
@@ -24,6 +25,10 @@ from graphmap.records import Scan
 
 GRAZING_MIN_RAD = np.deg2rad(10.0)  # surfaces seen closer to the beam than this are not followed
 GRAZING_SIN = float(np.sin(GRAZING_MIN_RAD))
+# a silhouette goes on past an occluder where the surface reappears on the line of its last 0.3-1 m (the
+# longest straight stretch; at least 3 returns within the line tolerance)
+BRIDGE_BASE_M = (0.3, 0.6, 1.0)
+BRIDGE_BEAMS = 3
 
 
 def depth_sigma(z: np.ndarray, sigma_per_m2: float, scale_sigma: float) -> np.ndarray:
@@ -154,13 +159,20 @@ def continues(xy: np.ndarray, r: np.ndarray, prev: int | None, i: int, q: int, t
         return True
     if prev is None:
         return False
-    dx, dy = xy[i, 0] - xy[prev, 0], xy[i, 1] - xy[prev, 1]
-    ux, uy = xy[q, 0] / r[q], xy[q, 1] / r[q]
-    across = ux * dy - uy * dx  # |d| sin(angle between beam q and the line)
-    if abs(across) < GRAZING_SIN * np.hypot(dx, dy):
+    along = line_range(xy[prev], xy[i] - xy[prev], xy[q] / r[q])
+    if along is None:
         return None if r[q] > r[i] else False
-    along = (xy[prev, 0] * dy - xy[prev, 1] * dx) / across  # range along beam q to the line
     return bool(along > 0 and abs(r[q] - along) <= tol)
+
+
+def line_range(point: np.ndarray, direction: np.ndarray, beam: np.ndarray) -> float | None:
+    """Range along the unit `beam` direction (from the laser) to the line through `point` along
+    `direction`; None where the line runs within `GRAZING_MIN_RAD` of the beam (the range there is not
+    predicted)."""
+    across = beam[0] * direction[1] - beam[1] * direction[0]  # |d| sin(angle between the beam and the line)
+    if abs(across) < GRAZING_SIN * np.hypot(direction[0], direction[1]):
+        return None
+    return float((point[0] * direction[1] - point[1] * direction[0]) / across)
 
 
 def _neighbour(i: int, step: int, n: int, full: bool) -> int | None:
@@ -179,13 +191,16 @@ def _member_before(i: int, step: int, member: np.ndarray, n: int, full: bool) ->
 
 
 def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams: int = 180,
-                 max_extent_m: float = np.inf, blocked: np.ndarray | None = None) -> np.ndarray:
+                 max_extent_m: float = np.inf, blocked: np.ndarray | None = None,
+                 line_tol_m: float | None = None) -> np.ndarray:
     """Indices of the beams connected to the `seeds` (neighbouring valid returns on one surface: ranges
     within `jump_m` + 1 % of the range, or on the line of the last two returns -- a surface seen at a
     grazing angle, see `continues`): the object's silhouette in the laser plane, also where it leaves the
     camera's view. It grows at most `max_beams` each way and stops before a return farther
     than `max_extent_m` from the seeds' mean point (a size, whatever the LiDAR's resolution) and before a
-    `blocked` beam (mask: returns from another object). Empty without seeds."""
+    `blocked` beam (mask: returns from another object). With `line_tol_m`, it goes on past a nearer occluder
+    (or a blocked one) where the surface reappears beyond its shadow on the silhouette's line (`_bridge`).
+    Empty without seeds."""
     seeds = np.unique(np.asarray(seeds, np.int64))
     seeds = seeds[seeds >= 0]
     r, valid = _valid_returns(scan)
@@ -205,15 +220,21 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
             i, count = s0, 0
             prev = _member_before(i, step, member, n, full)
             while count < max_beams:
-                j = _neighbour(i, step, n, full)
-                if j is None or other[j]:
+                j = _past_dropout(_neighbour(i, step, n, full), valid, step, n, full)  # one dropout is bridged
+                if j is None or not valid[j]:
                     break
-                if not valid[j]:
-                    j = _neighbour(j, step, n, full)  # one dropout is bridged
-                    if j is None or not valid[j] or other[j]:
+                tol = jump_m + 0.01 * r[i]
+                if other[j] or not continues(xy, r, prev, i, j, tol):
+                    # another object, a range jump or a surface too close to the beam to follow; past a
+                    # nearer one the surface may reappear
+                    run = [] if line_tol_m is None or r[j] > r[i] + tol else _bridge(
+                        xy, r, valid, other, member, i, j, step, tol, line_tol_m, max_beams, full)
+                    run = list(takewhile(lambda b: np.hypot(*(xy[b] - centre)) <= max_extent_m, run))
+                    if len(run) < BRIDGE_BEAMS:
                         break
-                if not continues(xy, r, prev, i, j, jump_m + 0.01 * r[i]):
-                    break  # a range jump, or a surface too close to the beam to follow
+                    member[run] = True  # the surface goes on behind the occluder
+                    prev, i, count = run[-2], run[-1], count + len(run)
+                    continue
                 if member[j] or np.hypot(*(xy[j] - centre)) > max_extent_m:
                     break
                 member[j] = True
@@ -271,20 +292,81 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams
             elif r[q] > r[i] + tol:
                 ends.append(SilhouetteEnd(i, "background"))
             else:  # nearer, or another object's return next to it: it may go on behind
-                def occludes(b: int) -> bool:
-                    return bool(valid[b]) and (r[b] <= r[i] + tol if other[b] else r[b] < r[i] - tol)
-
-                last, count = q, 0
-                while count < max_beams:  # the occluder's shadow, past single dropouts on it
-                    q2 = _neighbour(last, step, n, full)
-                    if q2 is not None and not valid[q2]:  # one dropout: the beam past it decides
-                        q2 = _neighbour(q2, step, n, full)
-                    if q2 is None or not occludes(q2):
-                        break
-                    last, count = q2, count + 1
+                last = _shadow_end(r, valid, other, i, q, step, tol, max_beams, full)
+                past = _past_dropout(_neighbour(last, step, n, full), valid, step, n, full)
+                if past is not None and member[past]:
+                    continue  # the silhouette goes on past the occluder (`beam_cluster`): no end here
                 shadow = scan.angle_min + scan.angle_increment * (last + 0.5 * step)
                 ends.append(SilhouetteEnd(i, "occluded", shadow))
     return ends
+
+
+def _past_dropout(q: int | None, valid: np.ndarray, step: int, n: int, full: bool) -> int | None:
+    """Beam q, or the one past it where q returns nothing (one dropout is bridged)."""
+    return _neighbour(q, step, n, full) if q is not None and not valid[q] else q
+
+
+def _occludes(r: np.ndarray, valid: np.ndarray, other: np.ndarray, i: int, b: int, tol: float) -> bool:
+    """Whether beam b's return hides what lies behind it from surface beam i's view: nearer than i's by more
+    than `tol`, or another object's (`other`) and not farther."""
+    return bool(valid[b]) and (r[b] <= r[i] + tol if other[b] else r[b] < r[i] - tol)
+
+
+def _shadow_end(r: np.ndarray, valid: np.ndarray, other: np.ndarray, i: int, q: int, step: int, tol: float,
+                max_beams: int, full: bool) -> int:
+    """The last beam of the shadow of the occluder at beam q next to surface beam i, walking `step`
+    (`_occludes`), past single dropouts."""
+    n = len(r)
+    last, count = q, 0
+    while count < max_beams:
+        q2 = _past_dropout(_neighbour(last, step, n, full), valid, step, n, full)
+        if q2 is None or not _occludes(r, valid, other, i, q2, tol):
+            break
+        last, count = q2, count + 1
+    return last
+
+
+def _bridge(xy: np.ndarray, r: np.ndarray, valid: np.ndarray, other: np.ndarray, member: np.ndarray, i: int,
+            q: int, step: int, tol: float, line_tol: float, max_beams: int, full: bool) -> list[int]:
+    """Past the shadow of the occluder at beam q next to silhouette end i, walking `step`: the beams where
+    the surface reappears on the line of the silhouette's last straight stretch (up to `BRIDGE_BASE_M`
+    long, its points within `line_tol` of the line), each within `line_tol` of it -- at least
+    `BRIDGE_BEAMS` of them (a couch's face on both sides of the chair in front of it) -- or []."""
+    n = len(r)
+    near, j = [i], _member_before(i, step, member, n, full)
+    while j is not None and np.hypot(*(xy[j] - xy[i])) <= BRIDGE_BASE_M[-1]:
+        near.append(j)
+        j = _member_before(j, step, member, n, full)
+    line = None
+    for base in BRIDGE_BASE_M:  # the longest straight stretch before the end
+        pts = xy[near][np.hypot(*(xy[near] - xy[i]).T) <= base]
+        if len(pts) < BRIDGE_BEAMS or np.hypot(*(pts[-1] - pts[0])) < 0.5 * base:
+            break  # too short a stretch to extend its line
+        mean = pts.mean(axis=0)
+        direction = np.linalg.svd(pts - mean)[2][0]  # its least-squares line
+        if np.abs((pts - mean) @ [-direction[1], direction[0]]).max() > line_tol:
+            break  # not straight (a corner)
+        line = mean, direction
+    if line is None:
+        return []
+    mean, direction = line
+
+    def on_line(b: int) -> bool:
+        if not valid[b] or other[b] or member[b]:
+            return False
+        along = line_range(mean, direction, xy[b] / r[b])
+        return along is not None and along > 0 and abs(r[b] - along) <= line_tol
+
+    b: int | None = q
+    for _ in range(max_beams):  # across the shadow; a face seen obliquely may reappear nearer than beam i,
+        if b is None or on_line(b) or not _occludes(r, valid, other, i, b, tol):  # which only the line tells
+            break
+        b = _past_dropout(_neighbour(b, step, n, full), valid, step, n, full)
+    run: list[int] = []
+    while b is not None and len(run) < max_beams and on_line(b):
+        run.append(b)
+        b = _past_dropout(_neighbour(b, step, n, full), valid, step, n, full)
+    return run if len(run) >= BRIDGE_BEAMS else []
 
 
 def beam_points(scan: Scan, idx: np.ndarray) -> np.ndarray:

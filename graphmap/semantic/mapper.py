@@ -442,8 +442,9 @@ class SemanticMapper:
             seeds = seeds[~blocked[seeds]]
             if len(seeds) < 3:
                 return None
+        tol = max(0.05, 4.0 * self.cfg.lidar.lidar_sigma_m)  # a line's tolerance: a few sigma of the noise
         idx = beam_cluster(scan[0], seeds, max_beams=len(scan[0].ranges), max_extent_m=diagonal + 0.1,
-                           blocked=blocked)
+                           blocked=blocked, line_tol_m=tol)
         if len(idx) < 5:
             return None
         mid = outline.bearing_centre
@@ -463,7 +464,6 @@ class SemanticMapper:
         elif outline.truncated_left and not outline.truncated_right:
             keep, uncut = ang >= outline.bearing_right - margin, 1
         # not round a corner onto the wall it touches
-        tol = max(0.05, 4.0 * self.cfg.lidar.lidar_sigma_m)  # simplified within a few sigma of the noise
         convex, corners = convex_part(scan[0], idx, seeds, tol_m=tol)
         keep &= convex
         if keep.sum() < 5:
