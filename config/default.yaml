@@ -96,6 +96,8 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
     depth_scale_sigma: 0.01   # absolute (scale) accuracy of the depth: 1 % of z (1 sigma)
     lidar_sigma_m: 0.02       # 2D LiDAR range noise (RPLidar-class: ~1-2 cm)
     beams: 1                  # beams on each side of the bearing considered
+    min_agree_fraction: 0.5   # fused only where this fraction of the outline agrees (the plane passing over a
+                              # low object, the wall behind it agrees at a few points near it)
   evidence:                   # negative evidence (semantic/evidence.py)
     enabled: null             # null = by mode
     dynamic_horizon_s: 2.0    # dynamic class, in view, not occluded, not detected this long: removed

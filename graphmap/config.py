@@ -135,6 +135,7 @@ class LidarFusion(_Section):
     depth_scale_sigma: float = Field(ge=0)  # D435 absolute accuracy: <= 2 % (2 sigma) -> 1 % of z
     lidar_sigma_m: float = Field(gt=0)
     beams: int = Field(ge=0)  # half-window of beams around the bearing (nearest valid return)
+    min_agree_fraction: float = Field(ge=0, le=1)  # of the outline's points, for the LiDAR to see the object
 
 
 class Evidence(_Section):

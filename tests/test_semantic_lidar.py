@@ -316,3 +316,24 @@ def test_a_silhouette_goes_on_where_its_surface_reappears_past_an_occluder():
     idx = beam_cluster(scan(behind), seeds, max_beams=N, max_extent_m=4.0, line_tol_m=0.05)
     assert not set(on_face) & set(idx.tolist())
     assert "occluded" in {e.kind for e in silhouette_ends(scan(behind), idx)}
+
+
+def test_a_few_agreeing_returns_do_not_rescale_an_outline_the_lidar_does_not_see():
+    """A bench lower than the LiDAR plane, its face 3 m ahead: the plane passes over it, and the wall
+    behind returns within the gate only beside the bench's end (3 of its 9 outline points, 0.25 m beyond).
+    Those alone would stretch the outline by 8 %; with a minimum agreeing fraction of one half the outline
+    is not rescaled and seeds no silhouette."""
+    ys = np.linspace(-0.2, 0.2, 9)
+    cam = np.array([0.3, 0.0])
+    pts = np.stack([np.full_like(ys, 3.3), ys], axis=1)
+    r = np.full(N, 10.0)
+    for p in pts[:3]:
+        r[beam(float(np.arctan2(p[1], p[0])))] = float(np.hypot(*p)) + 0.25
+    args = (pts, cam, np.zeros(3), np.zeros(3), scan(r), 0.002, 0.01, 0.005, 0.3, 3.0, 0)
+    factor, _, agreeing = lidar_scale(*args)
+    assert len(agreeing) == 3 and factor == pytest.approx(1.08, abs=0.01)
+    factor, raw, agreeing = lidar_scale(*args, min_fraction=0.5)
+    assert factor is None and raw is None and len(agreeing) == 0
+    r[[beam(float(np.arctan2(p[1], p[0]))) for p in pts[3:6]]] = np.hypot(pts[3:6, 0], pts[3:6, 1]) + 0.25
+    factor, _, agreeing = lidar_scale(*args[:4], scan(r), *args[5:], min_fraction=0.5)
+    assert len(agreeing) == 6 and factor == pytest.approx(1.08, abs=0.01)  # 6 of 9 agree: it sees it

@@ -115,9 +115,11 @@ class DepthScale:
 def lidar_scale(points_base: np.ndarray, origin_base: np.ndarray, base_pose: np.ndarray,
                 laser_pose_map: np.ndarray, scan: Scan, depth_sigma_per_m2: float, depth_scale_sigma: float,
                 lidar_sigma_m: float, gate_m: float, gate_sigma: float, beams: int,
-                min_points: int = 3) -> tuple[float | None, float | None, np.ndarray]:
+                min_points: int = 3, min_fraction: float = 0.0) -> tuple[float | None, float | None, np.ndarray]:
     """Range correction of one outline: (factor on camera ranges from fusion, raw LiDAR / depth ratio,
-    beam indices of the agreeing points); factors None when fewer than `min_points` agree."""
+    beam indices of the agreeing points); factors None when fewer than `min_points` agree, and no agreeing
+    beams either when fewer than `min_fraction` of the outline's points do (the LiDAR does not see the
+    object: its plane passes over a bench, and the wall just behind it agrees near their corner)."""
     c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
     rot = np.array([[c, -s], [s, c]])
     pts_map = np.asarray(points_base, float) @ rot.T + base_pose[:2]
@@ -127,6 +129,8 @@ def lidar_scale(points_base: np.ndarray, origin_base: np.ndarray, base_pose: np.
     fused, agree = fuse_ranges(rho_l_d, rho_l, depth_sigma(z_cam, depth_sigma_per_m2, depth_scale_sigma),
                                lidar_sigma_m, gate_m, gate_sigma)
     n = int(agree.sum())
+    if n < min_fraction * len(pts_map):
+        return None, None, np.zeros(0, np.int64)
     if n < min_points:
         return None, None, beam[agree]
     laser_xy = np.asarray(laser_pose_map[:2], float)

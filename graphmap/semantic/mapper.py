@@ -304,7 +304,8 @@ class SemanticMapper:
                 assert scan is not None
                 factor, raw, beams_agree = lidar_scale(
                     outline.points, outline.origin, base_pose, laser_map, scan[0], lc.depth_sigma_per_m2,
-                    lc.depth_scale_sigma, lc.lidar_sigma_m, lc.gate_m, lc.gate_sigma, lc.beams)
+                    lc.depth_scale_sigma, lc.lidar_sigma_m, lc.gate_m, lc.gate_sigma, lc.beams,
+                    min_fraction=lc.min_agree_fraction)
                 if factor is not None:
                     outline = scale_outline(outline, factor)
                     self.depth_scale.add(raw * global_factor)
