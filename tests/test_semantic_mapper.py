@@ -11,7 +11,7 @@ from graphmap.records import Detections
 from graphmap.semantic.mapper import SemanticMapper
 from graphmap.semantic.objects import objects_to_json, removed_to_json
 
-from test_semantic_centre import camera_frame, prism, t_base_optical
+from test_semantic_centre import WALLS, camera_frame, prism, t_base_optical
 
 NS = 1_000_000_000
 CHAIR = prism("chair", 3.0, 0.5, 0.0, "circle", 0.5, 0.5, 0.9)
@@ -230,7 +230,6 @@ def _scan_at(world_objects: list, pose: np.ndarray, stamp: int):
     from graphmap.sim.sensors import LidarModel, laser_ranges_clean
     from graphmap.sim.world import World
 
-    from test_semantic_centre import WALLS
     lidar = LidarModel()
     world = World("t", WALLS, tuple(world_objects), np.zeros((2, 2)))
     ranges = laser_ranges_clean(world, pose, 0.45, 0.0, lidar)
@@ -305,8 +304,6 @@ def test_a_chair_seen_past_an_undetected_post_is_looked_for_behind_it():
     """A thin post (no detection: part of the building) in front of the chair's box centre: the nearest
     surface there is 1.4 m away, too near for a box that wide, so not the chair's. The outline is looked for
     behind it, as behind a detected occluder, and the chair is placed (before, every frame was skipped)."""
-    from test_semantic_centre import WALLS
-
     chair = prism("chair", 3.0, 0.3, 0.0, "circle", 0.5, 0.5, 0.9)
     yaw = float(np.arctan2(0.3, 3.0))
     c = 1.4 * np.array([np.cos(yaw), np.sin(yaw)])
