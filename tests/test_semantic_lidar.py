@@ -312,7 +312,8 @@ def test_a_silhouette_goes_on_where_its_surface_reappears_past_an_occluder():
     plain = beam_cluster(scan(r), seeds, max_beams=N, max_extent_m=4.0)
     assert not set(on_face) & set(plain.tolist())
     assert "occluded" in {e.kind for e in silhouette_ends(scan(r), plain)}
-    behind = cast([((3.0, 0.2), (2.04, 0.74)), ((1.85, 1.20), (-0.44, 2.52)), chair])  # past the chair: 0.3 m back
+    # past the chair the face lies 0.3 m back
+    behind = cast([((3.0, 0.2), (2.04, 0.74)), ((1.85, 1.20), (-0.44, 2.52)), chair])
     idx = beam_cluster(scan(behind), seeds, max_beams=N, max_extent_m=4.0, line_tol_m=0.05)
     assert not set(on_face) & set(idx.tolist())
     assert "occluded" in {e.kind for e in silhouette_ends(scan(behind), idx)}

@@ -115,7 +115,8 @@ class DepthScale:
 def lidar_scale(points_base: np.ndarray, origin_base: np.ndarray, base_pose: np.ndarray,
                 laser_pose_map: np.ndarray, scan: Scan, depth_sigma_per_m2: float, depth_scale_sigma: float,
                 lidar_sigma_m: float, gate_m: float, gate_sigma: float, beams: int,
-                min_points: int = 3, min_fraction: float = 0.0) -> tuple[float | None, float | None, np.ndarray]:
+                min_points: int = 3, min_fraction: float = 0.0
+                ) -> tuple[float | None, float | None, np.ndarray]:
     """Range correction of one outline: (factor on camera ranges from fusion, raw LiDAR / depth ratio,
     beam indices of the agreeing points); factors None when fewer than `min_points` agree, and no agreeing
     beams either when fewer than `min_fraction` of the outline's points do (the LiDAR does not see the
@@ -224,7 +225,8 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
             i, count = s0, 0
             prev = _member_before(i, step, member, n, full)
             while count < max_beams:
-                j = _past_dropout(_neighbour(i, step, n, full), valid, step, n, full)  # one dropout is bridged
+                # the next beam; one dropout is bridged
+                j = _past_dropout(_neighbour(i, step, n, full), valid, step, n, full)
                 if j is None or not valid[j]:
                     break
                 tol = jump_m + 0.01 * r[i]
