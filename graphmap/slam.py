@@ -32,10 +32,8 @@ from graphmap.factors.scan_matching import (
     MatchResult,
     covariance_to_local,
     match_scan,
+    matching_points,
     relative_measurement,
-    scan_points,
-    transform_points,
-    voxel_downsample,
 )
 from graphmap.geometry import se2_between, se2_compose, se2_inverse
 from graphmap.graph import Constraint, PoseGraph
@@ -156,11 +154,9 @@ class Slam:
             self._record_scan(scan.stamp_ns, odom, motion)
 
     def _points(self, scan: Scan, laser_in_base: np.ndarray) -> np.ndarray:
-        """Matching points of a scan in base_link, voxel-filtered."""
-        return voxel_downsample(
-            transform_points(scan_points(scan, max_range=self.config.max_laser_range_m), laser_in_base),
-            self.config.scan_matching.voxel_m,
-        )
+        """Matching points of a scan in base_link (one per voxel cell)."""
+        return matching_points(scan, laser_in_base, self.config.max_laser_range_m,
+                               self.config.scan_matching.voxel_m)
 
     def _record_scan(self, stamp_ns: int, odom: np.ndarray, relative: np.ndarray | None = None) -> None:
         self.scan_stamps.append(stamp_ns)

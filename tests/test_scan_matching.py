@@ -7,14 +7,19 @@ import pytest
 
 from graphmap.factors.loop_closure import build_submap, constrained_closure, global_match, verify_loop
 from graphmap.factors.scan_matching import (
+    KeyframeCloud,
     LikelihoodGrid,
     LocalMap,
     _make_search,
     branch_and_bound,
+    build_local_map,
     keep_prediction_along_degenerate,
     match_scan,
+    matching_points,
     scan_points,
     transform_points,
+    voxel_downsample,
+    voxel_sample,
 )
 from graphmap.geometry import se2_between, se2_compose, wrap_angle
 from graphmap.records import Scan
@@ -175,6 +180,55 @@ def test_corridor_match_keeps_the_prediction_along_it_at_the_maps_range_edge():
     assert res.degenerate
     assert abs(res.pose[0] - predicted[0]) < 1e-9
     assert abs(res.pose[1] - truth[1]) < 0.01 and abs(res.pose[2]) < np.radians(0.3)
+
+
+def corridor_with_doors() -> list[tuple[float, float, float, float]]:
+    """A 2.1 m corridor, 3 m of wall then a 0.9 m door (jambs 0.15 m deep) on both sides, 47 m long."""
+    segs = []
+    for y, depth in ((-1.0, -0.15), (1.1, 0.15)):
+        for k in range(12):
+            x = -5.0 + 3.9 * k
+            segs += [(x, y, x + 3.0, y), (x + 3.0, y, x + 3.0, y + depth), (x + 3.9, y + depth, x + 3.9, y)]
+    return segs
+
+
+def test_voxel_sample_keeps_one_point_of_each_cell_drawn_evenly():
+    pts = np.array([[0.01, 0.01], [0.03, 0.04], [0.12, 0.0], [0.02, 0.02], [0.04, 0.03]])
+    first_cell = [tuple(p) for p in pts[[0, 1, 3, 4]]]
+    out = voxel_sample(pts, 0.05, seed=3)
+    assert len(out) == 2 and [0.12, 0.0] in out.tolist()
+    np.testing.assert_array_equal(voxel_sample(pts, 0.05, seed=3), out)  # same seed, same sample
+    drawn = [next(tuple(p) for p in voxel_sample(pts, 0.05, seed=k) if tuple(p) != (0.12, 0.0))
+             for k in range(2000)]
+    shares = [drawn.count(p) / len(drawn) for p in first_cell]
+    assert max(abs(f - 0.25) for f in shares) < 0.04, shares  # no point of the cell is preferred
+    assert len(voxel_sample(np.zeros((0, 2)), 0.05)) == 0
+
+
+@pytest.mark.parametrize("points, biased", [(matching_points, False), ("first point per cell", True)])
+def test_fine_beams_do_not_turn_the_match_along_a_corridor(points, biased):
+    """Walking a corridor with a 0.25 deg LiDAR (2 cm range noise), each scan matched from its true pose
+    against a local map of the three keyframes 0.5-1.5 m behind (at their true poses): the mean yaw error
+    must be ~0. Keeping the first point of each 5 cm cell (the beams' order picks which) turned the
+    matches by +0.02 deg on average here, +0.03 deg on the simulator's corridors (0.9 deg in 60 s)."""
+    segs, laser = corridor_with_doors(), np.array([0.2, 0.0, 0.0])
+
+    def pts(pose: np.ndarray, seed: int) -> np.ndarray:
+        scan = raycast(segs, se2_compose(pose, laser), n=1081, fov=np.radians(270), max_range=10.0,
+                       noise=0.02, seed=seed)
+        if points == "first point per cell":
+            return voxel_downsample(transform_points(scan_points(scan, max_range=20.0), laser), 0.05)
+        return matching_points(scan, laser, 20.0, 0.05)
+
+    yaw_errors = []
+    for i in range(80):
+        truth = np.array([5.0 + 0.37 * i, 0.05, 0.0])
+        behind = np.array([truth - [0.5 * (3 - k), 0.0, 0.0] for k in range(3)])
+        clouds = [KeyframeCloud.from_points(pts(p, 4 * i + k)) for k, p in enumerate(behind)]
+        local_map = build_local_map(clouds, behind)
+        yaw_errors.append(match_scan(pts(truth, 4 * i + 3), local_map, truth).pose[2])
+    mean_deg = float(np.degrees(np.mean(yaw_errors)))
+    assert (mean_deg > 0.01) if biased else (abs(mean_deg) < 0.006), mean_deg
 
 
 def test_keep_prediction_along_degenerate_directions_only():

@@ -74,6 +74,33 @@ def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
     return points[voxel_indices(points, voxel)]
 
 
+def voxel_sample(points: np.ndarray, voxel: float, seed: int = 0) -> np.ndarray:
+    """One point per `voxel`-sized square cell, drawn at random among the cell's points (`seed`: the same
+    points and seed give the same sample); the points kept stay in their order.
+
+    Unlike `voxel_downsample` the point kept does not depend on the direction the beams sweep: with beams
+    finer than the cell, the first point of a cell lies at the edge the beams enter it by -- a bias the
+    matcher reads as a turn (+0.03 deg per match on a 0.25 deg LiDAR along a plain corridor, 0.004 deg
+    drawn at random). A rule tied to the cell (its centre's point, the centroid) is unbiased too but puts
+    the points on the grid of the robot's frame, which a scan taken a few cm on then matches best at no
+    motion. The point is one measurement: its noise, which the match covariance reflects, is the sensor's."""
+    if len(points) == 0 or voxel <= 0:
+        return points
+    keys = np.floor(points / voxel).astype(np.int64)
+    cell = keys[:, 0] * 2_000_003 + keys[:, 1]
+    order = np.argsort(cell, kind="stable")
+    _, start, counts = np.unique(cell[order], return_index=True, return_counts=True)
+    draw = (np.random.default_rng(seed).random(len(start)) * counts).astype(np.int64)
+    return points[np.sort(order[start + draw])]
+
+
+def matching_points(scan: Scan, laser_in_base: np.ndarray, max_range: float, voxel: float) -> np.ndarray:
+    """A scan's points for matching: valid beams within `max_range`, in base_link, one per `voxel` cell
+    (`voxel_sample`, seeded with the scan's stamp)."""
+    points = transform_points(scan_points(scan, max_range=max_range), laser_in_base)
+    return voxel_sample(points, voxel, seed=scan.stamp_ns)
+
+
 def covariance_to_local(cov_map: np.ndarray, yaw: float) -> np.ndarray:
     """Map-frame (x, y, yaw) covariance of a pose -> body-frame (GTSAM Pose2 tangent) covariance."""
     r = np.eye(3)
@@ -993,10 +1020,12 @@ __all__ = [
     "estimate_normals",
     "icp_refine",
     "match_scan",
+    "matching_points",
     "relative_measurement",
     "response_covariance",
     "scan_points",
     "transform_points",
     "voxel_downsample",
     "voxel_indices",
+    "voxel_sample",
 ]
