@@ -164,7 +164,7 @@ slam:                         # SLAM Toolbox-like defaults
                               # motion (else the scan factors of the first metres absorb its scale error)
   scan_matching:              # every scan against a local map of the last keyframes
     resolution_m: 0.05
-    voxel_m: 0.05
+    voxel_m: 0.05             # one matching point per cell, drawn at random (not the first in beam order)
     local_map_keyframes: 10
     linear_window_m: 0.3
     angular_window_rad: 0.26
