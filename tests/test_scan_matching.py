@@ -10,6 +10,7 @@ from graphmap.factors.scan_matching import (
     KeyframeCloud,
     LikelihoodGrid,
     LocalMap,
+    MatchParams,
     _make_search,
     branch_and_bound,
     build_local_map,
@@ -23,6 +24,7 @@ from graphmap.factors.scan_matching import (
 )
 from graphmap.geometry import se2_between, se2_compose, wrap_angle
 from graphmap.records import Scan
+from graphmap.slam import scan_factor_covariance
 
 # ----------------------------------------------------------------------------- synthetic worlds
 
@@ -229,6 +231,25 @@ def test_fine_beams_do_not_turn_the_match_along_a_corridor(points, biased):
         yaw_errors.append(match_scan(pts(truth, 4 * i + 3), local_map, truth).pose[2])
     mean_deg = float(np.degrees(np.mean(yaw_errors)))
     assert (mean_deg > 0.01) if biased else (abs(mean_deg) < 0.006), mean_deg
+
+
+def test_scan_factor_says_nothing_along_a_corridor_the_prediction_filled_in():
+    """A corridor match keeps the odometry's x; its scan factor must then carry no x (it would repeat the
+    raw odometry and hold its scale error against the calibrated one in the final batch); across the
+    corridor and in yaw it keeps the match's covariance. A room match's factor is the match's."""
+    params = MatchParams()
+    truth = np.array([0.0, 0.2, 0.0])
+    corridor = match_scan(scan_points(raycast(CORRIDOR, truth, n=1081, fov=np.radians(270), max_range=10.0,
+                                              noise=0.01)), LocalMap.from_points(dense_map(CORRIDOR)),
+                          truth + [0.05, 0.02, 0.01], params)
+    assert corridor.degenerate
+    cov = scan_factor_covariance(corridor, params)
+    assert cov[0, 0] > 50.0 and abs(cov[0, 1]) < 1e-6 + abs(corridor.covariance[0, 1])
+    np.testing.assert_allclose(cov[1:, 1:], corridor.covariance[1:, 1:])
+    room_match = match_scan(scan_points(raycast(room(), np.array([3.0, 2.5, 0.1]))),
+                            LocalMap.from_points(dense_map(room())), np.array([3.05, 2.45, 0.12]), params)
+    assert not room_match.degenerate
+    np.testing.assert_array_equal(scan_factor_covariance(room_match, params), room_match.covariance)
 
 
 def test_keep_prediction_along_degenerate_directions_only():
