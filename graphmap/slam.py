@@ -31,10 +31,10 @@ from graphmap.factors.scan_matching import (
     MatchParams,
     MatchResult,
     covariance_to_local,
-    degenerate_directions,
     match_scan,
     matching_points,
     relative_measurement,
+    scan_factor_covariance,
 )
 from graphmap.geometry import se2_between, se2_compose, se2_inverse
 from graphmap.graph import Constraint, PoseGraph
@@ -86,22 +86,6 @@ def match_params(cfg: SlamConfig) -> MatchParams:
     sm = cfg.scan_matching
     return MatchParams(resolution=sm.resolution_m, sigma=sm.resolution_m, linear_window_m=sm.linear_window_m,
                        angular_window_rad=sm.angular_window_rad, max_range=cfg.max_laser_range_m)
-
-
-# variance [m^2] a scan factor gets along a direction its match left to the odometry prediction
-PREDICTED_VAR_M2 = 1e2
-
-
-def scan_factor_covariance(match: MatchResult, params: MatchParams) -> np.ndarray:
-    """The match's map-frame covariance, made uninformative along the directions a degenerate match took
-    from the odometry prediction (`keep_prediction_along_degenerate`): there the scan measured nothing, and
-    a factor repeating the raw odometry would hold its scale error against the calibrated odometry."""
-    if not match.degenerate:
-        return match.covariance
-    free = degenerate_directions(match.covariance, params.degenerate_std_m)
-    cov = np.array(match.covariance, float)
-    cov[:2, :2] += PREDICTED_VAR_M2 * free @ free.T
-    return cov
 
 
 class Slam:

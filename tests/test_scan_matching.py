@@ -17,6 +17,7 @@ from graphmap.factors.scan_matching import (
     keep_prediction_along_degenerate,
     match_scan,
     matching_points,
+    scan_factor_covariance,
     scan_points,
     transform_points,
     voxel_downsample,
@@ -24,7 +25,6 @@ from graphmap.factors.scan_matching import (
 )
 from graphmap.geometry import se2_between, se2_compose, wrap_angle
 from graphmap.records import Scan
-from graphmap.slam import scan_factor_covariance
 
 # ----------------------------------------------------------------------------- synthetic worlds
 
@@ -212,7 +212,8 @@ def test_fine_beams_do_not_turn_the_match_along_a_corridor(points, biased):
     """Walking a corridor with a 0.25 deg LiDAR (2 cm range noise), each scan matched from its true pose
     against a local map of the three keyframes 0.5-1.5 m behind (at their true poses): the mean yaw error
     must be ~0. Keeping the first point of each 5 cm cell (the beams' order picks which) turned the
-    matches by +0.02 deg on average here, +0.03 deg on the simulator's corridors (0.9 deg in 60 s)."""
+    matches by +0.02 deg on average here, +0.03 deg on the simulator's corridors (0.8 deg of SLAM heading
+    in 60 s)."""
     segs, laser = corridor_with_doors(), np.array([0.2, 0.0, 0.0])
 
     def pts(pose: np.ndarray, seed: int) -> np.ndarray:

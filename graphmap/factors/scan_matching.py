@@ -58,12 +58,17 @@ def transform_points(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
     return np.column_stack([c * p[:, 0] - s * p[:, 1] + pose[0], s * p[:, 0] + c * p[:, 1] + pose[1]])
 
 
+def _cell_keys(points: np.ndarray, voxel: float) -> np.ndarray:
+    """One int64 key per point: the `voxel`-sized square cell it falls in."""
+    keys = np.floor(points / voxel).astype(np.int64)
+    return keys[:, 0] * 2_000_003 + keys[:, 1]
+
+
 def voxel_indices(points: np.ndarray, voxel: float) -> np.ndarray:
     """Indices of `voxel_downsample`'s points: the first point of each `voxel`-sized cell, ascending."""
     if len(points) == 0 or voxel <= 0:
         return np.arange(len(points))
-    keys = np.floor(points / voxel).astype(np.int64)
-    _, first = np.unique(keys[:, 0] * 2_000_003 + keys[:, 1], return_index=True)
+    _, first = np.unique(_cell_keys(points, voxel), return_index=True)
     return np.sort(first)
 
 
@@ -86,8 +91,7 @@ def voxel_sample(points: np.ndarray, voxel: float, seed: int = 0) -> np.ndarray:
     motion. The point is one measurement: its noise, which the match covariance reflects, is the sensor's."""
     if len(points) == 0 or voxel <= 0:
         return points
-    keys = np.floor(points / voxel).astype(np.int64)
-    cell = keys[:, 0] * 2_000_003 + keys[:, 1]
+    cell = _cell_keys(points, voxel)
     order = np.argsort(cell, kind="stable")
     _, start, counts = np.unique(cell[order], return_index=True, return_counts=True)
     draw = (np.random.default_rng(seed).random(len(start)) * counts).astype(np.int64)
@@ -898,6 +902,22 @@ def degenerate_directions(cov: np.ndarray, max_std_m: float) -> np.ndarray:
     return vectors[:, values > max_std_m**2]
 
 
+# variance [m^2] a scan factor gets along a direction its match left to the odometry prediction
+PREDICTED_VAR_M2 = 1e2
+
+
+def scan_factor_covariance(match: MatchResult, params: MatchParams) -> np.ndarray:
+    """The match's map-frame covariance, made uninformative along the directions a degenerate match took
+    from the odometry prediction (`keep_prediction_along_degenerate`): there the scan measured nothing, and
+    a factor repeating the raw odometry would hold its scale error against the calibrated odometry."""
+    if not match.degenerate:
+        return match.covariance
+    free = degenerate_directions(match.covariance, params.degenerate_std_m)
+    cov = np.array(match.covariance, float)
+    cov[:2, :2] += PREDICTED_VAR_M2 * free @ free.T
+    return cov
+
+
 def match_scan(
     points_base: np.ndarray,
     local_map: LocalMap | np.ndarray,
@@ -1023,6 +1043,7 @@ __all__ = [
     "matching_points",
     "relative_measurement",
     "response_covariance",
+    "scan_factor_covariance",
     "scan_points",
     "transform_points",
     "voxel_downsample",
