@@ -361,3 +361,21 @@ def test_a_border_cut_object_seen_from_beside_is_placed_from_its_far_end():
     occluded = replace(cut, occluded_left=True)  # cut by a nearer occluder instead: it may end behind it
     assert not occluded.far_end_seen
     assert rect_centre(occluded, 2.0, 0.9)[0] > 2.3
+
+
+def test_a_border_cut_arc_is_fitted_without_the_corner_beside_it():
+    # a chair leaving the image on the right, a table's corner nearer beside it in the same box: the arc and
+    # the corner together fit no circle behind them; the piece at the box centre does
+    centre, r = np.array([1.9, -1.05]), 0.26
+    facing = np.arctan2(-centre[1], -centre[0])
+    ang = facing + np.linspace(-0.9, 0.2, 25)
+    arc = centre + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    side = np.radians(np.linspace(-37.0, -34.0, 17))  # right of the arc (towards the border), 0.8 m nearer
+    corner = 1.4 * np.stack([np.cos(side), np.sin(side)], axis=1)
+    pts = np.vstack([arc, corner])
+    bearings = np.arctan2(pts[:, 1], pts[:, 0])
+    assert circle_fit(pts, np.zeros(2), r) is None
+    cut = Outline(pts, np.zeros(2), float(bearings.max()) + 0.02, float(bearings.min()),
+                  float(np.arctan2(arc[12, 1], arc[12, 0])), truncated_right=True)
+    c = round_centre(cut, 0.55, 0.5)
+    assert c is not None and np.linalg.norm(c - centre) < 0.05

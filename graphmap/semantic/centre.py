@@ -358,7 +358,11 @@ def round_centre(outline: Outline, length: float, width: float) -> np.ndarray | 
     image border: a circle of the mean prior half extent fitted to the visible arc (`circle_fit`)."""
     o = outline.origin
     if outline.border_cut:
-        return circle_fit(outline.points, o, 0.25 * (length + width))
+        radius = 0.25 * (length + width)
+        centre = circle_fit(outline.points, o, radius)
+        if centre is None:  # the arc with something beside it (a table's corner by a chair): the arc alone
+            centre = circle_fit(outline.points[_piece_at_centre(outline, 0.5 * radius)], o, radius)
+        return centre
     ray = np.array([np.cos(outline.bearing_centre), np.sin(outline.bearing_centre)])
     rel = outline.points - o
     along = rel @ ray
@@ -371,6 +375,19 @@ def round_centre(outline: Outline, length: float, width: float) -> np.ndarray | 
         visible = 2.0 * (r_surface + push) * np.tan(0.5 * span)
         push = float(np.clip(0.5 * visible, 0.5 * width, 0.5 * length))
     return o + (r_surface + push) * ray
+
+
+def _piece_at_centre(outline: Outline, gap_m: float) -> np.ndarray:
+    """Mask of the outline's piece at the box-centre bearing: the points split where neighbours lie more
+    than `gap_m` apart (a round object's surface is continuous, even at its limb)."""
+    pts = outline.points
+    rel = pts - outline.origin
+    ang = np.arctan2(rel[:, 1], rel[:, 0])
+    order = np.argsort(ang)
+    step = np.hypot(*np.diff(pts[order], axis=0).T)
+    label = np.empty(len(pts), int)
+    label[order] = np.concatenate([[0], np.cumsum(step > gap_m)])
+    return label == label[int(np.argmin(np.abs(_wrap(ang - outline.bearing_centre))))]
 
 
 def circle_fit(points: np.ndarray, origin: np.ndarray, radius: float,
