@@ -15,7 +15,8 @@ Per detection:
 2. `footprint_centre`: near-round priors (length / width < 1.25: chair, person, plant) use a circle: the
    visible surface on the box-centre ray pushed back by half the visible width (the box's angular extent at
    the centre range), bounded by the prior's half width and half length; a box cut by the image border fits a
-   circle of the prior's mean radius to the visible arc (`circle_fit`). Elongated priors (table, tv, couch,
+   circle of the prior's mean radius to the visible arc (`circle_fit`; where the whole outline fits none
+   behind it -- the arc with a table's corner beside it -- the piece at the box centre). Elongated priors (table, tv, couch,
    bed) use a rectangle of the prior's size (`rect_centre`): for every direction of its length axis
    (`rect_hypotheses`, 2.5 deg steps) it is placed against the outline -- along each axis, if the outline
    spans >= 75 % of the extent and the camera is in front of the span the centre is its middle, otherwise the
