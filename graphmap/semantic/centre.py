@@ -16,15 +16,15 @@ Per detection:
    visible surface on the box-centre ray pushed back by half the visible width (the box's angular extent at
    the centre range), bounded by the prior's half width and half length; a box cut by the image border fits a
    circle of the prior's mean radius to the visible arc (`circle_fit`; where the whole outline fits none
-   behind it -- the arc with a table's corner beside it -- the piece at the box centre). Elongated priors (table, tv, couch,
-   bed) use a rectangle of the prior's size (`rect_centre`): for every direction of its length axis
-   (`rect_hypotheses`, 2.5 deg steps) it is placed against the outline -- along each axis, if the outline
-   spans >= 75 % of the extent and the camera is in front of the span the centre is its middle, otherwise the
-   near face or, seen obliquely, the near end plus half the extent (or of the span, if longer; the far end
-   where the image border cuts the near one: the object goes on hidden towards the camera) -- and costs
-   the RMS distance of the outline points to its boundary plus the mismatch of its angular extent with the
-   box's (on a border-cut side it only has to reach beyond the border). The cheapest placement wins. Cut on
-   one side, the box's other edge is a real end of the object: the outline is extended to it
+   behind it -- the arc with a table's corner beside it -- the piece at the box centre). Elongated priors
+   (table, tv, couch, bed) use a rectangle of the prior's size (`rect_centre`): for every direction of its
+   length axis (`rect_hypotheses`, 2.5 deg steps) it is placed against the outline -- along each axis, if the
+   outline spans >= 75 % of the extent and the camera is in front of the span the centre is its middle,
+   otherwise the near face or, seen obliquely, the near end plus half the extent (or of the span, if longer;
+   the far end where the image border cuts the near one: the object goes on hidden towards the camera) -- and
+   costs the RMS distance of the outline points to its boundary plus the mismatch of its angular extent with
+   the box's (on a border-cut side it only has to reach beyond the border). The cheapest placement wins. Cut
+   on one side, the box's other edge is a real end of the object: the outline is extended to it
    (`_box_edge_point`), and an axis the outline only partly spans may end at either end of the span (both are
    tried).
    A box edge is not the object's end where something nearer straddles it (`side_end`: past the end of
@@ -356,7 +356,8 @@ def _wrap(a: np.ndarray | float) -> np.ndarray | float:
 def round_centre(outline: Outline, length: float, width: float) -> np.ndarray | None:
     """Centre of a near-round object: nearest surface on the box-centre ray, pushed back by half the
     visible width (angular box extent at the centre range), bounded by the prior. A box truncated by the
-    image border: a circle of the mean prior half extent fitted to the visible arc (`circle_fit`)."""
+    image border: a circle of the mean prior half extent fitted to the visible arc (`circle_fit`), or to the
+    piece of it at the box centre where the whole fits none."""
     o = outline.origin
     if outline.border_cut:
         radius = 0.25 * (length + width)
@@ -379,16 +380,14 @@ def round_centre(outline: Outline, length: float, width: float) -> np.ndarray | 
 
 
 def _piece_at_centre(outline: Outline, gap_m: float) -> np.ndarray:
-    """Mask of the outline's piece at the box-centre bearing: the points split where neighbours lie more
-    than `gap_m` apart (a round object's surface is continuous, even at its limb)."""
+    """Mask of the outline's piece at the box-centre bearing: its points (in outline order, by bearing)
+    split where consecutive ones lie more than `gap_m` apart (a round object's surface is continuous, even
+    at its limb)."""
     pts = outline.points
+    label = np.concatenate([[0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T) > gap_m)])
     rel = pts - outline.origin
-    ang = np.arctan2(rel[:, 1], rel[:, 0])
-    order = np.argsort(ang)
-    step = np.hypot(*np.diff(pts[order], axis=0).T)
-    label = np.empty(len(pts), int)
-    label[order] = np.concatenate([[0], np.cumsum(step > gap_m)])
-    return label == label[int(np.argmin(np.abs(_wrap(ang - outline.bearing_centre))))]
+    at = int(np.argmin(np.abs(_wrap(np.arctan2(rel[:, 1], rel[:, 0]) - outline.bearing_centre))))
+    return label == label[at]
 
 
 def circle_fit(points: np.ndarray, origin: np.ndarray, radius: float,
