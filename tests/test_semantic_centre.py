@@ -346,11 +346,14 @@ def test_an_object_behind_an_occluder_is_seen_on_both_its_sides():
     assert np.all(np.abs(behind.points[:, 0] - 4.275) < 0.02)  # on the TV's face
 
 
-def test_a_border_cut_object_seen_from_beside_is_placed_from_its_far_end():
+def test_a_cut_object_seen_from_beside_is_placed_from_its_far_end():
     """A 2 m couch's front face (y = 1, x 1..3, the couch behind it), seen from the origin along x: the image
     border cuts it at x = 1.6, so the near end of the seen span is the border's, not the couch's -- it is
     placed from its far end (x = 3), which the box edge shows. Taking the cut as its end would put it 0.6 m
-    too far."""
+    too far. Cut by a nearer occluder instead, it may end at the occluder or go on behind it: both ends are
+    tried, and the far one fits (office seed 6: a table's LiDAR silhouette cut by a chair at its near end
+    was placed from there, 0.3 m off and turned by 95 deg); where the occluder's shadow ends just past the
+    cut, the rectangle may not go on behind it and is placed from the cut."""
     x = np.arange(1.6, 3.001, 0.05)
     pts = np.stack([x, np.ones_like(x)], axis=1)
     ang = np.arctan2(pts[:, 1], pts[:, 0])
@@ -358,9 +361,11 @@ def test_a_border_cut_object_seen_from_beside_is_placed_from_its_far_end():
                   edge_right=True)
     assert cut.border_cut and cut.far_end_seen
     assert rect_centre(cut, 2.0, 0.9) == pytest.approx([2.0, 1.45], abs=0.03)
-    occluded = replace(cut, occluded_left=True)  # cut by a nearer occluder instead: it may end behind it
-    assert not occluded.far_end_seen
-    assert rect_centre(occluded, 2.0, 0.9)[0] > 2.3
+    occluded = replace(cut, occluded_left=True)
+    assert not occluded.far_end_seen  # alone it starts no candidate
+    assert rect_centre(occluded, 2.0, 0.9) == pytest.approx([2.0, 1.45], abs=0.03)
+    shadow_ends = replace(occluded, reach_left=float(np.arctan2(1.0, 1.45)))
+    assert rect_centre(shadow_ends, 2.0, 0.9)[0] > 2.4
 
 
 def test_a_border_cut_arc_is_fitted_without_the_corner_beside_it():

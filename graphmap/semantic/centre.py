@@ -25,8 +25,8 @@ Per detection:
    costs the RMS distance of the outline points to its boundary plus the mismatch of its angular extent with
    the box's (on a border-cut side it only has to reach beyond the border). The cheapest placement wins. Cut
    on one side, the box's other edge is a real end of the object: the outline is extended to it
-   (`_box_edge_point`), and an axis the outline only partly spans may end at either end of the span (both are
-   tried).
+   (`_box_edge_point`), and an axis the outline only partly spans, or runs along into an occluder (the object
+   may end at it or go on behind it), may end at either end of the span (both are tried).
    A box edge is not the object's end where something nearer straddles it (`side_end`: past the end of
    the surface run the depth jumps nearer within `EDGE_STRIP` of the box width of its edge -- a
    detector's modal box ends at the occluder; an amodal one reaching over it says where the object
@@ -435,13 +435,14 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     of a span that covers >= 75 % of the extent, its middle; seen from beside it, the near face (or end) plus
     half the extent (or of the span, if longer) -- the far one where the image border (`border`) cuts the
     near end, as the object goes on hidden towards the camera there; partly seen from within and cut by the
-    image border, the span's middle or either end of it (the other end is hidden) -- every combination is
-    tried, the cheapest wins. With `size_tolerance`, an axis the outline spans (seen within that fraction of
-    the extent) and does not run along into a truncated side is as long as seen (plus half the point spacing
-    at each end), within that fraction (a 1.2 m table is not placed as the 1.5 m prior: its far end would
-    overshoot the silhouette), centred on the seen interval (the ends' point spacings differ: a far end seen
-    obliquely). A side measured longer or shorter than the hypothesis' extent costs `size_penalty_m` per unit
-    |log ratio| (a rectangle the view fits only stretched is the less likely one)."""
+    image border, or running along the axis into an occluder, the span's middle or either end of it (the
+    other end is hidden) -- every combination is tried, the cheapest wins. With `size_tolerance`, an axis
+    the outline spans (seen within that fraction of the extent) and does not run along into a truncated
+    side is as long as seen (plus half the point spacing at each end), within that fraction (a 1.2 m table
+    is not placed as the 1.5 m prior: its far end would overshoot the silhouette), centred on the seen
+    interval (the ends' point spacings differ: a far end seen obliquely). A side measured longer or shorter
+    than the hypothesis' extent costs `size_penalty_m` per unit |log ratio| (a rectangle the view fits only
+    stretched is the less likely one)."""
     n_h = len(yaws)
     c, s = np.cos(yaws), np.sin(yaws)
     axes = np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], 1)  # (H, 2, 2): rows are the unit axes
@@ -470,6 +471,8 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     beside = np.where(below, below_from, np.where(above, above_from, half_sum))
     first = np.where(in_front, middle, beside)
     either_end = ~in_front & ~below & ~above & (trunc[0] or trunc[1])
+    # along an axis the outline runs into an occluder, the object may end at it or go on behind it
+    either_end |= _runs_on(pts, origin, axes, (trunc[0] and not border[0], trunc[1] and not border[1]))
     options = np.stack([first, lo + 0.5 * ext, hi - 0.5 * ext], -1)  # (H, 2 axes, 3)
     valid = np.stack([np.ones_like(either_end), either_end, either_end], -1)
     u, v = np.broadcast_arrays(options[:, 0, :, None], options[:, 1, None, :])
