@@ -57,12 +57,12 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
                               # (alone it places an object only where its far end is seen, a depth edge)
     size_tolerance: 0.3       # a side its LiDAR silhouette spans is as long as seen, within 30 % of the prior
     joint_orientation: true   # an elongated object takes the orientation its sightings agree on
-    # ... and the length among these multiples of the prior's: longer than the prior only -- a far end's
-    # bearing shows a table or TV longer than its prior, while a rectangle shorter than the object is hardly
-    # penalised (the outline stops at the box core, the far part is hidden), so shorter views are no evidence
-    length_scales: [1.0, 1.1, 1.2, 1.3, 1.4, 1.5]
-    length_penalty_m: 0.05    # fit cost [m] per unit |log multiple|, and per unit |log ratio| of a side
-                              # measured within size_tolerance (the prior's size is preferred)
+    # ... and the length among these multiples of the prior's: a far end's bearing shows a table or TV longer
+    # than its prior; a shorter one is told by where its sightings agree it stands (footprint.py's spread)
+    length_scales: [0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5]
+    length_penalty_m: 0.10    # fit cost [m] per unit |log multiple|, and per unit |log ratio| of a side
+                              # measured within size_tolerance (the prior's size is preferred: from one
+                              # viewpoint a shorter rectangle often fits a few mm better)
     # Typical horizontal footprints [m] (length >= width) of COCO classes, from common furniture and
     # anthropometric dimensions (e.g. Neufert; dining table 4-6 seats 1.2-1.8 x 0.75-1.0 m).
     default_prior: {length: 0.4, width: 0.4}

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from graphmap.config import load_config
-from graphmap.semantic.centre import DIRECTIONS, rect_hypotheses
+from graphmap.semantic.centre import DIRECTIONS, Outline, rect_hypotheses
 from graphmap.semantic.footprint import FootprintHypotheses, JointFootprint
 from graphmap.semantic.memory import SemanticMemory
 from graphmap.semantic.objects import ObjectObservation
@@ -186,3 +186,65 @@ def test_views_along_a_long_tv_agree_on_its_length():
     axis, length, width = free.rectangle()
     assert length == pytest.approx(1.4, abs=0.1) and width == 0.2
     assert abs(axis - (yaw - np.pi)) < np.radians(5)  # the axis' direction in [-pi/2, pi/2)
+
+
+def _bench_view(dy: float, hidden: bool) -> Outline:
+    """Office seed 7's 1.22 m bench (prior 1.5 x 0.45) seen straight on from (0, dy), facing +x: its face at
+    x = 4, y -0.61..0.61, the outline cut to the box core and the box's edges at its ends; `hidden`: a
+    chair in front hides its right end (an occluded side, the chair's shadow reaching 0.3 m past it)."""
+    ys = np.arange(-0.49, 0.491, 0.02)
+    if hidden:
+        ys = ys[ys > -0.35]
+    pts = np.stack([np.full(len(ys), 4.0), ys - dy], axis=1)
+    ang = np.arctan2(pts[:, 1], pts[:, 0])
+    cut = dict(truncated_right=True, occluded_right=True, reach_right=float(np.arctan2(-0.9 - dy, 4.0)))
+    return Outline(pts, np.zeros(2), float(np.arctan2(0.61 - dy, 4.0)), float(np.arctan2(-0.61 - dy, 4.0)),
+                   float(ang.mean()), columns=np.arange(len(pts)), depths=pts[:, 0].copy(), edge_left=True,
+                   edge_right=not hidden, **(cut if hidden else {}))
+
+
+def test_views_of_a_bench_shorter_than_its_prior_agree_on_a_shorter_length():
+    """Seen whole, the 1.5 m prior overshoots both box edges and is centred on the face; seen with its right
+    end behind a chair, it is placed from the left end it shows and goes on behind the chair: the two kinds
+    of view land 0.14 m apart, and with lengths from the prior's up the object sat between them (office 7's
+    bench 0.07 m off). Lengths down to 0.8 x the prior's let both place it where it is."""
+    truth = np.array([4.23, 0.0])
+    longer_only = [1.0, 1.1, 1.2, 1.3, 1.4, 1.5]
+    for scales, bound in ((longer_only, None), (load_config().semantic.centre.length_scales, 0.03)):
+        fp = JointFootprint(DIRECTIONS, 0.1, [1.5 * v for v in scales], 0.45)
+        for i, dy in enumerate(np.linspace(-0.3, 0.3, 20)):
+            cost, centres = rect_hypotheses(_bench_view(dy, i % 2 == 1), 1.5, 0.45, 0.3, 0.0, scales, 0.05)
+            fp.add(FootprintHypotheses(cost, centres + [0.0, dy]))
+        err = np.hypot(*(np.array(fp.position()) - truth))
+        if bound is None:
+            assert err > 0.05
+        else:
+            axis, length, _ = fp.rectangle()
+            assert err < bound and length == pytest.approx(1.2, abs=0.01)
+            assert abs(axis) == pytest.approx(np.pi / 2)
+
+
+def test_where_views_agree_on_the_centre_decides_between_equally_cheap_lengths():
+    """Every view fits the prior's length and 0.8 x it equally well (cost excess 0 at both); at the prior's,
+    the views seen from either end place the object 0.15 m apart, at 0.8 x they agree: the joint footprint
+    takes the shorter length, and sits at the views' common centre. With the prior's length only, the
+    views' disagreement is not counted (it would be the same at every direction)."""
+    n = 2 * DIRECTIONS
+    at_prior, shorter = 0, DIRECTIONS  # direction 0 at 1.0 x and at 0.8 x the prior's length
+    fp = JointFootprint(DIRECTIONS, 0.1, (1.0, 0.8), 0.45)
+    for i in range(12):
+        cost = np.full(n, 0.5)
+        cost[at_prior] = cost[shorter] = 0.03
+        centre = np.tile(TRUE + [0.3, 0.3], (n, 1))
+        centre[at_prior] = TRUE + [0.075 if i % 2 else -0.075, 0.0]
+        centre[shorter] = TRUE
+        fp.add(FootprintHypotheses(cost, centre))
+    assert fp.cost[at_prior] == fp.cost[shorter]  # the costs alone tie
+    assert fp.direction() == shorter and np.allclose(fp.position(), TRUE)
+    fixed = JointFootprint(DIRECTIONS, 0.1)
+    for i in range(12):
+        cost = np.full(DIRECTIONS, 0.5)
+        cost[0] = 0.03
+        centre = np.tile(TRUE + [0.075 if i % 2 else -0.075, 0.0], (DIRECTIONS, 1))
+        fixed.add(FootprintHypotheses(cost, centre))
+    assert not fixed.spread.any() and fixed.direction() == 0

@@ -43,10 +43,10 @@ Per detection:
 Geometry is planar in base_link (x forward, y left), rays from the optical centre. Errors left: the prior
 size vs the true size on the hidden side (a 1.2 x 0.7 table with the 1.5 x 0.85 prior: up to 0.15 m; less
 on sides a silhouette measures), which sightings from several viewpoints average (the confirmed object's
-running mean, `memory`) and, for objects longer than their prior, the lengths their sightings agree on
-(`rect_hypotheses` with `length_scales`, fused in `footprint`; shorter ones stay: a rectangle shorter than
-the object is hardly penalised); a single oblique view that fits the prior better turned by 90 deg, which
-the sightings' summed costs per direction overrule (`footprint`).
+running mean, `memory`) and the lengths their sightings agree on (`rect_hypotheses` with `length_scales`,
+fused in `footprint`, where the views' agreement on the centre tells a shorter length: a rectangle shorter
+than the object is hardly penalised by one view); a single oblique view that fits the prior better turned
+by 90 deg, which the sightings' summed costs per direction overrule (`footprint`).
 The depth rows assume objects are roughly vertical prisms (furniture seen from a low camera).
 """
 

@@ -13,8 +13,16 @@ sighting's cost counts as its excess over its own best fit, capped at `VOTE_CAP_
 views whose outline is not the object's alone (cost high everywhere but one odd direction) cannot outvote
 the rest. With `centre.length_scales` the hypotheses are directions x lengths (multiples of the prior's): a
 view's far end bearing says where a table or TV longer than the prior ends, which the prior-length
-placement from its near end cannot follow. The agreed hypothesis is the object's published footprint
-(`rectangle`: the direction of its length axis, its length, the prior's width).
+placement from its near end cannot follow, and a bench shorter than the prior, seen with one end hidden behind
+a chair, is placed from the end it shows at the shorter length. Where lengths are free, the vote also counts
+how well the sightings agree on the centre at each hypothesis (`spread`: each sighting's capped distance
+from the hypothesis' mean of the sightings before it): at the object's own size every view places it at the
+same spot, while at a wrong length the views placed from the end each sees land apart (a 1.22 m bench with
+the 1.5 m prior: views centred on its face and views placed from its unhidden end 0.14 m apart), and a
+view's cost alone does not tell the lengths apart where the box's edges are noisy. With the prior's length
+only the views of an object of another length disagree at every direction, which says nothing about the
+direction: no spread is counted. The agreed hypothesis is the object's published footprint (`rectangle`:
+the direction of its length axis, its length, the prior's width).
 """
 
 from __future__ import annotations
@@ -52,9 +60,10 @@ class FootprintHypotheses:
 
 
 class JointFootprint:
-    """Summed (capped) fit-cost excesses and per-hypothesis Huber running means of the centres of an
-    object's sightings. Hypothesis h is the rectangle of length `lengths[h // directions]` and `width`
-    [m] with its length axis at theta = pi (h % directions) / directions in the map."""
+    """Summed (capped) fit-cost excesses, per-hypothesis Huber running means of the centres of an object's
+    sightings and (with several lengths) their spreads. Hypothesis h is the rectangle of length
+    `lengths[h // directions]` and `width` [m] with its length axis at theta = pi (h % directions) /
+    directions in the map."""
 
     def __init__(self, directions: int, huber_m: float, lengths: Sequence[float] = (1.0,),
                  width: float = 1.0) -> None:
@@ -66,6 +75,8 @@ class JointFootprint:
         self.cost = np.zeros(n)
         self.xy = np.zeros((n, 2))
         self.weight = np.zeros(n)
+        # per hypothesis: the sightings' (capped) distances from the mean of those before them (free lengths)
+        self.spread = np.zeros(n)
 
     def add(self, h: FootprintHypotheses, weight: float = 1.0) -> None:
         """Fold in one sighting (its weight: how much of the object it saw)."""
@@ -76,14 +87,16 @@ class JointFootprint:
         d = h.centre - self.xy
         r = np.hypot(d[:, 0], d[:, 1])
         fit = 1.0 / (1.0 + (excess / FIT_M) ** 2)  # a rectangle that fits the view badly places it badly
+        if len(self.lengths) > 1:
+            self.spread += weight * fit * np.where(self.weight > 0, np.minimum(r, VOTE_CAP_M), 0.0)
         w = weight * fit * np.where((self.weight == 0) | (r <= self.huber_m), 1.0,
                                     self.huber_m / np.maximum(r, 1e-12))
         self.weight += w
         self.xy += (w / self.weight)[:, None] * d
 
     def direction(self) -> int:
-        """Index of the hypothesis of least summed cost."""
-        return int(np.argmin(self.cost))
+        """Index of the hypothesis of least summed cost and spread."""
+        return int(np.argmin(self.cost + self.spread))
 
     def position(self) -> tuple[float, float]:
         """The mean centre at the agreed hypothesis."""
