@@ -209,11 +209,13 @@ def test_views_of_a_bench_shorter_than_its_prior_agree_on_a_shorter_length():
     of view land 0.14 m apart, and with lengths from the prior's up the object sat between them (office 7's
     bench 0.07 m off). Lengths down to 0.8 x the prior's let both place it where it is."""
     truth = np.array([4.23, 0.0])
+    centre_cfg = load_config().semantic.centre
     longer_only = [1.0, 1.1, 1.2, 1.3, 1.4, 1.5]
-    for scales, bound in ((longer_only, None), (load_config().semantic.centre.length_scales, 0.03)):
+    for scales, bound in ((longer_only, None), (centre_cfg.length_scales, 0.03)):
         fp = JointFootprint(DIRECTIONS, 0.1, [1.5 * v for v in scales], 0.45)
         for i, dy in enumerate(np.linspace(-0.3, 0.3, 20)):
-            cost, centres = rect_hypotheses(_bench_view(dy, i % 2 == 1), 1.5, 0.45, 0.3, 0.0, scales, 0.05)
+            cost, centres = rect_hypotheses(_bench_view(dy, i % 2 == 1), 1.5, 0.45, centre_cfg.size_tolerance,
+                                            0.0, scales, centre_cfg.length_penalty_m)
             fp.add(FootprintHypotheses(cost, centres + [0.0, dy]))
         err = np.hypot(*(np.array(fp.position()) - truth))
         if bound is None:
