@@ -87,10 +87,11 @@ class JointFootprint:
         d = h.centre - self.xy
         r = np.hypot(d[:, 0], d[:, 1])
         fit = 1.0 / (1.0 + (excess / FIT_M) ** 2)  # a rectangle that fits the view badly places it badly
+        counts = weight * fit
+        first = self.weight == 0
         if len(self.lengths) > 1:
-            self.spread += weight * fit * np.where(self.weight > 0, np.minimum(r, VOTE_CAP_M), 0.0)
-        w = weight * fit * np.where((self.weight == 0) | (r <= self.huber_m), 1.0,
-                                    self.huber_m / np.maximum(r, 1e-12))
+            self.spread += counts * np.where(first, 0.0, np.minimum(r, VOTE_CAP_M))
+        w = counts * np.where(first | (r <= self.huber_m), 1.0, self.huber_m / np.maximum(r, 1e-12))
         self.weight += w
         self.xy += (w / self.weight)[:, None] * d
 
