@@ -254,6 +254,25 @@ def test_a_rectangle_that_fits_only_stretched_pays_for_the_stretch():
     assert paid[across] - free[across] == pytest.approx(0.05 * np.log(1.3), abs=1e-3)
 
 
+@pytest.mark.parametrize("view", ["occluded", "border", "camera"])
+def test_each_length_is_placed_as_if_it_were_the_only_one(view: str):
+    """The lengths share each direction's geometry (the outline in the rectangle's axes, its spans, where it
+    runs into a cut side): every length's block of hypotheses is what placing that length alone gives, for
+    an occluded L silhouette, the same cut by the image border and a camera outline of an oblique bench."""
+    if view == "camera":
+        bench = prism("bench", 0.0, 0.0, 0.4, "box", 1.5, 0.45, 0.45)
+        outline = outline_of([bench], looking_at((0.0, 0.0), 3.0, 1.1), 1.5, 0.45, np.random.default_rng(3))
+    else:
+        outline = replace(_l_outline(2.4, 0.62), occluded_left=view == "occluded")
+    scales = [0.8, 1.0, 1.3]
+    costs, centres = rect_hypotheses(outline, 1.5, 0.45, 0.3, 0.2, scales, 0.1)
+    for i, scale in enumerate(scales):
+        alone_costs, alone_centres = rect_hypotheses(outline, 1.5, 0.45, 0.3, 0.2, [scale], 0.1)
+        block = slice(i * DIRECTIONS, (i + 1) * DIRECTIONS)
+        np.testing.assert_array_equal(costs[block], alone_costs)
+        np.testing.assert_array_equal(centres[block], alone_centres)
+
+
 def test_a_side_seen_within_the_tolerance_is_measured():
     """A 1.08 m face (72 % of the 1.5 m prior, within its 30 %) is measured too: the table is centred on it,
     not placed with the prior's length from its near end (3.27)."""

@@ -444,11 +444,14 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     than the hypothesis' extent costs `size_penalty_m` per unit |log ratio| (a rectangle the view fits only
     stretched is the less likely one)."""
     n_h = len(yaws)
-    c, s = np.cos(yaws), np.sin(yaws)
-    axes = np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], 1)  # (H, 2, 2): rows are the unit axes
-    local = np.einsum("nj,haj->hna", pts, axes)  # (H, n, 2) coordinates along the rectangle axes
+    # what depends on the direction only is computed once per direction (U of them), shared by its lengths
+    dirs, of = np.unique(yaws, return_inverse=True)
+    c, s = np.cos(dirs), np.sin(dirs)
+    axes_u = np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], 1)  # (U, 2, 2): rows are the unit axes
+    local_u = np.einsum("nj,haj->hna", pts, axes_u)  # (U, n, 2) coordinates along the rectangle axes
+    lo_u, hi_u = local_u.min(axis=1), local_u.max(axis=1)
+    axes, lo, hi = axes_u[of], lo_u[of], hi_u[of]
     cam = axes @ origin
-    lo, hi = local.min(axis=1), local.max(axis=1)
     span = hi - lo
     prior = np.asarray(ext, float)
     full = span >= 0.75 * prior
@@ -456,23 +459,23 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     middle = half_sum
     ext = prior
     if size_tolerance > 0:
-        seen_lo, seen_hi = seen_interval(local)
+        seen_lo, seen_hi = (bound[of] for bound in seen_interval(local_u))
         seen = seen_hi - seen_lo
         measured = np.clip(seen, (1 - size_tolerance) * prior, (1 + size_tolerance) * prior)
-        use = (seen >= (1 - size_tolerance) * prior) & ~_runs_on(pts, origin, axes, trunc)
+        use = (seen >= (1 - size_tolerance) * prior) & ~_runs_on(pts, origin, axes_u, trunc)[of]
         ext = np.where(use, measured, prior)
         middle = np.where(use, 0.5 * (seen_lo + seen_hi), middle)  # a measured side: its seen interval's
     in_front = full & (lo <= cam) & (cam <= hi)
     below, above = ~in_front & (cam < lo), ~in_front & (cam > hi)
     reach_out = 0.5 * np.maximum(ext, span)
-    near_cut = _near_end_cut(pts, origin, axes, local, lo, hi, border)  # (H, 2 axes, from below / above)
+    near_cut = _near_end_cut(pts, origin, axes_u, local_u, lo_u, hi_u, border)[of]  # (H, 2 axes, below / above)
     below_from = np.where(near_cut[..., 0], hi - reach_out, lo + reach_out)
     above_from = np.where(near_cut[..., 1], lo + reach_out, hi - reach_out)
     beside = np.where(below, below_from, np.where(above, above_from, half_sum))
     first = np.where(in_front, middle, beside)
     either_end = ~in_front & ~below & ~above & (trunc[0] or trunc[1])
     # along an axis the outline runs into an occluder, the object may end at it or go on behind it
-    either_end |= _runs_on(pts, origin, axes, (trunc[0] and not border[0], trunc[1] and not border[1]))
+    either_end |= _runs_on(pts, origin, axes_u, (trunc[0] and not border[0], trunc[1] and not border[1]))[of]
     options = np.stack([first, lo + 0.5 * ext, hi - 0.5 * ext], -1)  # (H, 2 axes, 3)
     valid = np.stack([np.ones_like(either_end), either_end, either_end], -1)
     u, v = np.broadcast_arrays(options[:, 0, :, None], options[:, 1, None, :])
@@ -480,7 +483,7 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     ok = (valid[:, 0, :, None] & valid[:, 1, None, :]).reshape(n_h, 9)
     hh, cc = np.nonzero(ok)  # only the valid combinations (most hypotheses have one)
     cost = np.full(ok.shape, np.inf)
-    cost[hh, cc] = _placement_costs(local[hh], centres[hh, cc], axes[hh], origin, ext[hh], bearings, trunc,
+    cost[hh, cc] = _placement_costs(local_u[of[hh]], centres[hh, cc], axes[hh], origin, ext[hh], bearings, trunc,
                                     reach)
     best = np.argmin(cost, axis=1)
     rows = np.arange(n_h)
@@ -536,8 +539,9 @@ def _placement_costs(local: np.ndarray, centre_local: np.ndarray, axes: np.ndarr
     its angular-extent mismatch with the box times the range (a truncated side has to reach beyond the
     box's bearing, but not past `reach`)."""
     d = np.abs(local - centre_local[:, None, :]) - 0.5 * ext[:, None, :]  # distance outside (+) / inside (-)
-    outside = np.linalg.norm(np.maximum(d, 0.0), axis=-1)
-    inside = np.minimum(np.max(d, axis=-1), 0.0)
+    du, dv = d[..., 0], d[..., 1]  # (two-element reductions written out: numpy's are slow on a short axis)
+    outside = np.sqrt(np.maximum(du, 0.0) ** 2 + np.maximum(dv, 0.0) ** 2)
+    inside = np.minimum(np.maximum(du, dv), 0.0)
     fit = np.sqrt(np.mean((outside - inside) ** 2, axis=-1))  # distance to the boundary, both sides
     signs = 0.5 * np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], float)
     corners = centre_local[:, None, :] + signs * ext[:, None, :]  # (M, 4, 2)

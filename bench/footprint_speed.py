@@ -1,0 +1,90 @@
+"""Cost of placing an elongated object's footprint rectangle against one sighting's outline.
+
+    .venv/bin/python bench/footprint_speed.py [--views 24] [--passes 7]
+
+Renders a bench, a dining table and a couch (their class priors) with the simulator's camera from a ring of
+viewpoints (2-5 m, every bearing, facing the object, depth noise as the simulated D435's), takes each
+detection's surface outline as the mapper does, and times `centre.rect_hypotheses` with the configured
+placement (`centre.length_scales` x `DIRECTIONS` hypotheses, size tolerance, length penalty). Prints the
+median ms per sighting over the passes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from graphmap.config import load_config
+from graphmap.semantic.centre import DIRECTIONS, Outline, rect_hypotheses, surface_outline
+from graphmap.sim.camera import CameraModel, render
+from graphmap.sim.detector import object_outline, project
+from graphmap.sim.sensors import BASE_HEIGHT_M, mounting_from_config
+from graphmap.sim.world import World, WorldObject
+
+CORNERS = np.array([[-30.0, -30.0], [30.0, -30.0], [30.0, 30.0], [-30.0, 30.0]])
+WALLS = np.stack([CORNERS, np.roll(CORNERS, -1, axis=0)], axis=1)  # a far room around the object
+
+
+def outline_from(obj: WorldObject, base_pose: np.ndarray, cam: CameraModel, t_bo: np.ndarray,
+                 rng: np.random.Generator) -> Outline | None:
+    """The outline of `obj` seen by a level camera on a robot at `base_pose` (None: not in view)."""
+    world = World("bench", WALLS, (obj,), np.zeros((2, 2)))
+    c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
+    cam_xy = base_pose[:2] + np.array([[c, -s], [s, c]]) @ t_bo[:2, 3]
+    r = render(world, np.array([*cam_xy, base_pose[2]]), BASE_HEIGHT_M + t_bo[2, 3], 0.0, cam)
+    depth = np.where(np.isfinite(r.depth), r.depth, 0.0)
+    depth = (depth + rng.normal(0.0, 1.0, depth.shape) * 0.0015 * depth ** 2).astype(np.float32)
+    tb = np.eye(4)
+    tb[:2, :2] = [[c, -s], [s, c]]
+    tb[:2, 3] = base_pose[:2]
+    tb[2, 3] = BASE_HEIGHT_M
+    uv, z = project(object_outline(obj, 0.0), tb @ t_bo, cam.k)
+    if r.visible_px.get(0, 0) == 0 or np.any(z <= 0.05):  # keyed by the index in world.objects
+        return None
+    x0, y0 = np.maximum(uv.min(axis=0), 0.0)
+    x1, y1 = np.minimum(uv.max(axis=0), [cam.width - 1.0, cam.height - 1.0])
+    box = ((x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0)
+    return surface_outline(depth, box, cam.k, (1.0, 1.0), t_bo, 0.8, 0.2,
+                           float(np.hypot(obj.length, obj.width)) + 0.15, cam.width)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--views", type=int, default=24, help="viewpoints per object")
+    ap.add_argument("--passes", type=int, default=7)
+    args = ap.parse_args()
+    cfg = load_config().semantic
+    scales = cfg.placement_scales()
+    cam, t_bo = CameraModel(), mounting_from_config(load_config()).base_to_optical
+    rng = np.random.default_rng(0)
+    sightings = []
+    for i, cls in enumerate(("bench", "dining table", "couch")):
+        prior = cfg.prior(cls)
+        obj = WorldObject(i, cls, 0.0, 0.0, 0.3, "box", float(np.hypot(prior.length, prior.width) / 2),
+                          prior.length, prior.width, 0.8, (120, 120, 120))
+        for k in range(args.views):
+            bearing, dist = 2 * np.pi * k / args.views, rng.uniform(2.0, 5.0)
+            pose = np.array([dist * np.cos(bearing), dist * np.sin(bearing), bearing + np.pi])
+            outline = outline_from(obj, pose, cam, t_bo, rng)
+            if outline is not None and len(outline.points) >= 3:
+                sightings.append((outline, prior.length, prior.width, float(pose[2])))
+    place = lambda o, length, width, yaw: rect_hypotheses(o, length, width, cfg.centre.size_tolerance, yaw,
+                                                          scales, cfg.centre.length_penalty_m)
+    for s in sightings:
+        place(*s)  # warm-up
+    per_pass = []
+    for _ in range(args.passes):
+        t0 = time.perf_counter()
+        for s in sightings:
+            place(*s)
+        per_pass.append((time.perf_counter() - t0) / len(sightings))
+    points = np.median([len(s[0].points) for s in sightings])
+    print(f"{len(sightings)} sightings (median {points:.0f} outline points), {len(scales)} lengths x {DIRECTIONS} "
+          f"directions: rect_hypotheses median {1e3 * np.median(per_pass):.2f} ms per sighting "
+          f"({args.passes} passes)")
+
+
+if __name__ == "__main__":
+    main()
