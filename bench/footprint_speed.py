@@ -81,8 +81,8 @@ def main() -> None:
             place(*s)
         per_pass.append((time.perf_counter() - t0) / len(sightings))
     points = np.median([len(s[0].points) for s in sightings])
-    print(f"{len(sightings)} sightings (median {points:.0f} outline points), {len(scales)} lengths x {DIRECTIONS} "
-          f"directions: rect_hypotheses median {1e3 * np.median(per_pass):.2f} ms per sighting "
+    print(f"{len(sightings)} sightings (median {points:.0f} outline points), {len(scales)} lengths x "
+          f"{DIRECTIONS} directions: rect_hypotheses median {1e3 * np.median(per_pass):.2f} ms per sighting "
           f"({args.passes} passes)")
 
 

@@ -74,7 +74,7 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
       dining table: {length: 1.5, width: 0.85}
       toilet: {length: 0.7, width: 0.4}
       tv: {length: 1.0, width: 0.2}           # 40-50 inch screen on a stand
-      potted plant: {length: 0.4, width: 0.4} # pot 0.25-0.5 m
+      potted plant: {length: 0.4, width: 0.4, round: true} # pot 0.25-0.5 m
       bench: {length: 1.5, width: 0.45}
       refrigerator: {length: 0.75, width: 0.7}
       oven: {length: 0.6, width: 0.6}
@@ -85,9 +85,9 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
       bicycle: {length: 1.75, width: 0.6}
       dog: {length: 0.8, width: 0.3}
       cat: {length: 0.45, width: 0.2}
-      bottle: {length: 0.08, width: 0.08}
-      cup: {length: 0.09, width: 0.09}
-      vase: {length: 0.2, width: 0.2}
+      bottle: {length: 0.08, width: 0.08, round: true}
+      cup: {length: 0.09, width: 0.09, round: true}
+      vase: {length: 0.2, width: 0.2, round: true}
   lidar:                      # LiDAR range correction of the visible surface (semantic/lidar.py)
     enabled: null             # null = by mode
     gate_m: 0.3               # a return is fused when |lidar - depth| <= max(gate_m, gate_sigma x sigma)

@@ -83,6 +83,7 @@ class SizePrior(_Section):
 
     length: float = Field(gt=0)
     width: float = Field(gt=0)
+    round: bool = False  # a circular footprint (a plant's pot): its radius is measured from the box's extent
 
     @model_validator(mode="after")
     def _ordered(self) -> SizePrior:

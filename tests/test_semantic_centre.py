@@ -133,6 +133,22 @@ def test_round_objects_are_pushed_back_by_their_radius(bearing: float):
     assert np.linalg.norm(e - [1.0, -1.0]) < 0.05
 
 
+@pytest.mark.parametrize("diameter", [0.3, 0.52])
+def test_a_round_object_of_another_size_than_its_prior_is_pushed_back_by_its_own_radius(diameter: float):
+    """Plants of 0.3 and 0.52 m (prior 0.4 m, circular): the box's angular extent gives the radius, within
+    the size tolerance of the prior; not circular the push is the prior's 0.2 m, off by the radius
+    difference."""
+    plant = prism("potted plant", 3.0, 0.5, 0.0, "circle", diameter, diameter, 1.0)
+    pose = looking_at((3.0, 0.5), 2.5, 2.0)
+    outline = outline_of([plant], pose, 0.4, 0.4, np.random.default_rng(5))
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    to_map = lambda centre: np.array([[c, -s], [s, c]]) @ centre + pose[:2]
+    measured = to_map(footprint_centre(outline, 0.4, 0.4, size_tolerance=0.3, circular=True))
+    assert np.linalg.norm(measured - [3.0, 0.5]) < 0.015
+    prior_only = to_map(footprint_centre(outline, 0.4, 0.4, size_tolerance=0.3))
+    assert np.linalg.norm(prior_only - [3.0, 0.5]) == pytest.approx(abs(0.5 * diameter - 0.2), abs=0.015)
+
+
 def test_background_beside_the_object_is_not_part_of_its_surface():
     # a plant in front of a wall 1 m behind it: the wall inside the box must not pull the centre back
     plant = prism("potted plant", 3.0, 0.0, 0.0, "circle", 0.4, 0.4, 1.0)

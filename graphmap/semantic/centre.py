@@ -14,12 +14,14 @@ Per detection:
    sides of it where the surface behind continues as one plane (`same_surface`: a TV behind a plant).
 2. `footprint_centre`: near-round priors (length / width < 1.25: chair, person, plant) use a circle: the
    visible surface on the box-centre ray pushed back by half the visible width (the box's angular extent at
-   the centre range), bounded by the prior's half width and half length; a box cut by the image border fits a
-   circle of the prior's mean radius to the visible arc (`circle_fit`; where the whole outline fits none
-   behind it -- the arc with a table's corner beside it -- the piece at the box centre). Elongated priors
-   (table, tv, couch, bed) use a rectangle of the prior's size (`rect_centre`): for every direction of its
-   length axis (`rect_hypotheses`, 2.5 deg steps) it is placed against the outline -- along each axis, if the
-   outline spans >= 75 % of the extent and the camera is in front of the span the centre is its middle,
+   the centre range), bounded by the prior's half width and half length (a circular prior, a plant's pot:
+   the radius of the circle the box's edges are tangent to, within the size tolerance); a box cut by the
+   image border fits a circle of the prior's mean radius to the visible arc (`circle_fit`; where the whole
+   outline fits none behind it -- the arc with a table's corner beside it -- the piece at the box centre).
+   Elongated priors (table, tv, couch, bed) use a rectangle of the prior's size (`rect_centre`): for every
+   direction of its length axis (`rect_hypotheses`, 2.5 deg steps) it is placed against the outline --
+   along each axis, if the outline spans >= 75 % of the extent and the camera is in front of the span the
+   centre is its middle,
    otherwise the near face or, seen obliquely, the near end plus half the extent (or of the span, if longer;
    the far end where the image border cuts the near one: the object goes on hidden towards the camera) -- and
    costs the RMS distance of the outline points to its boundary plus the mismatch of its angular extent with
@@ -353,11 +355,15 @@ def _wrap(a: np.ndarray | float) -> np.ndarray | float:
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-def round_centre(outline: Outline, length: float, width: float) -> np.ndarray | None:
+def round_centre(outline: Outline, length: float, width: float, size_tolerance: float = 0.0,
+                 circular: bool = False) -> np.ndarray | None:
     """Centre of a near-round object: nearest surface on the box-centre ray, pushed back by half the
-    visible width (angular box extent at the centre range), bounded by the prior. A box truncated by the
-    image border: a circle of the mean prior half extent fitted to the visible arc (`circle_fit`), or to the
-    piece of it at the box centre where the whole fits none."""
+    visible width (angular box extent at the centre range), bounded by the prior's half width .. half
+    length. A `circular` one (a plant's pot) with `size_tolerance` is pushed back by the radius of the
+    circle whose tangents are the box's edges, r = r_surface sin a / (1 - sin a) for the box's angular half
+    extent a, within that tolerance of those bounds (a prior's size is one pot among many). A box truncated
+    by the image border: a circle of the mean prior half extent fitted to the visible arc (`circle_fit`),
+    or to the piece of it at the box centre where the whole fits none."""
     o = outline.origin
     if outline.border_cut:
         radius = 0.25 * (length + width)
@@ -371,10 +377,15 @@ def round_centre(outline: Outline, length: float, width: float) -> np.ndarray | 
     across = rel @ np.array([-ray[1], ray[0]])
     near = np.abs(across) <= max(0.25 * width, 0.05)
     r_surface = float(np.median(along[near])) if near.any() else float(np.min(along))
-    span = abs(float(_wrap(outline.bearing_left - outline.bearing_right)))
+    half_span = 0.5 * abs(float(_wrap(outline.bearing_left - outline.bearing_right)))
+    if circular and size_tolerance > 0:
+        sin_half = min(np.sin(half_span), 0.5)
+        radius = r_surface * sin_half / (1.0 - sin_half)
+        push = float(np.clip(radius, 0.5 * (1 - size_tolerance) * width, 0.5 * (1 + size_tolerance) * length))
+        return o + (r_surface + push) * ray
     push = 0.5 * width
     for _ in range(3):  # visible width at the centre range
-        visible = 2.0 * (r_surface + push) * np.tan(0.5 * span)
+        visible = 2.0 * (r_surface + push) * np.tan(half_span)
         push = float(np.clip(0.5 * visible, 0.5 * width, 0.5 * length))
     return o + (r_surface + push) * ray
 
@@ -468,7 +479,7 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     in_front = full & (lo <= cam) & (cam <= hi)
     below, above = ~in_front & (cam < lo), ~in_front & (cam > hi)
     reach_out = 0.5 * np.maximum(ext, span)
-    near_cut = _near_end_cut(pts, origin, axes_u, local_u, lo_u, hi_u, border)[of]  # (H, 2 axes, below / above)
+    near_cut = _near_end_cut(pts, origin, axes_u, local_u, lo_u, hi_u, border)[of]  # (H, 2 axes, 2 sides)
     below_from = np.where(near_cut[..., 0], hi - reach_out, lo + reach_out)
     above_from = np.where(near_cut[..., 1], lo + reach_out, hi - reach_out)
     beside = np.where(below, below_from, np.where(above, above_from, half_sum))
@@ -483,8 +494,8 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     ok = (valid[:, 0, :, None] & valid[:, 1, None, :]).reshape(n_h, 9)
     hh, cc = np.nonzero(ok)  # only the valid combinations (most hypotheses have one)
     cost = np.full(ok.shape, np.inf)
-    cost[hh, cc] = _placement_costs(local_u[of[hh]], centres[hh, cc], axes[hh], origin, ext[hh], bearings, trunc,
-                                    reach)
+    cost[hh, cc] = _placement_costs(local_u[of[hh]], centres[hh, cc], axes[hh], origin, ext[hh], bearings,
+                                    trunc, reach)
     best = np.argmin(cost, axis=1)
     rows = np.arange(n_h)
     stretch = size_penalty_m * np.abs(np.log(ext / prior)).sum(axis=1)
@@ -602,14 +613,14 @@ def rect_centre(outline: Outline, length: float, width: float, size_tolerance: f
     return centres[int(np.argmin(costs))]
 
 
-def footprint_centre(outline: Outline, length: float, width: float,
-                     size_tolerance: float = 0.0) -> np.ndarray | None:
-    """Footprint centre (base_link xy) of an object of prior `length` x `width` from its visible outline
-    (None: a round object's arc does not fit). An elongated object's box truncated by the image border is
-    placed with the border constraint only (the rectangle must reach beyond it): weak, the mapper uses
-    the LiDAR silhouette instead."""
+def footprint_centre(outline: Outline, length: float, width: float, size_tolerance: float = 0.0,
+                     circular: bool = False) -> np.ndarray | None:
+    """Footprint centre (base_link xy) of an object of prior `length` x `width` (`circular`: see
+    `round_centre`) from its visible outline (None: a round object's arc does not fit). An elongated
+    object's box truncated by the image border is placed with the border constraint only (the rectangle
+    must reach beyond it): weak, the mapper uses the LiDAR silhouette instead."""
     if len(outline.points) < 3 or length < ROUND_RATIO * width:
-        return round_centre(outline, length, width)
+        return round_centre(outline, length, width, size_tolerance, circular)
     return rect_centre(outline, length, width, size_tolerance)
 
 

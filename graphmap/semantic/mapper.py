@@ -341,7 +341,8 @@ class SemanticMapper:
                 at_prior = slice(DIRECTIONS * unit, DIRECTIONS * (unit + 1))
                 centre_b = centres[at_prior][int(np.argmin(costs[at_prior]))]
             else:
-                centre_b = footprint_centre(outline, prior.length, prior.width, cfg.centre.size_tolerance)
+                centre_b = footprint_centre(outline, prior.length, prior.width, cfg.centre.size_tolerance,
+                                            prior.round)
             if centre_b is None:
                 self.stats.skip("no footprint fit (box truncated by the image border)")
                 continue
