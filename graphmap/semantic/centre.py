@@ -461,6 +461,7 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     axes_u = np.stack([np.stack([c, s], -1), np.stack([-s, c], -1)], 1)  # (U, 2, 2): rows are the unit axes
     local_u = np.einsum("nj,haj->hna", pts, axes_u)  # (U, n, 2) coordinates along the rectangle axes
     lo_u, hi_u = local_u.min(axis=1), local_u.max(axis=1)
+    runs = _runs_along(pts, origin, axes_u)  # (2 sides, U, 2 axes)
     axes, lo, hi = axes_u[of], lo_u[of], hi_u[of]
     cam = axes @ origin
     span = hi - lo
@@ -473,20 +474,20 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
         seen_lo, seen_hi = (bound[of] for bound in seen_interval(local_u))
         seen = seen_hi - seen_lo
         measured = np.clip(seen, (1 - size_tolerance) * prior, (1 + size_tolerance) * prior)
-        use = (seen >= (1 - size_tolerance) * prior) & ~_runs_on(pts, origin, axes_u, trunc)[of]
+        use = (seen >= (1 - size_tolerance) * prior) & ~_runs_into(runs, trunc)[of]
         ext = np.where(use, measured, prior)
         middle = np.where(use, 0.5 * (seen_lo + seen_hi), middle)  # a measured side: its seen interval's
     in_front = full & (lo <= cam) & (cam <= hi)
     below, above = ~in_front & (cam < lo), ~in_front & (cam > hi)
     reach_out = 0.5 * np.maximum(ext, span)
-    near_cut = _near_end_cut(pts, origin, axes_u, local_u, lo_u, hi_u, border)[of]  # (H, 2 axes, 2 sides)
+    near_cut = _near_end_cut(pts, origin, local_u, lo_u, hi_u, runs, border)[of]  # (H, 2 axes, 2 sides)
     below_from = np.where(near_cut[..., 0], hi - reach_out, lo + reach_out)
     above_from = np.where(near_cut[..., 1], lo + reach_out, hi - reach_out)
     beside = np.where(below, below_from, np.where(above, above_from, half_sum))
     first = np.where(in_front, middle, beside)
     either_end = ~in_front & ~below & ~above & (trunc[0] or trunc[1])
     # along an axis the outline runs into an occluder, the object may end at it or go on behind it
-    either_end |= _runs_on(pts, origin, axes_u, (trunc[0] and not border[0], trunc[1] and not border[1]))[of]
+    either_end |= _runs_into(runs, (trunc[0] and not border[0], trunc[1] and not border[1]))[of]
     options = np.stack([first, lo + 0.5 * ext, hi - 0.5 * ext], -1)  # (H, 2 axes, 3)
     valid = np.stack([np.ones_like(either_end), either_end, either_end], -1)
     u, v = np.broadcast_arrays(options[:, 0, :, None], options[:, 1, None, :])
@@ -502,11 +503,11 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     return cost[rows, best] + stretch, np.einsum("ha,haj->hj", centres[rows, best], axes)
 
 
-def _near_end_cut(pts: np.ndarray, origin: np.ndarray, axes: np.ndarray, local: np.ndarray, lo: np.ndarray,
-                  hi: np.ndarray, border: tuple[bool, bool]) -> np.ndarray:
-    """Per hypothesis and rectangle axis (axes (H, 2, 2)), whether the end of the span nearer the camera --
-    lo seen from below, hi seen from above: (H, 2, 2) -- is where the image border (`border`: left, right)
-    cuts the outline, which runs along that axis into it. That end is not the object's, which goes on
+def _near_end_cut(pts: np.ndarray, origin: np.ndarray, local: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  runs: np.ndarray, border: tuple[bool, bool]) -> np.ndarray:
+    """Per hypothesis and rectangle axis (`runs`: `_runs_along`), whether the end of the span nearer the
+    camera -- lo seen from below, hi seen from above: (H, 2, 2) -- is where the image border (`border`: left,
+    right) cuts the outline, which runs along that axis into it. That end is not the object's, which goes on
     hidden towards the camera: its far end is."""
     cut = np.zeros(lo.shape + (2,), bool)
     if not (border[0] or border[1]) or len(pts) < 2:
@@ -517,29 +518,32 @@ def _near_end_cut(pts: np.ndarray, origin: np.ndarray, axes: np.ndarray, local: 
     for side, i in ((0, int(np.argmax(ang))), (1, int(np.argmin(ang)))):
         if border[side]:
             at = local[:, i, :]  # (H, 2): where the cut point lies along each axis (not both ends of it)
-            runs = _runs_on(pts, origin, axes, (side == 0, side == 1))
-            cut[..., 0] |= runs & (at <= lo + tol) & (at < hi - tol)
-            cut[..., 1] |= runs & (at >= hi - tol) & (at > lo + tol)
+            cut[..., 0] |= runs[side] & (at <= lo + tol) & (at < hi - tol)
+            cut[..., 1] |= runs[side] & (at >= hi - tol) & (at > lo + tol)
     return cut
 
 
-def _runs_on(pts: np.ndarray, origin: np.ndarray, axes: np.ndarray, trunc: tuple[bool, bool]) -> np.ndarray:
-    """Per hypothesis and rectangle axis (axes (H, 2, 2)): whether the outline runs along it into a truncated
-    side (the direction of its last points there), i.e. the object may go on hidden along that axis and its
-    span does not measure it."""
-    runs = np.zeros(axes.shape[:2], bool)
-    if not (trunc[0] or trunc[1]) or len(pts) < 2:
+def _runs_along(pts: np.ndarray, origin: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """Per outline side (left, right), hypothesis and rectangle axis (axes (H, 2, 2)): (2, H, 2) whether the
+    outline runs along that axis into that side (the direction of its last points there): where the side is
+    truncated, the object may go on hidden along that axis and its span does not measure it."""
+    runs = np.zeros((2,) + axes.shape[:2], bool)
+    if len(pts) < 2:
         return runs
     rel = pts - origin
     order = np.argsort(np.arctan2(rel[:, 1], rel[:, 0]))  # right to left
     k = min(4, len(pts))
     for side, (a, b) in ((0, (order[-k], order[-1])), (1, (order[k - 1], order[0]))):
-        if trunc[side]:
-            t = pts[b] - pts[a]
-            n = float(np.hypot(*t))
-            if n > 1e-9:
-                runs |= np.abs(axes @ t) / n > np.cos(np.pi / 4)
+        t = pts[b] - pts[a]
+        n = float(np.hypot(*t))
+        if n > 1e-9:
+            runs[side] = np.abs(axes @ t) / n > np.cos(np.pi / 4)
     return runs
+
+
+def _runs_into(runs: np.ndarray, sides: tuple[bool, bool]) -> np.ndarray:
+    """(H, 2): whether the outline runs along each axis into one of `sides` (left, right; `_runs_along`)."""
+    return (runs[0] & sides[0]) | (runs[1] & sides[1])
 
 
 def _placement_costs(local: np.ndarray, centre_local: np.ndarray, axes: np.ndarray, origin: np.ndarray,
