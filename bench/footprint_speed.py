@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from graphmap.config import load_config
+from graphmap.config import Centre, load_config
 from graphmap.semantic.centre import DIRECTIONS, Outline, rect_hypotheses, surface_outline
 from graphmap.sim.camera import CameraModel, render
 from graphmap.sim.detector import object_outline, project
@@ -27,7 +27,7 @@ CORNERS = np.array([[-30.0, -30.0], [30.0, -30.0], [30.0, 30.0], [-30.0, 30.0]])
 WALLS = np.stack([CORNERS, np.roll(CORNERS, -1, axis=0)], axis=1)  # a far room around the object
 
 
-def outline_from(obj: WorldObject, base_pose: np.ndarray, cam: CameraModel, t_bo: np.ndarray,
+def outline_from(obj: WorldObject, base_pose: np.ndarray, cam: CameraModel, t_bo: np.ndarray, cc: Centre,
                  rng: np.random.Generator) -> Outline | None:
     """The outline of `obj` seen by a level camera on a robot at `base_pose` (None: not in view)."""
     world = World("bench", WALLS, (obj,), np.zeros((2, 2)))
@@ -46,8 +46,8 @@ def outline_from(obj: WorldObject, base_pose: np.ndarray, cam: CameraModel, t_bo
     x0, y0 = np.maximum(uv.min(axis=0), 0.0)
     x1, y1 = np.minimum(uv.max(axis=0), [cam.width - 1.0, cam.height - 1.0])
     box = ((x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0)
-    return surface_outline(depth, box, cam.k, (1.0, 1.0), t_bo, 0.8, 0.2,
-                           float(np.hypot(obj.length, obj.width)) + 0.15, cam.width)
+    return surface_outline(depth, box, cam.k, (1.0, 1.0), t_bo, cc.box_core, cc.near_quantile,
+                           float(np.hypot(obj.length, obj.width)) + cc.surface_band_m, cam.width)
 
 
 def main() -> None:
@@ -67,7 +67,7 @@ def main() -> None:
         for k in range(args.views):
             bearing, dist = 2 * np.pi * k / args.views, rng.uniform(2.0, 5.0)
             pose = np.array([dist * np.cos(bearing), dist * np.sin(bearing), bearing + np.pi])
-            outline = outline_from(obj, pose, cam, t_bo, rng)
+            outline = outline_from(obj, pose, cam, t_bo, cfg.centre, rng)
             if outline is not None and len(outline.points) >= 3:
                 sightings.append((outline, prior.length, prior.width, float(pose[2])))
     place = lambda o, length, width, yaw: rect_hypotheses(o, length, width, cfg.centre.size_tolerance, yaw,
