@@ -18,35 +18,18 @@ import numpy as np
 
 from graphmap.config import Centre, load_config
 from graphmap.semantic.centre import DIRECTIONS, Outline, rect_hypotheses, surface_outline
-from graphmap.sim.camera import CameraModel, render
-from graphmap.sim.detector import object_outline, project
-from graphmap.sim.sensors import BASE_HEIGHT_M, mounting_from_config
-from graphmap.sim.world import World, WorldObject
-
-CORNERS = np.array([[-30.0, -30.0], [30.0, -30.0], [30.0, 30.0], [-30.0, 30.0]])
-WALLS = np.stack([CORNERS, np.roll(CORNERS, -1, axis=0)], axis=1)  # a far room around the object
-
+from graphmap.sim.camera import CameraModel
+from graphmap.sim.sensors import mounting_from_config
+from graphmap.sim.views import level_view
+from graphmap.sim.world import WorldObject
 
 def outline_from(obj: WorldObject, base_pose: np.ndarray, cam: CameraModel, t_bo: np.ndarray, cc: Centre,
                  rng: np.random.Generator) -> Outline | None:
     """The outline of `obj` seen by a level camera on a robot at `base_pose` (None: not in view)."""
-    world = World("bench", WALLS, (obj,), np.zeros((2, 2)))
-    c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
-    cam_xy = base_pose[:2] + np.array([[c, -s], [s, c]]) @ t_bo[:2, 3]
-    r = render(world, np.array([*cam_xy, base_pose[2]]), BASE_HEIGHT_M + t_bo[2, 3], 0.0, cam)
-    depth = np.where(np.isfinite(r.depth), r.depth, 0.0)
-    depth = (depth + rng.normal(0.0, 1.0, depth.shape) * 0.0015 * depth ** 2).astype(np.float32)
-    tb = np.eye(4)
-    tb[:2, :2] = [[c, -s], [s, c]]
-    tb[:2, 3] = base_pose[:2]
-    tb[2, 3] = BASE_HEIGHT_M
-    uv, z = project(object_outline(obj, 0.0), tb @ t_bo, cam.k)
-    if r.visible_px.get(0, 0) == 0 or np.any(z <= 0.05):  # keyed by the index in world.objects
+    view = level_view([obj], base_pose, t_bo, cam, rng)
+    if 0 not in view.boxes:
         return None
-    x0, y0 = np.maximum(uv.min(axis=0), 0.0)
-    x1, y1 = np.minimum(uv.max(axis=0), [cam.width - 1.0, cam.height - 1.0])
-    box = ((x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0)
-    return surface_outline(depth, box, cam.k, (1.0, 1.0), t_bo, cc.box_core, cc.near_quantile,
+    return surface_outline(view.depth, view.boxes[0], cam.k, (1.0, 1.0), t_bo, cc.box_core, cc.near_quantile,
                            float(np.hypot(obj.length, obj.width)) + cc.surface_band_m, cam.width)
 
 

@@ -14,14 +14,13 @@ from graphmap.records import CameraInfo, Depth, Detection, Detections
 from graphmap.semantic.centre import (DIRECTIONS, Outline, circle_fit, footprint_centre, nanquantile_columns,
                                       rect_centre, rect_hypotheses, round_centre, side_end, surface_outline)
 from graphmap.semantic.projection import project_detections
-from graphmap.sim.camera import CameraModel, render
-from graphmap.sim.detector import object_outline, project, visible_box
-from graphmap.sim.world import World, WorldObject
+from graphmap.sim.camera import CameraModel
+from graphmap.sim.views import FAR_ROOM, level_view
+from graphmap.sim.world import WorldObject
 
 CAM = CameraModel()
 BASE_Z = 0.30
-WALLS = np.array([[[-30, -30], [30, -30]], [[30, -30], [30, 30]], [[30, 30], [-30, 30]],
-                  [[-30, 30], [-30, -30]]], float)
+WALLS = FAR_ROOM
 
 
 def t_base_optical() -> np.ndarray:
@@ -41,36 +40,12 @@ def camera_frame(objects: list[WorldObject], base_pose: np.ndarray, stamp_ns: in
                  ) -> tuple[Detections, Depth, CameraInfo]:
     """Detections (exact projected boxes, clipped to the image; `modal`: boxes of the visible pixels, as a
     COCO-trained detector draws them) and the depth of a level camera."""
-    world = World("t", walls, tuple(objects), np.zeros((2, 2)))
-    t_bo = t_base_optical()
-    base_pose = np.asarray(base_pose, float)
-    c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
-    cam_xy = base_pose[:2] + np.array([[c, -s], [s, c]]) @ t_bo[:2, 3]
-    cam_pose = np.array([*cam_xy, base_pose[2]])
-    r = render(world, cam_pose, BASE_Z + t_bo[2, 3], 0.0, CAM)
-    depth = np.where(np.isfinite(r.depth), r.depth, 0.0).astype(np.float32)
-    if rng is not None:
-        depth = (depth + rng.normal(0.0, 1.0, depth.shape) * 0.0015 * depth ** 2).astype(np.float32)
-    tb = np.eye(4)
-    tb[:2, :2] = [[c, -s], [s, c]]
-    tb[:2, 3] = base_pose[:2]
-    tb[2, 3] = BASE_Z
-    dets = []
-    for obj in objects:
-        if r.visible_px.get(obj.id, 0) == 0:
-            continue
-        uv, z = project(object_outline(obj, 0.0), tb @ t_bo, CAM.k)
-        if np.any(z <= 0.05):
-            continue
-        x0, y0 = np.maximum(uv.min(axis=0), 0.0)
-        x1, y1 = np.minimum(uv.max(axis=0), [CAM.width - 1.0, CAM.height - 1.0])
-        if modal:
-            x0, y0, x1, y1 = visible_box(r.labels, objects.index(obj))
-        dets.append(Detection(obj.class_id, score, (x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0))
+    view = level_view(objects, base_pose, t_base_optical(), CAM, rng, walls, modal, BASE_Z)
+    dets = [Detection(objects[i].class_id, score, *box) for i, box in view.boxes.items()]
     info = CameraInfo("/ci", stamp_ns, "camera_color_optical_frame", CAM.width, CAM.height, CAM.k,
                       np.zeros(5))
     return (Detections("/det", stamp_ns, "camera_color_optical_frame", tuple(dets)),
-            Depth("/d", stamp_ns, "camera_color_optical_frame", depth), info)
+            Depth("/d", stamp_ns, "camera_color_optical_frame", view.depth), info)
 
 
 def outline_of(objects: list[WorldObject], base_pose: np.ndarray, length: float, width: float,
