@@ -495,8 +495,10 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     ok = (valid[:, 0, :, None] & valid[:, 1, None, :]).reshape(n_h, 9)
     hh, cc = np.nonzero(ok)  # only the valid combinations (most hypotheses have one)
     cost = np.full(ok.shape, np.inf)
-    cost[hh, cc] = _placement_costs(local_u[of[hh]], centres[hh, cc], axes[hh], origin, ext[hh], bearings,
-                                    trunc, reach)
+    along_u, across_u = np.ascontiguousarray(local_u[..., 0]), np.ascontiguousarray(local_u[..., 1])
+    m = of[hh]
+    cost[hh, cc] = _placement_costs((along_u[m], across_u[m]), centres[hh, cc], axes[hh], origin, ext[hh],
+                                    bearings, trunc, reach)
     best = np.argmin(cost, axis=1)
     rows = np.arange(n_h)
     stretch = size_penalty_m * np.abs(np.log(ext / prior)).sum(axis=1)
@@ -546,18 +548,28 @@ def _runs_into(runs: np.ndarray, sides: tuple[bool, bool]) -> np.ndarray:
     return (runs[0] & sides[0]) | (runs[1] & sides[1])
 
 
-def _placement_costs(local: np.ndarray, centre_local: np.ndarray, axes: np.ndarray, origin: np.ndarray,
-                     ext: np.ndarray, bearings: tuple[float, float], trunc: tuple[bool, bool],
-                     reach: tuple[float, float] = (np.inf, -np.inf)) -> np.ndarray:
-    """Per placement (M of them: outline points `local` (M, n, 2) in its rectangle's axes `axes` (M, 2, 2),
-    centre (M, 2), extents (M, 2)): the RMS distance of the outline points to the rectangle's boundary, plus
-    its angular-extent mismatch with the box times the range (a truncated side has to reach beyond the
-    box's bearing, but not past `reach`)."""
-    d = np.abs(local - centre_local[:, None, :]) - 0.5 * ext[:, None, :]  # distance outside (+) / inside (-)
-    du, dv = d[..., 0], d[..., 1]  # (two-element reductions written out: numpy's are slow on a short axis)
-    outside = np.sqrt(np.maximum(du, 0.0) ** 2 + np.maximum(dv, 0.0) ** 2)
-    inside = np.minimum(np.maximum(du, dv), 0.0)
-    fit = np.sqrt(np.mean((outside - inside) ** 2, axis=-1))  # distance to the boundary, both sides
+def _placement_costs(local: tuple[np.ndarray, np.ndarray], centre_local: np.ndarray, axes: np.ndarray,
+                     origin: np.ndarray, ext: np.ndarray, bearings: tuple[float, float],
+                     trunc: tuple[bool, bool], reach: tuple[float, float] = (np.inf, -np.inf)) -> np.ndarray:
+    """Per placement (M of them: outline points `local` -- their coordinates along and across its
+    rectangle's axes `axes` (M, 2, 2), (M, n) each -- centre (M, 2), extents (M, 2)): the RMS distance of the
+    outline points to the rectangle's boundary, plus its angular-extent mismatch with the box times the range
+    (a truncated side has to reach beyond the box's bearing, but not past `reach`)."""
+    # per axis, the distance outside (+) / inside (-) the rectangle's sides (one contiguous array per axis:
+    # the elementwise passes over (M, n) are the placement's cost)
+    du = np.abs(local[0] - centre_local[:, 0, None])
+    du -= 0.5 * ext[:, 0, None]
+    dv = np.abs(local[1] - centre_local[:, 1, None])
+    dv -= 0.5 * ext[:, 1, None]
+    # squared distance to the boundary: inside (both negative), that of the nearest side; outside, that of
+    # the nearest boundary point (the positive parts)
+    sq = np.minimum(np.maximum(du, dv), 0.0)
+    sq *= sq
+    for part in (du, dv):
+        np.maximum(part, 0.0, out=part)
+        part *= part
+        sq += part
+    fit = np.sqrt(sq.mean(axis=-1))
     signs = 0.5 * np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]], float)
     corners = centre_local[:, None, :] + signs * ext[:, None, :]  # (M, 4, 2)
     rel = corners @ axes - origin  # back to base xy
