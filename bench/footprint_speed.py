@@ -5,7 +5,8 @@
 Renders a bench, a dining table and a couch (their class priors) with the simulator's camera from a ring of
 viewpoints (2-5 m, every bearing, facing the object, depth noise as the simulated D435's), takes each
 detection's surface outline as the mapper does, and times `centre.rect_hypotheses` with the configured
-placement (`centre.length_scales` x `DIRECTIONS` hypotheses, size tolerance, length penalty). Prints the
+placement (`centre.length_scales` x `centre.width_scales` x `DIRECTIONS` hypotheses, size tolerance, length
+penalty). Prints the
 median ms per sighting over the passes.
 """
 
@@ -39,7 +40,7 @@ def main() -> None:
     ap.add_argument("--passes", type=int, default=7)
     args = ap.parse_args()
     cfg = load_config().semantic
-    scales = cfg.placement_scales()
+    scales, widths = cfg.placement_scales(), cfg.placement_width_scales()
     cam, t_bo = CameraModel(), mounting_from_config(load_config()).base_to_optical
     rng = np.random.default_rng(0)
     sightings = []
@@ -54,7 +55,7 @@ def main() -> None:
             if outline is not None and len(outline.points) >= 3:
                 sightings.append((outline, prior.length, prior.width, float(pose[2])))
     place = lambda o, length, width, yaw: rect_hypotheses(o, length, width, cfg.centre.size_tolerance, yaw,
-                                                          scales, cfg.centre.length_penalty_m)
+                                                          scales, cfg.centre.length_penalty_m, widths)
     for s in sightings:
         place(*s)  # warm-up
     per_pass = []
@@ -65,8 +66,8 @@ def main() -> None:
         per_pass.append((time.perf_counter() - t0) / len(sightings))
     points = np.median([len(s[0].points) for s in sightings])
     print(f"{len(sightings)} sightings (median {points:.0f} outline points), {len(scales)} lengths x "
-          f"{DIRECTIONS} directions: rect_hypotheses median {1e3 * np.median(per_pass):.2f} ms per sighting "
-          f"({args.passes} passes)")
+          f"{len(widths)} widths x {DIRECTIONS} directions: rect_hypotheses median "
+          f"{1e3 * np.median(per_pass):.2f} ms per sighting ({args.passes} passes)")
 
 
 if __name__ == "__main__":

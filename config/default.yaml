@@ -60,6 +60,8 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
     # ... and the length among these multiples of the prior's: a far end's bearing shows a table or TV longer
     # than its prior; a shorter one is told by where its sightings agree it stands (footprint.py's spread)
     length_scales: [0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5]
+    # ... and the width among these multiples of the prior's: seen across a corner, the end face shows it
+    width_scales: [0.85, 1.0, 1.15]
     length_penalty_m: 0.10    # fit cost [m] per unit |log multiple|, and per unit |log ratio| of a side
                               # measured within size_tolerance (the prior's size is preferred: from one
                               # viewpoint a shorter rectangle often fits a few mm better)

@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator,
+                      model_validator)
 
 from graphmap.errors import ConfigError
 
@@ -116,13 +117,16 @@ class Centre(_Section):
     # (must hold 1.0: a sighting's own centre keeps the prior's), every one costing this much [m] per unit
     # of |log multiple| over the fit (the prior is a prior); [1.0]: the prior's length only
     length_scales: list[float] = Field(min_length=1)
+    # ... and its width, the same way (multiples of the prior's width, holding 1.0, the same cost per unit of
+    # |log multiple|): a view across a corner shows the end face, which a view of the long side does not
+    width_scales: list[float] = Field(min_length=1)
     length_penalty_m: float = Field(ge=0)
 
-    @field_validator("length_scales")
+    @field_validator("length_scales", "width_scales")
     @classmethod
-    def _holds_the_prior(cls, v: list[float]) -> list[float]:
+    def _holds_the_prior(cls, v: list[float], info: ValidationInfo) -> list[float]:
         if any(x <= 0 for x in v) or not any(abs(x - 1.0) < 1e-9 for x in v):
-            raise ValueError("length_scales must be positive and hold 1.0 (the prior's length)")
+            raise ValueError(f"{info.field_name} must be positive and hold 1.0 (the prior's size)")
         return v
 
 
@@ -220,6 +224,11 @@ class Semantic(_Section):
         """Multiples of an elongated class prior's length its sightings are placed at: `centre.length_scales`
         where objects are refined (other lengths count only in the joint footprint), else the prior's."""
         return [float(v) for v in self.centre.length_scales] if self.refine_positions else [1.0]
+
+    def placement_width_scales(self) -> list[float]:
+        """Multiples of an elongated class prior's width its sightings are placed at (as `placement_scales`,
+        from `centre.width_scales`)."""
+        return [float(v) for v in self.centre.width_scales] if self.refine_positions else [1.0]
 
     @model_validator(mode="before")
     @classmethod

@@ -44,6 +44,7 @@ def test_file_then_set_overrides(tmp_path: Path):
         ("bogus.key=1", "bogus: unknown key"),
         ("semantic.centre.length_scales=[1.1, 1.2]", "semantic.centre.length_scales"),  # no 1.0 (the prior)
         ("semantic.centre.length_scales=[1.0, -1.0]", "semantic.centre.length_scales"),
+        ("semantic.centre.width_scales=[0.9, 1.1]", "semantic.centre.width_scales"),  # no 1.0 (the prior)
     ],
 )
 def test_bad_values_name_the_key(override: str, named: str):

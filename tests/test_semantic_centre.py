@@ -247,9 +247,10 @@ def test_a_rectangle_that_fits_only_stretched_pays_for_the_stretch():
 
 @pytest.mark.parametrize("view", ["occluded", "border", "camera"])
 def test_each_length_is_placed_as_if_it_were_the_only_one(view: str):
-    """The lengths share each direction's geometry (the outline in the rectangle's axes, its spans, where it
-    runs into a cut side): every length's block of hypotheses is what placing that length alone gives, for
-    an occluded L silhouette, the same cut by the image border and a camera outline of an oblique bench."""
+    """The sizes share each direction's geometry (the outline in the rectangle's axes, its spans, where it
+    runs into a cut side): every length's (and width's) block of hypotheses is what placing that size alone
+    gives, for an occluded L silhouette, the same cut by the image border and a camera outline of an oblique
+    bench."""
     if view == "camera":
         bench = prism("bench", 0.0, 0.0, 0.4, "box", 1.5, 0.45, 0.45)
         outline = outline_of([bench], looking_at((0.0, 0.0), 3.0, 1.1), 1.5, 0.45, np.random.default_rng(3))
@@ -262,6 +263,16 @@ def test_each_length_is_placed_as_if_it_were_the_only_one(view: str):
         block = slice(i * DIRECTIONS, (i + 1) * DIRECTIONS)
         np.testing.assert_array_equal(costs[block], alone_costs)
         np.testing.assert_array_equal(centres[block], alone_centres)
+    widths = [0.85, 1.0, 1.15]  # sizes s = width index x lengths + length index
+    costs, centres = rect_hypotheses(outline, 1.5, 0.45, 0.3, 0.2, scales, 0.1, widths)
+    assert len(costs) == len(scales) * len(widths) * DIRECTIONS
+    for j, w in enumerate(widths):
+        for i, scale in enumerate(scales):
+            alone_costs, alone_centres = rect_hypotheses(outline, 1.5, 0.45 * w, 0.3, 0.2, [scale], 0.1)
+            block = slice((j * len(scales) + i) * DIRECTIONS, (j * len(scales) + i + 1) * DIRECTIONS)
+            # the same placement; the width multiple pays the penalty as a length multiple does
+            np.testing.assert_allclose(costs[block], alone_costs + 0.1 * abs(np.log(w)), rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(centres[block], alone_centres)
 
 
 def test_a_side_seen_within_the_tolerance_is_measured():

@@ -132,7 +132,8 @@ def _obs(t_s: float, h: FootprintHypotheses) -> ObjectObservation:
 def test_memory_promotes_and_refines_at_the_agreed_orientation(joint: bool, refine: bool):
     flags = [f"semantic.centre.joint_orientation={str(joint).lower()}",
              f"semantic.refine_positions={str(refine).lower()}"]
-    cfg = load_config(overrides=["semantic.mode=graphmap", "semantic.centre.length_scales=[1.0]", *flags])
+    cfg = load_config(overrides=["semantic.mode=graphmap", "semantic.centre.length_scales=[1.0]",
+                               "semantic.centre.width_scales=[1.0]", *flags])
     joint = joint and refine  # a refinement: frozen objects keep the mean of their promoting sightings
     mem = SemanticMemory(cfg.semantic)
     views = [two_way(3, i % 5 < 3) for i in range(30)]
@@ -186,6 +187,36 @@ def test_views_along_a_long_tv_agree_on_its_length():
     axis, length, width = free.rectangle()
     assert length == pytest.approx(1.4, abs=0.1) and width == 0.2
     assert abs(axis - (yaw - np.pi)) < np.radians(5)  # the axis' direction in [-pi/2, pi/2)
+
+
+def test_views_across_a_corner_tell_a_table_narrower_than_its_prior():
+    """The default world's 1.4 x 0.7 m tables (prior 1.5 x 0.85) seen while walking past their long side,
+    2 m from it, from beyond one end to beyond the other: placed with the prior's width from the face they
+    show, they sit (0.85 - 0.7) / 2 m too far behind it whatever the length. The views past the table's ends
+    see the end face across the corner, and the rectangle's width then decides how far its silhouette
+    reaches: with width multiples the sightings agree on the narrower rectangle (by more than the margin a
+    width other than the prior's needs) and its centre."""
+    truth = np.array([0.0, 0.0])
+    table = prism("dining table", *truth, 0.0, "box", 1.4, 0.7, 0.75)
+    centre_cfg = load_config().semantic.centre
+    rng = np.random.default_rng(5)
+    lengths = [1.5 * v for v in centre_cfg.length_scales]
+    fixed = JointFootprint(DIRECTIONS, 0.1, lengths, 0.85)
+    free = JointFootprint(DIRECTIONS, 0.1, lengths, 0.85, [0.85 * v for v in centre_cfg.width_scales])
+    for x in np.linspace(-4.0, 4.0, 17):
+        pose = np.array([x, -2.0, np.arctan2(2.0, -x)])
+        outline = outline_of([table], pose, 1.5, 0.85, rng)
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        for fp, widths in ((fixed, [1.0]), (free, centre_cfg.width_scales)):
+            cost, centres = rect_hypotheses(outline, 1.5, 0.85, centre_cfg.size_tolerance, float(pose[2]),
+                                            centre_cfg.length_scales, centre_cfg.length_penalty_m, widths)
+            fp.add(FootprintHypotheses(cost, centres @ np.array([[c, -s], [s, c]]).T + pose[:2]))
+    err_fixed = np.array(fixed.position()) - truth
+    err_free = np.array(free.position()) - truth
+    assert err_fixed[1] > 0.05  # behind the long face by about the width difference's half
+    assert np.hypot(*err_free) < 0.025
+    axis, length, width = free.rectangle()
+    assert width == pytest.approx(0.85 * 0.85) and abs(axis) < np.radians(5)
 
 
 def _bench_view(dy: float, hidden: bool) -> Outline:
@@ -250,3 +281,17 @@ def test_where_views_agree_on_the_centre_decides_between_equally_cheap_lengths()
         centre = np.tile(TRUE + [0.075 if i % 2 else -0.075, 0.0], (DIRECTIONS, 1))
         fixed.add(FootprintHypotheses(cost, centre))
     assert not fixed.spread.any() and fixed.direction() == 0
+
+
+@pytest.mark.parametrize(("views", "narrow"), [(10, False), (20, True)])
+def test_another_width_than_the_priors_must_win_the_vote_by_a_margin(views: int, narrow: bool):
+    """Every view fits a rectangle 0.8 x the prior's width 0.02 m better than the prior's: ten views (0.2
+    m summed, less than one view's full vote) keep the prior's width, twenty (0.4 m) take the narrower."""
+    fp = JointFootprint(DIRECTIONS, 0.1, (1.0,), 0.5, (0.4, 0.5))
+    for _ in range(views):
+        cost = np.full(2 * DIRECTIONS, 0.5)
+        cost[0], cost[DIRECTIONS] = 0.01, 0.03  # direction 0 at width 0.4 and at the prior's 0.5
+        fp.add(FootprintHypotheses(cost, np.tile(TRUE, (2 * DIRECTIONS, 1))))
+    assert fp.rectangle() == pytest.approx((0.0, 1.0, 0.4 if narrow else 0.5))
+    assert fp.direction() == (0 if narrow else DIRECTIONS)
+

@@ -314,11 +314,11 @@ def test_static_near_lists_confirmed_static_objects_within_the_radius():
     assert sorted(zip(names, xy.tolist())) == [("chair", [1.0, 0.0]), ("dining table", [0.0, 2.9])]
     assert np.isnan(rect).all()  # confirmed without sightings: no agreed footprint
     names, xy, rect = mem.static_near(50.0, 0.0, 3.0)
-    assert names == [] and xy.shape == (0, 2) and rect.shape == (0, 2)
+    assert names == [] and xy.shape == (0, 2) and rect.shape == (0, 3)
     mem.insert(ConfirmedObject(id=9, class_id="bench", x=20.0, y=0.0, yaw=0.0, confidence=0.8, hits=10,
                                first_seen_ns=0, last_seen_ns=0, footprint=Footprint(0.3, 1.65, 0.45)))
     names, _, rect = mem.static_near(20.0, 0.0, 1.0)
-    assert names == ["bench"] and rect.tolist() == [[0.3, 1.65]]  # its agreed footprint: yaw, length
+    assert names == ["bench"] and rect.tolist() == [[0.3, 1.65, 0.45]]  # its agreed footprint: yaw, size
 
 
 @pytest.mark.parametrize(("distinct", "apart", "objects"), [(True, 0.7, 2), (False, 0.7, 1), (True, 0.5, 1)])
@@ -428,3 +428,4 @@ def test_refining_a_frame_of_objects_at_once_is_each_objects_running_mean():
     # the grid followed them: a sighting at each object's refined place finds it
     last = [obs(9.0, x=float(x) + 0.75, y=float(y)) for x, y in got]
     assert mem.update(last).object_ids == tuple(range(1, 21))
+

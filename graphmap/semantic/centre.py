@@ -45,10 +45,10 @@ Per detection:
 Geometry is planar in base_link (x forward, y left), rays from the optical centre. Errors left: the prior
 size vs the true size on the hidden side (a 1.2 x 0.7 table with the 1.5 x 0.85 prior: up to 0.15 m; less
 on sides a silhouette measures), which sightings from several viewpoints average (the confirmed object's
-running mean, `memory`) and the lengths their sightings agree on (`rect_hypotheses` with `length_scales`,
-fused in `footprint`, where the views' agreement on the centre tells a shorter length: a rectangle shorter
-than the object is hardly penalised by one view); a single oblique view that fits the prior better turned
-by 90 deg, which the sightings' summed costs per direction overrule (`footprint`).
+running mean, `memory`) and the sizes their sightings agree on (`rect_hypotheses` with `length_scales` and
+`width_scales`, fused in `footprint`, where the views' agreement on the centre tells a shorter length: a
+rectangle shorter than the object is hardly penalised by one view); a single oblique view that fits the
+prior better turned by 90 deg, which the sightings' summed costs per direction overrule (`footprint`).
 The depth rows assume objects are roughly vertical prisms (furniture seen from a low camera).
 """
 
@@ -598,27 +598,30 @@ def _box_edge_point(outline: Outline) -> np.ndarray:
 
 def rect_hypotheses(outline: Outline, length: float, width: float, size_tolerance: float = 0.0,
                     yaw_offset: float = 0.0, length_scales: Sequence[float] = (1.0,),
-                    length_penalty_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                    length_penalty_m: float = 0.0, width_scales: Sequence[float] = (1.0,)
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """The prior rectangle placed against the outline for each of `DIRECTIONS` directions of its length
     axis, theta_k = k pi / DIRECTIONS - `yaw_offset` in base_link (k pi / DIRECTIONS in a frame rotated by
     `yaw_offset`, e.g. the map's with the base yaw: sightings from several viewpoints then share the
-    directions), and for each of `length_scales` x the prior's length (the fit cost plus `length_penalty_m`
-    x |log scale|, and as much per unit |log ratio| of a side measured within `size_tolerance`): (costs
-    (S * DIRECTIONS,) [m], centres (S * DIRECTIONS, 2) in base_link), hypothesis s * DIRECTIONS + k for
-    scale s and direction k. See the module doc."""
+    directions), and for each size: `length_scales` x the prior's length by `width_scales` x its width (the
+    fit cost plus `length_penalty_m` x (|log length scale| + |log width scale|), and as much per unit |log
+    ratio| of a side measured within `size_tolerance`): (costs (S * DIRECTIONS,) [m], centres (S *
+    DIRECTIONS, 2) in base_link), hypothesis s * DIRECTIONS + k for direction k and size s = width index x
+    len(length_scales) + length index. See the module doc."""
     left, right = outline.bearing_left, outline.bearing_right  # left > right (y left)
     pts = outline.points
     if outline.truncated_left != outline.truncated_right and outline.columns is not None:
         pts = np.vstack([pts, _box_edge_point(outline)])  # a camera outline stops at the box core
     tol = size_tolerance if outline.ends_seen else 0.0
-    scales = np.asarray(length_scales, float)
+    ws, ls = np.meshgrid(np.asarray(width_scales, float), np.asarray(length_scales, float), indexing="ij")
+    scales = np.stack([ls.ravel(), ws.ravel()], axis=1)  # (S, 2): s = width index x lengths + length index
     yaws = np.tile(np.pi * np.arange(DIRECTIONS) / DIRECTIONS - yaw_offset, len(scales))
-    ext = np.repeat(np.stack([scales * length, np.full(len(scales), width)], axis=1), DIRECTIONS, axis=0)
+    ext = np.repeat(scales * (length, width), DIRECTIONS, axis=0)
     costs, centres = _rect_costs(pts, outline.origin, yaws, ext, (left, right),
                                  (outline.truncated_left, outline.truncated_right), tol,
                                  (outline.reach_left, outline.reach_right), outline.border_sides,
                                  length_penalty_m)
-    return costs + length_penalty_m * np.repeat(np.abs(np.log(scales)), DIRECTIONS), centres
+    return costs + length_penalty_m * np.repeat(np.abs(np.log(scales)).sum(axis=1), DIRECTIONS), centres
 
 
 def rect_centre(outline: Outline, length: float, width: float, size_tolerance: float = 0.0) -> np.ndarray:

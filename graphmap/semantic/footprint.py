@@ -21,8 +21,13 @@ same spot, while at a wrong length the views placed from the end each sees land 
 the 1.5 m prior: views centred on its face and views placed from its unhidden end 0.14 m apart), and a
 view's cost alone does not tell the lengths apart where the box's edges are noisy. With the prior's length
 only the views of an object of another length disagree at every direction, which says nothing about the
-direction: no spread is counted. The agreed hypothesis is the object's published footprint (`rectangle`:
-the direction of its length axis, its length, the prior's width).
+direction: no spread is counted. With `centre.width_scales` the sizes are lengths x widths: placed from the
+long face it shows with the prior's width, a table narrower than the prior sits behind that face by half the
+difference (the default world's 1.4 x 0.7 m tables with the 1.5 x 0.85 prior: 0.075 m), while the views
+across its corners see the end face, which the narrower rectangle fits and where the views then agree (a width
+other than the prior's must win the vote by `WIDTH_MARGIN_M`: views of one side alone barely tell it). The
+agreed hypothesis is the object's published footprint (`rectangle`: the direction of its length axis, its
+length and width).
 """
 
 from __future__ import annotations
@@ -44,6 +49,11 @@ VOTE_CAP_M = 0.3
 # made that direction's mean, and the 25 good views that then agreed on it moved it little through the
 # 0.1 m Huber weights)
 FIT_M = 0.1
+# a width other than the prior's is taken only where the sightings' vote for it beats the prior width's best
+# by more than one sighting's full vote: a width is seen only across a corner, and a few views from one side
+# (office seed 9's bed, 11 views: 0.10 m summed; a door-side couch: 0.23 m) fit a narrower rectangle a few
+# mm better each, while a table seen across its corners votes by metres (the default world's: 2.9 m)
+WIDTH_MARGIN_M = VOTE_CAP_M
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -61,21 +71,24 @@ class FootprintHypotheses:
 
 class JointFootprint:
     """Summed (capped) fit-cost excesses, per-hypothesis Huber running means of the centres of an object's
-    sightings and (with several lengths) their spreads. Hypothesis h is the rectangle of length
-    `lengths[h // directions]` and `width` [m] with its length axis at theta = pi (h % directions) /
-    directions in the map."""
+    sightings and (with several sizes) their spreads. Hypothesis h is the rectangle of size s = h //
+    directions -- length `lengths[s % len(lengths)]` by width `widths[s // len(lengths)]` [m] (`widths`:
+    `(width,)` unless given), as `centre.rect_hypotheses` orders them -- with its length axis at theta = pi
+    (h % directions) / directions in the map."""
 
     def __init__(self, directions: int, huber_m: float, lengths: Sequence[float] = (1.0,),
-                 width: float = 1.0) -> None:
+                 width: float = 1.0, widths: Sequence[float] | None = None) -> None:
         self.huber_m = huber_m
         self.directions = directions
         self.lengths = tuple(float(v) for v in lengths)
-        self.width = float(width)
-        n = directions * len(self.lengths)
+        self.widths = (float(width),) if widths is None else tuple(float(v) for v in widths)
+        self.sizes = [(length, w) for w in self.widths for length in self.lengths]
+        self._prior_width = int(np.argmin(np.abs(np.asarray(self.widths) - float(width))))
+        n = directions * len(self.sizes)
         self.cost = np.zeros(n)
         self.xy = np.zeros((n, 2))
         self.weight = np.zeros(n)
-        # per hypothesis: the sightings' (capped) distances from the mean of those before them (free lengths)
+        # per hypothesis: the sightings' (capped) distances from the mean of those before them (free sizes)
         self.spread = np.zeros(n)
 
     def add(self, h: FootprintHypotheses, weight: float = 1.0) -> None:
@@ -89,15 +102,22 @@ class JointFootprint:
         fit = 1.0 / (1.0 + (excess / FIT_M) ** 2)  # a rectangle that fits the view badly places it badly
         counts = weight * fit
         first = self.weight == 0
-        if len(self.lengths) > 1:
+        if len(self.sizes) > 1:
             self.spread += counts * np.where(first, 0.0, np.minimum(r, VOTE_CAP_M))
         w = counts * np.where(first | (r <= self.huber_m), 1.0, self.huber_m / np.maximum(r, 1e-12))
         self.weight += w
         self.xy += (w / self.weight)[:, None] * d
 
     def direction(self) -> int:
-        """Index of the hypothesis of least summed cost and spread."""
-        return int(np.argmin(self.cost + self.spread))
+        """Index of the hypothesis of least summed cost and spread (of another width than the prior's only
+        by more than `WIDTH_MARGIN_M`)."""
+        total = self.cost + self.spread
+        best = int(np.argmin(total))
+        block = self.directions * len(self.lengths)  # the hypotheses of one width
+        if best // block == self._prior_width:
+            return best
+        at_prior = self._prior_width * block + int(np.argmin(total[self._prior_width * block:][:block]))
+        return best if total[best] < total[at_prior] - WIDTH_MARGIN_M else at_prior
 
     def position(self) -> tuple[float, float]:
         """The mean centre at the agreed hypothesis."""
@@ -110,7 +130,8 @@ class JointFootprint:
         h = self.direction()
         theta = np.pi * (h % self.directions) / self.directions
         yaw = (theta + 0.5 * np.pi) % np.pi - 0.5 * np.pi
-        return float(yaw), self.lengths[h // self.directions], self.width
+        length, width = self.sizes[h // self.directions]
+        return float(yaw), length, width
 
     def shift(self, dx: float, dy: float) -> None:
         """Move every hypothesis' mean with the object (re-anchoring after an optimisation; the directions

@@ -245,8 +245,8 @@ class SemanticMapper:
         names, near_map, near_rect = self.memory.static_near(base[0], base[1], reach)
         near_classes = np.array(names, dtype=object)
         near_yaw = near_rect[:, 0]
-        sizes = np.array([(cfg.prior(n).length if np.isnan(r[1]) else r[1], cfg.prior(n).width)
-                          for n, r in zip(names, near_rect)])
+        sizes = np.array([(cfg.prior(n).length, cfg.prior(n).width) if np.isnan(r[1]) else (r[1], r[2])
+                          for n, r in zip(names, near_rect)]).reshape(-1, 2)
         near_in_map = Neighbours.from_priors(near_map, sizes, near_yaw)  # and in base_link:
         near = Neighbours.from_priors((near_map - base_pose[:2]) @ rot, sizes, near_yaw - base_pose[2])
         cands = [cand for cand in self.memory.candidates
@@ -330,14 +330,15 @@ class SemanticMapper:
             hypotheses = None
             if elongated and cfg.centre.joint_orientation and len(outline.points) >= 3:
                 # lengths other than the prior's only count in the joint footprint, which refines objects
-                scales = cfg.placement_scales()
+                scales, widths = cfg.placement_scales(), cfg.placement_width_scales()
                 costs, centres = rect_hypotheses(outline, prior.length, prior.width,
                                                  cfg.centre.size_tolerance, float(base_pose[2]), scales,
-                                                 cfg.centre.length_penalty_m)
+                                                 cfg.centre.length_penalty_m, widths)
                 hypotheses = FootprintHypotheses(costs, centres @ rot.T + base_pose[:2])
-                # the sighting's own centre: its best placement at the prior's length (one view's length
-                # is ill-conditioned seen obliquely; the object's sightings agree on one, `footprint`)
-                unit = int(np.argmin(np.abs(np.asarray(scales) - 1.0)))
+                # the sighting's own centre: its best placement at the prior's size (one view's size is
+                # ill-conditioned seen obliquely; the object's sightings agree on one, `footprint`)
+                unit = (int(np.argmin(np.abs(np.asarray(widths) - 1.0))) * len(scales)
+                        + int(np.argmin(np.abs(np.asarray(scales) - 1.0))))
                 at_prior = slice(DIRECTIONS * unit, DIRECTIONS * (unit + 1))
                 centre_b = centres[at_prior][int(np.argmin(costs[at_prior]))]
             else:

@@ -685,8 +685,10 @@ class SemanticMemory:
             return None
         prior = self.cfg.prior(sightings[0].class_id)
         lengths = [prior.length * v for v in self.cfg.placement_scales()]
-        assert len(placed[0][0].cost) == DIRECTIONS * len(lengths), "placements: one per direction and length"
-        fp = JointFootprint(DIRECTIONS, self.cfg.refine_huber_m, lengths, prior.width)
+        widths = [prior.width * v for v in self.cfg.placement_width_scales()]
+        assert len(placed[0][0].cost) == DIRECTIONS * len(lengths) * len(widths), \
+            "placements: one per direction and size"
+        fp = JointFootprint(DIRECTIONS, self.cfg.refine_huber_m, lengths, prior.width, widths)
         for h, w in placed:
             fp.add(h, w)
         return fp
@@ -742,17 +744,17 @@ class SemanticMemory:
         return self.long_term.snapshot(self.long_term.slot_of[object_id])
 
     def static_near(self, x: float, y: float, radius_m: float) -> tuple[list[str], np.ndarray, np.ndarray]:
-        """Class names, (n, 2) map positions and (n, 2) agreed footprints (yaw in the map, length; NaN: none)
-        of the confirmed static objects within `radius_m` of (x, y) (one vectorised distance over the
-        columns)."""
+        """Class names, (n, 2) map positions and (n, 3) agreed footprints (yaw in the map, length, width;
+        NaN: none) of the confirmed static objects within `radius_m` of (x, y) (one vectorised distance
+        over the columns)."""
         lt = self.long_term
         n = lt.n
         ok = lt.alive[:n] & ((lt.x[:n] - x) ** 2 + (lt.y[:n] - y) ** 2 <= radius_m ** 2)
         slots = np.array([s for s in np.flatnonzero(ok).tolist() if s not in lt.dynamic_slots], dtype=np.int64)
         names = [lt.class_names[c] for c in lt.cls[slots].tolist()]
         shapes = [lt.footprint(s) for s in slots.tolist()]
-        rect = np.array([(np.nan, np.nan) if f is None else (f.yaw, f.length) for f in shapes], float)
-        return names, np.stack([lt.x[slots], lt.y[slots]], axis=1), rect.reshape(-1, 2)
+        rect = np.array([(np.nan,) * 3 if f is None else (f.yaw, f.length, f.width) for f in shapes], float)
+        return names, np.stack([lt.x[slots], lt.y[slots]], axis=1), rect.reshape(-1, 3)
 
     def objects(self) -> list[ConfirmedObject]:
         """Snapshots of all confirmed objects, by id (column-wise gather: ~3 us per object)."""

@@ -81,8 +81,8 @@ class Anchor:
 @dataclass(frozen=True, slots=True)
 class Footprint:
     """An elongated object's footprint rectangle in the map (graphmap mode): the direction of its length axis
-    `yaw` in [-pi/2, pi/2) [rad] and its `length` x `width` [m] -- the class prior's, at the length multiple
-    its sightings agree on (`centre.length_scales`)."""
+    `yaw` in [-pi/2, pi/2) [rad] and its `length` x `width` [m] -- the class prior's, at the length and width
+    multiples its sightings agree on (`centre.length_scales`, `centre.width_scales`)."""
 
     yaw: float
     length: float
