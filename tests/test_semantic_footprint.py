@@ -148,7 +148,12 @@ def test_memory_promotes_and_refines_at_the_agreed_orientation(joint: bool, refi
         mem.update([_obs(1.0 + 0.1 * i, h)])
     o = mem.get(oid)
     err = np.hypot(o.x - TRUE[0], o.y - TRUE[1])
-    assert (err < 1e-9) if joint else (err > 0.05)
+    if joint:
+        assert err < 1e-9
+    elif refine:  # the periodic refit over the sightings' own centres: the majority's spot (and since, the
+        assert 0 < err < 0.05  # running mean's pull of the last few)
+    else:
+        assert err > 0.05
     prior = cfg.semantic.prior("dining table")
     if joint:
         assert o.footprint is not None

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from graphmap.config import load_config
-from graphmap.semantic.memory import SemanticMemory, promotion_gate
+from graphmap.semantic.memory import SemanticMemory, promotion_gate, robust_location
 from graphmap.semantic.objects import (Anchor, ConfirmedObject, Footprint, ObjectObservation,
                                        objects_from_json, objects_to_json)
 
@@ -429,3 +429,39 @@ def test_refining_a_frame_of_objects_at_once_is_each_objects_running_mean():
     last = [obs(9.0, x=float(x) + 0.75, y=float(y)) for x, y in got]
     assert mem.update(last).object_ids == tuple(range(1, 21))
 
+
+@pytest.mark.parametrize("refine", [True, False])
+def test_an_object_promoted_from_a_wrong_cluster_moves_to_where_most_sightings_agree(refine: bool):
+    """Seven sightings on a first pass (under the 10-hit gate, kept: `revisit`), then three 0.45 m off on
+    a second (office seed 6's chair: views of the neighbouring table's corner, within the reuse radius):
+    the gate counts all ten hits and the object is promoted at this window's mean. Six more sightings on
+    the first spot: refined, the refit over all its sightings (every `REFIT_EVERY`) puts it there, where
+    the running mean alone would still lag; the paper's frozen objects stay."""
+    mem = memory("semantic.mode=graphmap", f"semantic.refine_positions={str(refine).lower()}")
+    assert not any(u.promoted for u in feed(mem, 7, 0.5, x=0.0))
+    updates = feed(mem, 3, 0.2, t0=5.0, x=0.45)
+    assert [len(u.promoted) for u in updates] == [0, 0, 1]
+    (o,) = mem.objects()
+    assert o.hits == 10 and (o.x, o.y) == pytest.approx((0.45, 0.0), abs=1e-9)
+    feed(mem, 5, 0.3, t0=5.5, x=0.0)
+    (o,) = mem.objects()
+    assert o.x > 0.1 if refine else o.x == pytest.approx(0.45)  # the running mean lags
+    feed(mem, 1, 0.0, t0=6.0, x=0.0)  # the 16th sighting: refitted
+    (o,) = mem.objects()
+    assert o.hits == 16 and (o.x, o.y) == pytest.approx((0.0 if refine else 0.45, 0.0), abs=1e-9)
+    if refine:  # re-anchored 1 m along x: its kept sightings move with it, the next refit keeps it there
+        mem.move(o.id, 1.0, 0.0)
+        feed(mem, 8, 0.5, t0=7.0, x=1.0)
+        (o,) = mem.objects()
+        assert (o.x, o.y) == pytest.approx((1.0, 0.0), abs=1e-9)
+
+
+def test_robust_location_ignores_a_minority_cluster_and_keeps_weights():
+    xs = np.r_[np.full(6, 1.0), np.full(4, 1.45)]
+    assert robust_location(xs, np.zeros(10), np.ones(10), 0.35) == pytest.approx((1.0, 0.0))
+    # weighted: the four count more than the six
+    w = np.r_[np.full(6, 0.1), np.ones(4)]
+    assert robust_location(xs, np.zeros(10), w, 0.35) == pytest.approx((1.45, 0.0))
+    # one cluster: its weighted mean
+    assert robust_location(np.array([0.0, 0.1]), np.array([0.0, 0.0]), np.array([1.0, 3.0]), 1.0) == \
+        pytest.approx((0.075, 0.0), abs=0.01)

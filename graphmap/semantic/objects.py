@@ -56,6 +56,8 @@ class Candidate:
     first_seen_ns: int
     last_seen_ns: int
     sightings: list[ObjectObservation] = field(default_factory=list)
+    # sightings that left the window (the latest `memory.EARLIER_KEPT`): earlier visits' views of the place
+    earlier: list[ObjectObservation] = field(default_factory=list)
     hits: int = 0
     score_sum: float = 0.0
     x: float = 0.0  # mean of `sightings`
