@@ -6,7 +6,8 @@ Seeds `SemanticMemory` with confirmed objects (uniform over a square at `--densi
 `--classes` classes) and times `SemanticMemory.update` per frame (15 Hz stamps). Scenarios: every
 observation re-sees an object (steady state); 25 % are new sightings that go to the short-term buffer
 (half of them new objects that get promoted, half one-off false positives that expire); all objects of
-one class (densest grid cells). For reference, a cKDTree rebuilt per frame; also the per-frame filters
+one class (densest grid cells); re-seen objects that keep their sightings (promoted from candidates
+10-200 hits ago: each sighting is kept, and the object refitted from them when due). For reference, a cKDTree rebuilt per frame; also the per-frame filters
 (cutoffs + near-duplicate suppression) and depth fusion of a 640x480 frame.
 Prints the median and 95th percentile wall ms per frame.
 """
@@ -30,14 +31,21 @@ from graphmap.semantic.projection import project_detections
 NS = 1_000_000_000
 
 
-def seeded_memory(n: int, n_classes: int, side_m: float, rng: np.random.Generator
+def seeded_memory(n: int, n_classes: int, side_m: float, rng: np.random.Generator, kept: bool = False
                   ) -> tuple[SemanticMemory, np.ndarray, np.ndarray]:
+    """`kept`: every object as if promoted from a candidate some time ago (10-200 hits, that many
+    sightings kept, refitted when due), else as restored from a map (10 hits, no kept sightings)."""
     mem = SemanticMemory(load_config().semantic)
     xy = rng.uniform(0.0, side_m, (n, 2))
     cls = rng.integers(0, n_classes, n)
+    hits = rng.integers(10, 201, n) if kept else np.full(n, 10)
     for i in range(n):
         mem.insert(ConfirmedObject(id=i + 1, class_id=f"c{cls[i]}", x=float(xy[i, 0]), y=float(xy[i, 1]),
-                                   yaw=0.0, confidence=0.8, hits=10, first_seen_ns=0, last_seen_ns=0))
+                                   yaw=0.0, confidence=0.8, hits=int(hits[i]), first_seen_ns=0, last_seen_ns=0))
+        if kept:
+            seen = ObjectObservation(0, f"c{cls[i]}", 0.8, float(xy[i, 0]), float(xy[i, 1]), 0.0, 2.0, 0.0,
+                                     (0.0, 0.0, 10.0, 10.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+            mem.long_term.keep_sightings(i + 1, [seen] * int(hits[i]))
     return mem, xy, cls
 
 
@@ -86,10 +94,12 @@ def main() -> None:
     side = float(np.sqrt(args.objects / args.density))
     print(f"{args.objects} objects ({args.classes} classes, {args.density}/m^2), {args.detections} "
           f"observations per frame, {args.frames} frames")
-    for name, n_classes, new_fraction in (("re-seen objects only", args.classes, 0.0),
-                                          ("25 % new (short-term buffer, promotions)", args.classes, 0.25),
-                                          ("one class (densest cells), 25 % new", 1, 0.25)):
-        mem, xy, cls = seeded_memory(args.objects, n_classes, side, rng)
+    for name, n_classes, new_fraction, kept in (
+            ("re-seen objects only", args.classes, 0.0, False),
+            ("25 % new (short-term buffer, promotions)", args.classes, 0.25, False),
+            ("one class (densest cells), 25 % new", 1, 0.25, False),
+            ("re-seen, sightings kept (10-200 hits, refits)", args.classes, 0.0, True)):
+        mem, xy, cls = seeded_memory(args.objects, n_classes, side, rng, kept)
         fr = frames(xy, cls, args.frames, args.detections, new_fraction, side, rng)
         time_ms(mem.update, fr[:200])  # warm-up
         n0 = len(mem.long_term)

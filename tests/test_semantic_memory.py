@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from graphmap.config import load_config
-from graphmap.semantic.memory import SemanticMemory, promotion_gate, robust_location
+from graphmap.semantic.history import SightingHistory, next_refit, refit_due, robust_location
+from graphmap.semantic.memory import SemanticMemory, promotion_gate
 from graphmap.semantic.objects import (Anchor, ConfirmedObject, Footprint, ObjectObservation,
                                        objects_from_json, objects_to_json)
 
@@ -465,3 +466,29 @@ def test_robust_location_ignores_a_minority_cluster_and_keeps_weights():
     # one cluster: its weighted mean
     assert robust_location(np.array([0.0, 0.1]), np.array([0.0, 0.0]), np.array([1.0, 3.0]), 1.0) == \
         pytest.approx((0.075, 0.0), abs=0.01)
+
+
+def test_refits_come_every_eight_hits_then_twice_per_doubling():
+    due = [h for h in range(1, 2048) if refit_due(h)]
+    assert [h for h in due if h <= 32] == [8, 16, 24, 32]
+    for k in range(5, 11):  # [32, 64), ..., [1024, 2048)
+        assert len([h for h in due if 2 ** k <= h < 2 ** (k + 1)]) == 2
+    assert all(next_refit(h) == next(d for d in due if d > h) for h in range(1, 1024))
+    history, added = SightingHistory([(0.0, 0.0, 1.0)] * 5), []
+    for n in range(6, 200):
+        if history.add(0.0, 0.0, 1.0):
+            added.append(n)
+    assert added == [d for d in due if d < 200]
+
+
+def test_a_sighting_history_keeps_the_latest_and_moves_with_its_object():
+    h = SightingHistory([(5.0, 0.0, 1.0)] * 3)
+    for _ in range(97):
+        h.add(5.0, 0.0, 1.0)
+    assert len(h) == 100 and h.location(0.35) == pytest.approx((5.0, 0.0))
+    for i in range(200):  # the ring keeps the latest 256: 56 at x = 5, 200 at x = 0
+        h.add(0.0, 0.01 * (i % 3 - 1), 1.0)
+    assert len(h) == 256 and h.location(0.35) == pytest.approx((0.0, 0.0), abs=2e-3)
+    h.shift(1.0, -0.5)  # the object was moved (re-anchored): its sightings with it
+    h.add(1.0, -0.5, 1.0)
+    assert h.location(0.35) == pytest.approx((1.0, -0.5), abs=2e-3)

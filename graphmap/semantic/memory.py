@@ -11,8 +11,8 @@ candidate passing `promotion_gate` is promoted to the long-term list. Candidates
 Graphmap-mode extensions (off in paper mode): `refine_positions` (Huber running mean of the sightings;
 a dynamic-class object follows its latest sighting instead), `revisit` (a candidate with enough hits is
 kept across visits and its earlier hits count towards the gate; refined, its sightings of every visit are
-kept, and every `REFIT_EVERY` sightings the object is placed where most of them agree, `robust_location`:
-the running mean alone cannot leave a wrong first cluster), `confusion_ratio` (class vote: a
+kept (`history.SightingHistory`) and now and then (`history.refit_due`) the object is placed where most
+of them agree: the running mean alone cannot leave a wrong first cluster), `confusion_ratio` (class vote: a
 candidate on top of a much better supported confirmed object of another class is not promoted),
 `footprint_merge` (a candidate closer than its class prior's width to a same-class confirmed object is merged
 into it: two footprints cannot overlap, so it is that object seen ~1 m off along its length),
@@ -51,13 +51,12 @@ from graphmap.config import Semantic
 from graphmap.semantic.centre import DIRECTIONS
 from graphmap.semantic.footprint import JointFootprint
 from graphmap.semantic.grid import RADIUS_TOL_M, ClassGrid
+from graphmap.semantic.history import SightingHistory
 from graphmap.semantic.objects import Anchor, Candidate, ConfirmedObject, Footprint, ObjectObservation
 
 NS = 1_000_000_000
 SCORE_TOL = 1e-9
 EARLIER_KEPT = 100  # a candidate's sightings kept after they leave the promotion window (earlier visits)
-HISTORY_KEPT = 256  # a refined object's latest sightings kept for its robust refit
-REFIT_EVERY = 8  # ... every this many sightings
 # Tukey's biweight cut-off (4.685 sigma) over Huber's width (1.345 sigma): ~3.5 x `refine_huber_m`
 ROBUST_SCALE = 3.5
 
@@ -81,29 +80,6 @@ def weighted_mean(xs: Sequence[float], ys: Sequence[float],
         return sum(xs) / len(xs), sum(ys) / len(ys)
     w = sum(weights)
     return (sum(wi * x for wi, x in zip(weights, xs)) / w, sum(wi * y for wi, y in zip(weights, ys)) / w)
-
-
-def robust_location(xs: np.ndarray, ys: np.ndarray, weights: np.ndarray, scale_m: float,
-                    iterations: int = 10) -> tuple[float, float]:
-    """Where most of the sightings agree: from the weighted coordinate-wise median, Tukey-biweight
-    iterations (sightings farther than `scale_m` count nothing), so a minority cluster -- views of a
-    neighbour's corner taken for the object -- neither places it nor pulls it."""
-    xs, ys, w = (np.asarray(v, float) for v in (xs, ys, weights))
-    x, y = _weighted_median(xs, w), _weighted_median(ys, w)
-    for _ in range(iterations):
-        u = np.minimum(((xs - x) ** 2 + (ys - y) ** 2) / scale_m ** 2, 1.0)
-        k = w * (1.0 - u) ** 2
-        total = float(k.sum())
-        if total <= 0:
-            break
-        x, y = float(k @ xs) / total, float(k @ ys) / total
-    return x, y
-
-
-def _weighted_median(v: np.ndarray, w: np.ndarray) -> float:
-    order = np.argsort(v, kind="stable")
-    cum = np.cumsum(w[order])
-    return float(v[order][np.searchsorted(cum, 0.5 * cum[-1])])
 
 
 def sighting_speed(stamps_ns: Sequence[int], xs: Sequence[float], ys: Sequence[float]) -> float | None:
@@ -197,10 +173,8 @@ class LongTermMemory:
         self.footprints: dict[int, JointFootprint] = {}  # slot -> joint orientation of an elongated object
         self.restored_footprints: dict[int, Footprint] = {}  # slot -> footprint of an object inserted as is
         self.dynamic_slots: set[int] = set()  # slots of dynamic-class objects (they follow their sightings)
-        # slot -> its sightings [x, y, weight] (the latest `HISTORY_KEPT`), less the offset its moves added
-        # since (`offsets`): refined static objects promoted from candidates are refitted from them
-        self.history: dict[int, list[tuple[float, float, float]]] = {}
-        self.offsets: dict[int, tuple[float, float]] = {}
+        # slot -> its kept sightings: refined static objects promoted from candidates are refitted from them
+        self.history: dict[int, SightingHistory] = {}
         self._alloc(64)
 
     def _alloc(self, cap: int) -> None:
@@ -321,26 +295,19 @@ class LongTermMemory:
     def keep_sightings(self, object_id: int, sightings: Sequence[ObjectObservation]) -> None:
         """Start an object's sighting history (its candidate's sightings)."""
         s = self.slot_of[object_id]
-        self.history[s] = [(o.x, o.y, o.weight) for o in sightings][-HISTORY_KEPT:]
-        self.offsets[s] = (0.0, 0.0)
+        self.history[s] = SightingHistory((o.x, o.y, o.weight) for o in sightings)
 
     def _add_to_history(self, slot_list: list[int], obs: Sequence[ObjectObservation]) -> None:
-        """Append the sightings of objects with a history; every `REFIT_EVERY` hits, place the object
-        where most of them agree (`robust_location`): the running mean cannot leave a wrong first cluster --
-        views of a neighbour's corner that promoted it -- when the right one comes later."""
+        """Keep the sightings of objects with a history; when a refit is due (`history.refit_due`), place it
+        where most of them agree: the running mean cannot leave a wrong first cluster -- views of a
+        neighbour's corner that promoted it -- when the right one comes later."""
         history = self.history
         for s, o in zip(slot_list, obs):
             h = history.get(s)
             if h is None:
                 continue
-            ox, oy = self.offsets[s]
-            h.append((o.x - ox, o.y - oy, o.weight))
-            if len(h) > HISTORY_KEPT:
-                del h[0]
-            if self.hits[s] % REFIT_EVERY == 0:
-                a = np.array(h)
-                x, y = robust_location(a[:, 0], a[:, 1], a[:, 2], ROBUST_SCALE * self.huber_m)
-                self.move_slot(s, x + ox, y + oy)
+            if h.add(o.x, o.y, o.weight):
+                self.move_slot(s, *h.location(ROBUST_SCALE * self.huber_m))
 
     def _refine(self, s: int, x: float, y: float, weight: float = 1.0,
                 o: ObjectObservation | None = None) -> None:
@@ -385,7 +352,6 @@ class LongTermMemory:
         self.footprints.pop(s, None)
         self.restored_footprints.pop(s, None)
         self.history.pop(s, None)
-        self.offsets.pop(s, None)
         self.removed[object_id] = reason
         return obj
 
@@ -799,9 +765,9 @@ class SemanticMemory:
         fp = lt.footprints.get(s)
         if fp is not None:
             fp.shift(x - float(lt.x[s]), y - float(lt.y[s]))
-        if s in lt.offsets:  # its sightings move with it
-            ox, oy = lt.offsets[s]
-            lt.offsets[s] = (ox + x - float(lt.x[s]), oy + y - float(lt.y[s]))
+        history = lt.history.get(s)
+        if history is not None:  # its sightings move with it
+            history.shift(x - float(lt.x[s]), y - float(lt.y[s]))
         lt.move_slot(s, x, y, yaw)
 
     def set_anchor(self, object_id: int, anchor: Anchor | None) -> None:
