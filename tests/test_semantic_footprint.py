@@ -300,3 +300,24 @@ def test_another_width_than_the_priors_must_win_the_vote_by_a_margin(views: int,
     assert fp.rectangle() == pytest.approx((0.0, 1.0, 0.4 if narrow else 0.5))
     assert fp.direction() == (0 if narrow else DIRECTIONS)
 
+
+
+def test_the_direction_and_length_are_agreed_at_the_priors_width_as_without_other_widths():
+    """Random views of three widths x two lengths: the direction and length agreed at the prior's width are
+    those of a footprint that knows the prior's width only (what its views fit at other widths, e.g. a
+    couch seen end-on fitting turned and narrower, cannot turn it); at that direction another width may
+    win by the margin."""
+    rng = np.random.default_rng(3)
+    lengths, widths, n = (1.0, 1.2), (0.4, 0.5, 0.6), 2 * DIRECTIONS
+    for trial in range(20):
+        every = JointFootprint(DIRECTIONS, 0.1, lengths, 0.5, widths)
+        prior_only = JointFootprint(DIRECTIONS, 0.1, lengths, 0.5)
+        for _ in range(12):
+            cost = rng.uniform(0.0, 0.6, 3 * n)
+            centre = TRUE + rng.normal(0.0, 0.2, (3 * n, 2))
+            every.add(FootprintHypotheses(cost, centre))
+            prior_only.add(FootprintHypotheses(cost[n:2 * n], centre[n:2 * n]))
+        agreed, alone = every.direction(), prior_only.direction()
+        assert agreed % DIRECTIONS == alone % DIRECTIONS
+        if agreed // n == 1:  # the prior's width: the same length too
+            assert agreed - n == alone

@@ -24,8 +24,10 @@ only the views of an object of another length disagree at every direction, which
 direction: no spread is counted. With `centre.width_scales` the sizes are lengths x widths: placed from the
 long face it shows with the prior's width, a table narrower than the prior sits behind that face by half the
 difference (the default world's 1.4 x 0.7 m tables with the 1.5 x 0.85 prior: 0.075 m), while the views
-across its corners see the end face, which the narrower rectangle fits and where the views then agree (a width
-other than the prior's must win the vote by `WIDTH_MARGIN_M`: views of one side alone barely tell it). The
+across its corners see the end face, which the narrower rectangle fits and where the views then agree. The
+direction is the one agreed at the prior's width; at it, a width other than the prior's must win the vote by
+`WIDTH_MARGIN_M` (views of one side alone barely tell it): a couch seen end-on past a wall's end, the wall
+taken for its front, fits turned and narrower, which its views from behind rule out at the prior's width. The
 agreed hypothesis is the object's published footprint (`rectangle`: the direction of its length axis, its
 length and width).
 """
@@ -85,7 +87,8 @@ class JointFootprint:
         self.sizes = [(length, w) for w in self.widths for length in self.lengths]
         self._prior_width = int(np.argmin(np.abs(np.asarray(self.widths) - float(width))))
         n = directions * len(self.sizes)
-        self.cost = np.zeros(n)
+        self.cost = np.zeros(n)  # excesses over each sighting's best of all sizes (which width)
+        self.block_cost = np.zeros(n)  # ... over its best of the same width (which direction and length)
         self.xy = np.zeros((n, 2))
         self.weight = np.zeros(n)
         # per hypothesis: the sightings' (capped) distances from the mean of those before them (free sizes)
@@ -95,8 +98,10 @@ class JointFootprint:
         """Fold in one sighting (its weight: how much of the object it saw)."""
         if weight <= 0:
             return
-        excess = h.cost - h.cost.min()
-        self.cost += weight * np.minimum(excess, VOTE_CAP_M)
+        self.cost += weight * np.minimum(h.cost - h.cost.min(), VOTE_CAP_M)
+        per_width = h.cost.reshape(len(self.widths), -1)
+        excess = (per_width - per_width.min(axis=1, keepdims=True)).ravel()
+        self.block_cost += weight * np.minimum(excess, VOTE_CAP_M)
         d = h.centre - self.xy
         r = np.hypot(d[:, 0], d[:, 1])
         fit = 1.0 / (1.0 + (excess / FIT_M) ** 2)  # a rectangle that fits the view badly places it badly
@@ -109,14 +114,15 @@ class JointFootprint:
         self.xy += (w / self.weight)[:, None] * d
 
     def direction(self) -> int:
-        """Index of the hypothesis of least summed cost and spread (of another width than the prior's only
-        by more than `WIDTH_MARGIN_M`)."""
-        total = self.cost + self.spread
-        best = int(np.argmin(total))
+        """Index of the hypothesis of least summed cost and spread at the prior's width; at its direction,
+        another width (and length) only where it does better by more than `WIDTH_MARGIN_M`: the views
+        across a corner tell a width, not which way the object lies."""
         block = self.directions * len(self.lengths)  # the hypotheses of one width
-        if best // block == self._prior_width:
-            return best
-        at_prior = self._prior_width * block + int(np.argmin(total[self._prior_width * block:][:block]))
+        start = self._prior_width * block
+        at_prior = start + int(np.argmin((self.block_cost + self.spread)[start:start + block]))
+        total = self.cost + self.spread
+        same_direction = total[at_prior % self.directions::self.directions]  # every size, that direction
+        best = int(np.argmin(same_direction)) * self.directions + at_prior % self.directions
         return best if total[best] < total[at_prior] - WIDTH_MARGIN_M else at_prior
 
     def position(self) -> tuple[float, float]:
