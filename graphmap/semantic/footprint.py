@@ -51,10 +51,11 @@ VOTE_CAP_M = 0.3
 # made that direction's mean, and the 25 good views that then agreed on it moved it little through the
 # 0.1 m Huber weights)
 FIT_M = 0.1
-# a width other than the prior's is taken only where the sightings' vote for it beats the prior width's best
-# by more than one sighting's full vote: a width is seen only across a corner, and a few views from one side
-# (office seed 9's bed, 11 views: 0.10 m summed; a door-side couch: 0.23 m) fit a narrower rectangle a few
-# mm better each, while a table seen across its corners votes by metres (the default world's: 2.9 m)
+# a width other than the prior's is taken (at the direction agreed at the prior's width) only where the
+# sightings' vote for it beats the prior width's best by more than one sighting's full vote: a width is seen
+# only across a corner, and a few views from one side (office seed 9's bed, 11 views: 0.10 m summed; a
+# door-side couch: 0.23 m) fit a narrower rectangle a few mm better each, while a table seen across its
+# corners votes by metres (the default world's: 2.9 m)
 WIDTH_MARGIN_M = VOTE_CAP_M
 
 

@@ -759,15 +759,13 @@ class SemanticMemory:
 
     def move(self, object_id: int, x: float, y: float, yaw: float | None = None) -> None:
         """Set a confirmed object's pose (e.g. re-derived from its anchor after a loop closure); its joint
-        footprint moves with it."""
+        footprint and its kept sightings move with it."""
         lt = self.long_term
         s = lt.slot_of[object_id]
-        fp = lt.footprints.get(s)
-        if fp is not None:
-            fp.shift(x - float(lt.x[s]), y - float(lt.y[s]))
-        history = lt.history.get(s)
-        if history is not None:  # its sightings move with it
-            history.shift(x - float(lt.x[s]), y - float(lt.y[s]))
+        dx, dy = x - float(lt.x[s]), y - float(lt.y[s])
+        for moved in (lt.footprints.get(s), lt.history.get(s)):
+            if moved is not None:
+                moved.shift(dx, dy)
         lt.move_slot(s, x, y, yaw)
 
     def set_anchor(self, object_id: int, anchor: Anchor | None) -> None:
