@@ -7,8 +7,9 @@ Seeds `SemanticMemory` with confirmed objects (uniform over a square at `--densi
 observation re-sees an object (steady state); 25 % are new sightings that go to the short-term buffer
 (half of them new objects that get promoted, half one-off false positives that expire); all objects of
 one class (densest grid cells); re-seen objects that keep their sightings (promoted from candidates
-10-200 hits ago: each sighting is kept, and the object refitted from them when due). For reference, a cKDTree rebuilt per frame; also the per-frame filters
-(cutoffs + near-duplicate suppression) and depth fusion of a 640x480 frame.
+10-200 hits ago: each sighting is kept, and the object refitted from them when due). For reference, a
+cKDTree rebuilt per frame; also the per-frame filters (cutoffs + near-duplicate suppression) and depth
+fusion of a 640x480 frame.
 Prints the median and 95th percentile wall ms per frame.
 """
 
@@ -41,7 +42,8 @@ def seeded_memory(n: int, n_classes: int, side_m: float, rng: np.random.Generato
     hits = rng.integers(10, 201, n) if kept else np.full(n, 10)
     for i in range(n):
         mem.insert(ConfirmedObject(id=i + 1, class_id=f"c{cls[i]}", x=float(xy[i, 0]), y=float(xy[i, 1]),
-                                   yaw=0.0, confidence=0.8, hits=int(hits[i]), first_seen_ns=0, last_seen_ns=0))
+                                   yaw=0.0, confidence=0.8, hits=int(hits[i]), first_seen_ns=0,
+                                   last_seen_ns=0))
         if kept:
             seen = ObjectObservation(0, f"c{cls[i]}", 0.8, float(xy[i, 0]), float(xy[i, 1]), 0.0, 2.0, 0.0,
                                      (0.0, 0.0, 10.0, 10.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))

@@ -2,8 +2,8 @@
 
 A confirmed object's running mean cannot leave the cluster it was promoted from: views of a neighbour's
 corner that reached the promotion gate first keep pulling it, however many right sightings follow. The
-object keeps its latest sightings (`SightingHistory`, a ring of at most `HISTORY_KEPT`) and is placed now
-and then (`refit_due`) where most of them agree (`robust_location`).
+object keeps its sightings (`SightingHistory`: the latest `HISTORY_KEPT` are read) and is placed now and
+then (`refit_due`) where most of them agree (`robust_location`).
 """
 
 from __future__ import annotations
