@@ -109,6 +109,31 @@ def test_candidate_expiry():
     assert c.hits == 1 and c.first_seen_ns == round(3.2 * NS)
 
 
+
+def test_candidates_expire_exactly_when_unseen_past_their_expiry_stamps_out_of_order():
+    """Expiry by a deadline queue (`ShortTermBuffer.expire` pops only what is due) drops, frame by frame,
+    exactly the candidates unseen for longer than their expiry: 1.5 s, or revisit's keep_s with 5 hits."""
+    mem = memory("semantic.revisit.enabled=true", "semantic.revisit.keep_s=4.0",
+                 "semantic.promotion.min_hits=50")
+    rng = np.random.default_rng(11)
+    spots = rng.uniform(0.0, 40.0, (12, 2))
+    dropped = 0
+    for f in range(600):
+        now = f / 15
+        frame = [obs(max(0.0, now - rng.uniform(0.0, 0.3)), x=float(x), y=float(y))  # stamps out of order
+                 for x, y in spots[rng.random(12) < 0.06]]
+        before = {id(c): c for c in mem.candidates}
+        up = mem.update(frame, stamp_ns=round(now * NS))
+        newest = max([o.stamp_ns for o in frame], default=0)
+        t = max(newest, round(now * NS))
+        due = [c for c in before.values()
+               if t - c.last_seen_ns > (4 * NS if c.hits >= 5 else round(1.5 * NS))]
+        assert up.expired == len(due)
+        assert not {id(c) for c in due} & {id(c) for c in mem.candidates}
+        dropped += up.expired
+    assert dropped > 20 and any(c.hits >= 5 for c in mem.candidates)
+
+
 def test_ids_are_stable_across_promotions_and_removals():
     mem = memory()
     feed(mem, 10, 1.0, x=0.0)

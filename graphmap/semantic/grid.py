@@ -61,20 +61,23 @@ class ClassGrid(Generic[T]):
                 radius_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Per query the nearest item within `radius_m`, else -1, and its squared distance (inf for none);
         items are indices into the points px, py. One dict lookup per query and a plain loop over its block
-        (a block holds a few items: cheaper than array calls at a frame's 20 queries)."""
-        get, empty, cm = self._blocks.get, (), self.cell_m
+        (cheaper than array calls at a frame's 20 queries, even at ten items a block)."""
+        get, empty, cm, floor = self._blocks.get, (), self.cell_m, math.floor
         xs, ys = np.asarray(x, float).tolist(), np.asarray(y, float).tolist()
         classes = np.asarray(cls_idx).tolist()
-        blocks = [get(block_key(c, qx, qy, cm), empty) for c, qx, qy in zip(classes, xs, ys)]
+        blocks = [get((c << _CLASS_SHIFT) + ((floor(qx / cm - 0.5) + _OFF) << _BITS)  # `block_key`, inlined
+                      + floor(qy / cm - 0.5) + _OFF, empty) for c, qx, qy in zip(classes, xs, ys)]
         items = list(chain.from_iterable(blocks))
-        item_x, item_y = px[items].tolist(), py[items].tolist()
+        at = np.array(items, dtype=np.int64)
+        item_x, item_y = px[at].tolist(), py[at].tolist()
         r2, inf = (radius_m + RADIUS_TOL_M) ** 2, math.inf
         best_items, best_d2 = [], []
         k = 0
         for block, qx, qy in zip(blocks, xs, ys):
             best, best_d = -1, r2
             for j in range(k, k + len(block)):
-                d2 = (item_x[j] - qx) ** 2 + (item_y[j] - qy) ** 2
+                dx, dy = item_x[j] - qx, item_y[j] - qy
+                d2 = dx * dx + dy * dy  # (products: faster than `** 2`, which goes through pow)
                 if d2 <= best_d:
                     best, best_d = items[j], d2
             k += len(block)

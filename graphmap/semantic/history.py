@@ -65,9 +65,9 @@ def robust_location(xs: np.ndarray, ys: np.ndarray, weights: np.ndarray, scale_m
 
 def weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
     """The value at which the cumulative weight of the sorted values reaches half."""
-    order = np.argsort(values, kind="stable")
-    cum = np.cumsum(weights[order])
-    return float(values[order[np.searchsorted(cum, 0.5 * cum[-1])]])
+    order = values.argsort(kind="stable")
+    cum = np.add.accumulate(weights[order])  # (array methods, a ufunc: np.* wrappers cost as much as 256 do)
+    return float(values[order[cum.searchsorted(0.5 * cum[-1])]])
 
 
 class SightingHistory:

@@ -40,6 +40,7 @@ Object state is kept column-wise in numpy arrays; `ConfirmedObject` snapshots ar
 
 from __future__ import annotations
 
+import heapq
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -103,15 +104,15 @@ _FX, _FY, _FYAW, _FSCORE, _FWEIGHT, _FRANGE, _FSPEED = range(7)  # columns of `L
 _FSEEN, _NFLOATS = slice(7, 10), 10
 
 
-def huber_step(rows: np.ndarray, x: np.ndarray, y: np.ndarray, weight: np.ndarray, huber_m: float) -> None:
-    """One sighting (x, y, weight) per object row (`LongTermMemory.floats` rows, updated in place) into its
-    Huber-weighted running mean: a sighting farther than `huber_m` pulls with weight huber / r."""
-    dx, dy = x - rows[:, _FX], y - rows[:, _FY]
-    w = weight * np.minimum(1.0, huber_m / np.maximum(np.hypot(dx, dy), 1e-12))
+def huber_step(rows: np.ndarray, xy: np.ndarray, weight: np.ndarray, huber_m: float) -> None:
+    """One sighting (`xy` (n, 2), weight) per object row (`LongTermMemory.floats` rows, updated in place)
+    into its Huber-weighted running mean: a sighting farther than `huber_m` pulls with weight huber / r."""
+    d = xy - rows[:, :2]
+    w = weight * np.minimum(1.0, huber_m / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12))
     rows[:, _FWEIGHT] += w
     a = w / rows[:, _FWEIGHT]
-    rows[:, _FX] += a * dx
-    rows[:, _FY] += a * dy
+    d *= a[:, None]
+    rows[:, :2] += d
 
 
 @dataclass(frozen=True, slots=True)
@@ -273,18 +274,18 @@ class LongTermMemory:
         if refine:
             before = rows[:, :2].copy()
         if refine and not special:
-            huber_step(rows, values[:, _X], values[:, _Y], values[:, _WEIGHT], self.huber_m)
+            huber_step(rows, values[:, :2], values[:, _WEIGHT], self.huber_m)
         elif refine:
             plain = np.ones(len(slot_list), dtype=bool)
             plain[special] = False
             part = rows[plain]
-            huber_step(part, values[plain, _X], values[plain, _Y], values[plain, _WEIGHT], self.huber_m)
+            huber_step(part, values[plain, :2], values[plain, _WEIGHT], self.huber_m)
             rows[plain] = part
         self.floats[slots] = rows
         if refine:  # objects refined into another cell are re-bucketed (cells as `ClassGrid.key` computes them)
             cell_m = self.grid.cell_m
-            moved = (np.floor(rows[:, :2] / cell_m) != np.floor(before / cell_m)).any(axis=1)
-            for i in np.flatnonzero(moved).tolist():
+            moved = np.floor(rows[:, :2] / cell_m) != np.floor(before / cell_m)
+            for i in (moved[:, 0] | moved[:, 1]).nonzero()[0].tolist():
                 self.move_slot(slot_list[i], float(rows[i, _FX]), float(rows[i, _FY]))
         for i in special:
             o = obs[i]
@@ -390,6 +391,10 @@ class ShortTermBuffer:
         self.grid: ClassGrid[Candidate] = ClassGrid(reuse_radius_m)
         self._where: dict[int, tuple[int, int]] = {}  # id(candidate) -> (class index, grid key)
         self._rivalled: set[int] = set()  # ids of candidates seen beside a confirmed object
+        # (stamp past which a candidate expires, start order, candidate) per start and update; an entry is
+        # stale once its candidate was updated or discarded since: `expire` pops only what is due
+        self._deadlines: list[tuple[int, int, Candidate]] = []
+        self._pushed = 0
 
     def __len__(self) -> int:
         return len(self._items)
@@ -413,15 +418,21 @@ class ShortTermBuffer:
             return max(self.keep_ns, self.expiry_ns)
         return self.expiry_ns
 
+    def _schedule(self, c: Candidate) -> None:
+        """Queue the stamp past which `c`, as it is now, expires."""
+        self._pushed += 1
+        heapq.heappush(self._deadlines, (c.last_seen_ns + self._expiry(c), self._pushed, c))
+
     def expire(self, now_ns: int) -> int:
         """Drop candidates not seen for longer than the expiry (revisit: the long expiry for candidates
         with enough hits); returns how many."""
-        short = self.expiry_ns  # the shortest expiry: only candidates past it are checked further
-        old = [c for c in self._items.values()
-               if now_ns - c.last_seen_ns > short and now_ns - c.last_seen_ns > self._expiry(c)]
-        for c in old:
-            self.discard(c)
-        return len(old)
+        heap, items, old = self._deadlines, self._items, 0
+        while heap and heap[0][0] < now_ns:
+            deadline, _, c = heapq.heappop(heap)
+            if items.get(id(c)) is c and c.last_seen_ns + self._expiry(c) == deadline:
+                self.discard(c)
+                old += 1
+        return old
 
     def nearest(self, cls_idx: int, o: ObjectObservation) -> Candidate | None:
         """The same-class candidate whose mean is nearest to `o`, if within the reuse radius."""
@@ -440,6 +451,7 @@ class ShortTermBuffer:
         key = self.grid.key(cls_idx, c.x, c.y)
         self.grid.insert(key, c)
         self._where[id(c)] = (cls_idx, key)
+        self._schedule(c)
         return c
 
     def update(self, c: Candidate, o: ObjectObservation) -> None:
@@ -461,6 +473,7 @@ class ShortTermBuffer:
             self.grid.remove(key, c)
             self.grid.insert(new, c)
             self._where[id(c)] = (cls_idx, new)
+        self._schedule(c)
 
     def discard(self, c: Candidate) -> None:
         """Remove a candidate (promoted, merged or expired)."""
@@ -500,6 +513,7 @@ class SemanticMemory:
                                           rv.min_hits_per_visit if rv.enabled else 0, round(rv.keep_s * NS))
         self._cls_idx: dict[str, int] = {}
         self._lengths = np.zeros(0)  # class index -> its size prior's length
+        self._lengths_sq = np.zeros(0)  # and its square
         self._dynamic = frozenset(cfg.dynamic_classes)
 
     def class_index(self, class_id: str) -> int:
@@ -508,6 +522,7 @@ class SemanticMemory:
             idx = self._cls_idx[class_id] = len(self._cls_idx)
             self.long_term.class_names.append(class_id)
             self._lengths = np.append(self._lengths, self.cfg.prior(class_id).length)
+            self._lengths_sq = self._lengths ** 2
         return idx
 
     def _class_indices(self, obs: Sequence[ObjectObservation]) -> np.ndarray:
@@ -534,19 +549,20 @@ class SemanticMemory:
             slots, rivals = self._distinct_in_frame(slots, cls, observations)
             aside = self._beyond_size(slots, cls, d2)
         hit = slots >= 0
-        ids = np.where(hit, lt.ids[np.maximum(slots, 0)], -1).tolist()
-        if hit.all():
+        n_hit = np.count_nonzero(hit)
+        if n_hit == len(observations):
             lt.seen_again(slots, observations, self.cfg.refine_positions, cols)
             self._keep_aside(aside, cls, observations)
-            return FrameUpdate(tuple(ids), (), expired)
-        if hit.any():
-            idx = np.flatnonzero(hit)
+            return FrameUpdate(tuple(lt.ids[slots].tolist()), (), expired)
+        ids = np.where(hit, lt.ids[slots], -1).tolist()  # (slot -1 reads the last row: not taken)
+        if n_hit:
+            idx = hit.nonzero()[0]
             lt.seen_again(slots[idx], [observations[i] for i in idx.tolist()], self.cfg.refine_positions,
                           cols.take(idx))
             self._keep_aside(aside, cls, observations)
         promoted: list[int] = []
         fresh_ids: list[int] = []  # objects promoted or merged into earlier in this frame
-        for i in np.flatnonzero(~hit).tolist():
+        for i in (~hit).nonzero()[0].tolist():
             o = observations[i]
             fresh = self._near_fresh(fresh_ids, int(cls[i]), o)
             if fresh is not None:
@@ -577,10 +593,11 @@ class SemanticMemory:
         than the class prior's length: observation index -> object id (maybe a second object the reuse radius
         cannot tell apart)."""
         lt = self.long_term
-        far = (d2 > self._lengths[cls] ** 2) & (slots >= 0)
-        if not far.any():
+        far = d2 > self._lengths_sq[cls]
+        far &= slots >= 0
+        if not np.count_nonzero(far):
             return {}
-        return {i: int(lt.ids[s]) for i, s in zip(np.flatnonzero(far).tolist(), slots[far].tolist())
+        return {i: int(lt.ids[s]) for i, s in zip(far.nonzero()[0].tolist(), slots[far].tolist())
                 if s not in lt.dynamic_slots}
 
     def _keep_aside(self, aside: dict[int, int], cls: np.ndarray, obs: Sequence[ObjectObservation]) -> None:
