@@ -302,6 +302,25 @@ def test_another_width_than_the_priors_must_win_the_vote_by_a_margin(views: int,
 
 
 
+def test_views_that_no_rectangle_fits_do_not_tell_the_width():
+    """Three views of a wall in front of the object (best fit 0.7 m: no rectangle is the object), each 0.15 m
+    less badly fitted by the narrower rectangle (0.45 m summed, over the margin), and two that fit every
+    width alike: the prior's width is kept; the same preference from views that fit takes the narrower."""
+    for fits in (False, True):
+        fp = JointFootprint(DIRECTIONS, 0.1, (1.0,), 0.5, (0.4, 0.5, 0.6))
+        base = 0.05 if fits else 0.7
+        for _ in range(3):
+            cost = np.full(3 * DIRECTIONS, base + 0.5)
+            cost[0], cost[DIRECTIONS], cost[2 * DIRECTIONS] = base, base + 0.15, base + 0.2
+            fp.add(FootprintHypotheses(cost, np.tile(TRUE, (3 * DIRECTIONS, 1))))
+        for _ in range(2):
+            cost = np.full(3 * DIRECTIONS, 0.5)
+            cost[::DIRECTIONS] = 0.02  # direction 0 at every width
+            fp.add(FootprintHypotheses(cost, np.tile(TRUE, (3 * DIRECTIONS, 1))))
+        assert fp.rectangle() == pytest.approx((0.0, 1.0, 0.4 if fits else 0.5))
+
+
+
 def test_the_direction_and_length_are_agreed_at_the_priors_width_as_without_other_widths():
     """Random views of three widths x two lengths: the direction and length agreed at the prior's width are
     those of a footprint that knows the prior's width only (what its views fit at other widths, e.g. a

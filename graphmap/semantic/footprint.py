@@ -27,8 +27,11 @@ difference (the default world's 1.4 x 0.7 m tables with the 1.5 x 0.85 prior: 0.
 across its corners see the end face, which the narrower rectangle fits and where the views then agree. The
 direction is the one agreed at the prior's width; at it, a width other than the prior's must win the vote by
 `WIDTH_MARGIN_M` (views of one side alone barely tell it): a couch seen end-on past a wall's end, the wall
-taken for its front, fits turned and narrower, which its views from behind rule out at the prior's width. The
-agreed hypothesis is the object's published footprint (`rectangle`: the direction of its length axis, its
+taken for its front, fits turned and narrower, which its views from behind rule out at the prior's width. A
+view that no rectangle fits within a full vote (`VOTE_CAP_M`) does not tell a width either: its outline is
+not the object's (office seed 9's bed, lower than the LiDAR plane, 6 cm from a wall: three views from the
+corridor outline the wall, which a narrower rectangle fits 0.10-0.14 m less badly each); it votes on the
+direction and length within each width. The agreed hypothesis is the object's published footprint (`rectangle`: the direction of its length axis, its
 length and width).
 """
 
@@ -99,10 +102,12 @@ class JointFootprint:
         """Fold in one sighting (its weight: how much of the object it saw)."""
         if weight <= 0:
             return
-        self.cost += weight * np.minimum(h.cost - h.cost.min(), VOTE_CAP_M)
         per_width = h.cost.reshape(len(self.widths), -1)
         excess = (per_width - per_width.min(axis=1, keepdims=True)).ravel()
         self.block_cost += weight * np.minimum(excess, VOTE_CAP_M)
+        best = h.cost.min()
+        # a view no rectangle fits within a full vote does not tell a width: it votes within each width alone
+        self.cost += weight * np.minimum(h.cost - best if best <= VOTE_CAP_M else excess, VOTE_CAP_M)
         d = h.centre - self.xy
         r = np.hypot(d[:, 0], d[:, 1])
         fit = 1.0 / (1.0 + (excess / FIT_M) ** 2)  # a rectangle that fits the view badly places it badly
