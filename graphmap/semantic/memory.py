@@ -391,8 +391,9 @@ class ShortTermBuffer:
         self.grid: ClassGrid[Candidate] = ClassGrid(reuse_radius_m)
         self._where: dict[int, tuple[int, int]] = {}  # id(candidate) -> (class index, grid key)
         self._rivalled: set[int] = set()  # ids of candidates seen beside a confirmed object
-        # (stamp past which a candidate expires, start order, candidate) per start and update; an entry is
-        # stale once its candidate was updated or discarded since: `expire` pops only what is due
+        # (stamp past which a candidate expired when queued, queue order, candidate), one per live candidate:
+        # a candidate's deadline only moves later (last seen, hits), so `expire` pops only the entries that
+        # are due and queues again those whose candidate was seen since
         self._deadlines: list[tuple[int, int, Candidate]] = []
         self._pushed = 0
 
@@ -418,20 +419,24 @@ class ShortTermBuffer:
             return max(self.keep_ns, self.expiry_ns)
         return self.expiry_ns
 
-    def _schedule(self, c: Candidate) -> None:
-        """Queue the stamp past which `c`, as it is now, expires."""
+    def _schedule(self, c: Candidate, deadline: int) -> None:
         self._pushed += 1
-        heapq.heappush(self._deadlines, (c.last_seen_ns + self._expiry(c), self._pushed, c))
+        heapq.heappush(self._deadlines, (deadline, self._pushed, c))
 
     def expire(self, now_ns: int) -> int:
         """Drop candidates not seen for longer than the expiry (revisit: the long expiry for candidates
         with enough hits); returns how many."""
         heap, items, old = self._deadlines, self._items, 0
         while heap and heap[0][0] < now_ns:
-            deadline, _, c = heapq.heappop(heap)
-            if items.get(id(c)) is c and c.last_seen_ns + self._expiry(c) == deadline:
+            c = heapq.heappop(heap)[2]
+            if items.get(id(c)) is not c:  # discarded since (promoted, merged)
+                continue
+            deadline = c.last_seen_ns + self._expiry(c)
+            if deadline < now_ns:
                 self.discard(c)
                 old += 1
+            else:
+                self._schedule(c, deadline)
         return old
 
     def nearest(self, cls_idx: int, o: ObjectObservation) -> Candidate | None:
@@ -451,7 +456,7 @@ class ShortTermBuffer:
         key = self.grid.key(cls_idx, c.x, c.y)
         self.grid.insert(key, c)
         self._where[id(c)] = (cls_idx, key)
-        self._schedule(c)
+        self._schedule(c, c.last_seen_ns + self._expiry(c))
         return c
 
     def update(self, c: Candidate, o: ObjectObservation) -> None:
@@ -473,7 +478,6 @@ class ShortTermBuffer:
             self.grid.remove(key, c)
             self.grid.insert(new, c)
             self._where[id(c)] = (cls_idx, new)
-        self._schedule(c)
 
     def discard(self, c: Candidate) -> None:
         """Remove a candidate (promoted, merged or expired)."""
