@@ -6,19 +6,19 @@ import pytest
 from graphmap.semantic.grid import ClassGrid
 
 
-def filled(radius: float, pts: np.ndarray, cls: np.ndarray) -> ClassGrid[int]:
-    g: ClassGrid[int] = ClassGrid(radius)
+def filled(radius: float, pts: np.ndarray, cls: np.ndarray, cells: int = 2) -> ClassGrid[int]:
+    g: ClassGrid[int] = ClassGrid(radius, cells)
     for i, (p, c) in enumerate(zip(pts, cls)):
         g.insert(g.key(int(c), float(p[0]), float(p[1])), i)
     return g
 
 
-@pytest.mark.parametrize("radius", [0.8, 0.25])
-def test_a_query_block_holds_every_item_within_the_radius(radius: float):
+@pytest.mark.parametrize(("radius", "cells"), [(0.8, 2), (0.25, 2), (0.8, 3), (0.25, 4)])
+def test_a_query_block_holds_every_item_within_the_radius(radius: float, cells: int):
     rng = np.random.default_rng(3)
     pts = rng.uniform(-30.0, 30.0, (3000, 2))
     cls = rng.integers(0, 2, 3000)
-    g = filled(radius, pts, cls)
+    g = filled(radius, pts, cls, cells)
     cell = g.cell_m
     # random queries, and queries on cell borders and half-cell lines (where the block changes)
     edges = np.stack(np.meshgrid(np.arange(-5, 5) * cell / 2, np.arange(-5, 5) * cell / 2), -1).reshape(-1, 2)
@@ -29,7 +29,8 @@ def test_a_query_block_holds_every_item_within_the_radius(radius: float):
         near = set(g.near(int(qc[i]), float(q[i, 0]), float(q[i, 1])))
         within = set(np.flatnonzero((d[i] <= radius) & (cls == qc[i])).tolist())
         assert within <= near, (q[i], within - near)
-        assert all(cls[j] == qc[i] and d[i, j] <= 4 * radius * np.sqrt(2) for j in near)
+        side = 2 * radius * cells / (cells - 1)  # a block's side: its items are within its diagonal
+        assert all(cls[j] == qc[i] and d[i, j] <= side * np.sqrt(2) + 1e-9 for j in near)
     slots, d2 = g.nearest(qc, q[:, 0], q[:, 1], pts[:, 0], pts[:, 1], radius)
     dd = np.where(cls[None, :] == qc[:, None], d, np.inf)
     want = np.where(dd.min(axis=1) <= radius, dd.argmin(axis=1), -1)

@@ -1,7 +1,9 @@
-"""Spatial hash for same-class nearest-neighbour search within a radius r: (class, cell) keys with cells of
-2 r. Every item is filed under the four 2x2 blocks of cells that contain its cell; the disc of radius r
-around a query lies in one block (the one whose centre is nearest the query), so a query is one dict
-lookup."""
+"""Spatial hash for same-class nearest-neighbour search within a radius r: (class, cell) keys, blocks of k x k
+cells with cells of 2 r / (k - 1). Every item is filed under the k^2 blocks that contain its cell; the disc of
+radius r around a query lies in one block (the one whose lower-left cell is floor(p / cell - (k - 1) / 2) on
+each axis), so a query is one dict lookup. A larger k files each item under more blocks (insert, remove and
+move cost k^2 list operations) and gives a query fewer items to compare: a block is (2 r k / (k - 1))^2, 16 r^2
+at k = 2, 9 r^2 at k = 3."""
 
 from __future__ import annotations
 
@@ -13,26 +15,22 @@ import numpy as np
 
 T = TypeVar("T")
 RADIUS_TOL_M = 1e-9
-_BITS = 21  # per cell axis: +-2^20 cells (+-1600 km at 1.6 m)
+_BITS = 21  # per cell axis: +-2^20 cells (+-800 km at 0.8 m)
 _OFF = 1 << (_BITS - 1)
 _CLASS_SHIFT = 2 * _BITS
-_BLOCKS_OF_CELL = (0, -1, -(1 << _BITS), -(1 << _BITS) - 1)  # blocks (keyed by their lower-left cell)
-
-
-def block_key(cls_idx: int, x: float, y: float, cell_m: float) -> int:
-    """Key of the 2x2 block of (class, cell)s holding the disc of radius cell_m / 2 around (x, y): the
-    block's lower-left cell is floor(p / cell_m - 1/2) on each axis."""
-    bx = math.floor(x / cell_m - 0.5) + _OFF
-    by = math.floor(y / cell_m - 0.5) + _OFF
-    return (cls_idx << _CLASS_SHIFT) + (bx << _BITS) + by
 
 
 class ClassGrid(Generic[T]):
-    """Spatial hash over (class, cell) with cell = twice the search radius: block key -> items of its 2x2
-    cells. A query is one lookup; insert, remove and move are O(1) (four lists each)."""
+    """Spatial hash over (class, cell): block key -> items of its k x k cells (`cells` = k). A query is one
+    lookup; insert, remove and move are O(1) (k^2 lists each)."""
 
-    def __init__(self, radius_m: float) -> None:
-        self.cell_m = 2.0 * (radius_m + RADIUS_TOL_M)
+    def __init__(self, radius_m: float, cells: int = 2) -> None:
+        if cells < 2:
+            raise ValueError(f"a block needs at least 2 cells a side, got {cells}")
+        self.cell_m = 2.0 * (radius_m + RADIUS_TOL_M) / (cells - 1)
+        self._lower = 0.5 * (cells - 1)  # a query's block: lower-left cell floor(p / cell_m - _lower)
+        # the blocks (keyed by their lower-left cell) that hold a cell: those up to k - 1 cells below and left
+        self._blocks_of_cell = tuple(-(i << _BITS) - j for i in range(cells) for j in range(cells))
         self._blocks: dict[int, list[T]] = {}
 
     def key(self, cls_idx: int, x: float, y: float) -> int:
@@ -40,33 +38,39 @@ class ClassGrid(Generic[T]):
         ix, iy = math.floor(x / self.cell_m) + _OFF, math.floor(y / self.cell_m) + _OFF
         return (cls_idx << _CLASS_SHIFT) + (ix << _BITS) + iy
 
+    def block_key(self, cls_idx: int, x: float, y: float) -> int:
+        """Key of the block holding the disc of the search radius around (x, y)."""
+        bx = math.floor(x / self.cell_m - self._lower) + _OFF
+        by = math.floor(y / self.cell_m - self._lower) + _OFF
+        return (cls_idx << _CLASS_SHIFT) + (bx << _BITS) + by
+
     def insert(self, key: int, item: T) -> None:
         blocks = self._blocks
-        for d in _BLOCKS_OF_CELL:
+        for d in self._blocks_of_cell:
             blocks.setdefault(key + d, []).append(item)
 
     def remove(self, key: int, item: T) -> None:
         blocks = self._blocks
-        for d in _BLOCKS_OF_CELL:
+        for d in self._blocks_of_cell:
             block = blocks[key + d]
             block.remove(item)
             if not block:
                 del blocks[key + d]
 
     def near(self, cls_idx: int, x: float, y: float) -> list[T]:
-        """Items in the 2x2 cells around one point (do not modify the list)."""
-        return self._blocks.get(block_key(cls_idx, x, y, self.cell_m), [])
+        """Items in the block of cells around one point (do not modify the list)."""
+        return self._blocks.get(self.block_key(cls_idx, x, y), [])
 
     def nearest(self, cls_idx: np.ndarray, x: np.ndarray, y: np.ndarray, px: np.ndarray, py: np.ndarray,
                 radius_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Per query the nearest item within `radius_m`, else -1, and its squared distance (inf for none);
         items are indices into the points px, py. One dict lookup per query and a plain loop over its block
         (cheaper than array calls at a frame's 20 queries, even at ten items a block)."""
-        get, empty, cm, floor = self._blocks.get, (), self.cell_m, math.floor
+        get, empty, cm, lo, floor = self._blocks.get, (), self.cell_m, self._lower, math.floor
         xs, ys = np.asarray(x, float).tolist(), np.asarray(y, float).tolist()
         classes = np.asarray(cls_idx).tolist()
-        blocks = [get((c << _CLASS_SHIFT) + ((floor(qx / cm - 0.5) + _OFF) << _BITS)  # `block_key`, inlined
-                      + floor(qy / cm - 0.5) + _OFF, empty) for c, qx, qy in zip(classes, xs, ys)]
+        blocks = [get((c << _CLASS_SHIFT) + ((floor(qx / cm - lo) + _OFF) << _BITS)  # `block_key`, inlined
+                      + floor(qy / cm - lo) + _OFF, empty) for c, qx, qy in zip(classes, xs, ys)]
         items = list(chain.from_iterable(blocks))
         at = np.array(items, dtype=np.int64)
         item_x, item_y = px[at].tolist(), py[at].tolist()

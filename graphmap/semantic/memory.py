@@ -164,7 +164,9 @@ class LongTermMemory:
     def __init__(self, reuse_radius_m: float, huber_m: float) -> None:
         self.radius_m = reuse_radius_m
         self.huber_m = huber_m
-        self.grid: ClassGrid[int] = ClassGrid(reuse_radius_m)
+        # 3 x 3 blocks: a query compares 9 r^2 of objects, not 16 r^2 (objects are queried far more often than
+        # filed; the candidates' grid, filed and dropped all the time, keeps 2 x 2)
+        self.grid: ClassGrid[int] = ClassGrid(reuse_radius_m, cells=3)
         self.n = 0
         self.next_id = 1
         self.slot_of: dict[int, int] = {}
