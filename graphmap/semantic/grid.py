@@ -1,9 +1,9 @@
-"""Spatial hash for same-class nearest-neighbour search within a radius r: (class, cell) keys, blocks of k x k
-cells with cells of 2 r / (k - 1). Every item is filed under the k^2 blocks that contain its cell; the disc of
-radius r around a query lies in one block (the one whose lower-left cell is floor(p / cell - (k - 1) / 2) on
-each axis), so a query is one dict lookup. A larger k files each item under more blocks (insert, remove and
-move cost k^2 list operations) and gives a query fewer items to compare: a block is (2 r k / (k - 1))^2, 16 r^2
-at k = 2, 9 r^2 at k = 3."""
+"""Spatial hash for same-class nearest-neighbour search within a radius r: (class, cell) keys, blocks of
+k x k cells with cells of 2 r / (k - 1). Every item is filed under the k^2 blocks that contain its cell; the
+disc of radius r around a query lies in one block (the one whose lower-left cell is floor(p / cell - (k - 1)
+/ 2) on each axis), so a query is one dict lookup. A larger k files each item under more blocks (insert,
+remove and move cost k^2 list operations) and gives a query fewer items to compare: a block is (2 r k / (k -
+1))^2, 16 r^2 at k = 2, 9 r^2 at k = 3."""
 
 from __future__ import annotations
 
