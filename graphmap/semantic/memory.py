@@ -568,9 +568,10 @@ class SemanticMemory:
             self._keep_aside(aside, cls, observations)
         promoted: list[int] = []
         fresh_ids: list[int] = []  # objects promoted or merged into earlier in this frame
+        min_hits = self.cfg.promotion.min_hits  # fewer hits, all told: not promotable (`_promotable`)
         for i in (~hit).nonzero()[0].tolist():
             o = observations[i]
-            fresh = self._near_fresh(fresh_ids, int(cls[i]), o)
+            fresh = self._near_fresh(fresh_ids, int(cls[i]), o) if fresh_ids else None
             if fresh is not None:
                 lt.seen_again(np.array([fresh]), [o], self.cfg.refine_positions)
                 ids[i] = int(lt.ids[fresh])
@@ -584,7 +585,8 @@ class SemanticMemory:
                 self.short_term.update(c, o)
             if i in rivals:
                 self.short_term.seen_beside(c, rivals[i])
-            if self._promotable(c) and not self._confused(c) and c.aside_from in c.distinct_from | {None}:
+            if (c.hits >= min_hits and self._promotable(c) and not self._confused(c)
+                    and c.aside_from in c.distinct_from | {None}):
                 merged = self._merge_into_confirmed(c)
                 if merged is not None:
                     ids[i] = merged
