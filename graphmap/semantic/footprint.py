@@ -31,8 +31,8 @@ taken for its front, fits turned and narrower, which its views from behind rule 
 view that no rectangle fits within a full vote (`VOTE_CAP_M`) does not tell a width either: its outline is
 not the object's (office seed 9's bed, lower than the LiDAR plane, 6 cm from a wall: three views from the
 corridor outline the wall, which a narrower rectangle fits 0.10-0.14 m less badly each); it votes on the
-direction and length within each width. The agreed hypothesis is the object's published footprint (`rectangle`: the direction of its length axis, its
-length and width).
+direction and length within each width. The agreed hypothesis is the object's published footprint
+(`rectangle`: the direction of its length axis, its length and width).
 """
 
 from __future__ import annotations

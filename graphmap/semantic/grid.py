@@ -66,11 +66,10 @@ class ClassGrid(Generic[T]):
         """Per query the nearest item within `radius_m`, else -1, and its squared distance (inf for none);
         items are indices into the points px, py. One dict lookup per query and a plain loop over its block
         (cheaper than array calls at a frame's 20 queries, even at ten items a block)."""
-        get, empty, cm, lo, floor = self._blocks.get, (), self.cell_m, self._lower, math.floor
+        get, empty, key = self._blocks.get, (), self.block_key
         xs, ys = np.asarray(x, float).tolist(), np.asarray(y, float).tolist()
         classes = np.asarray(cls_idx).tolist()
-        blocks = [get((c << _CLASS_SHIFT) + ((floor(qx / cm - lo) + _OFF) << _BITS)  # `block_key`, inlined
-                      + floor(qy / cm - lo) + _OFF, empty) for c, qx, qy in zip(classes, xs, ys)]
+        blocks = [get(key(c, qx, qy), empty) for c, qx, qy in zip(classes, xs, ys)]
         items = list(chain.from_iterable(blocks))
         at = np.array(items, dtype=np.int64)
         item_x, item_y = px[at].tolist(), py[at].tolist()

@@ -66,7 +66,7 @@ def robust_location(xs: np.ndarray, ys: np.ndarray, weights: np.ndarray, scale_m
 def weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
     """The value at which the cumulative weight of the sorted values reaches half."""
     order = values.argsort(kind="stable")
-    cum = np.add.accumulate(weights[order])  # (array methods, a ufunc: np.* wrappers cost as much as 256 do)
+    cum = np.add.accumulate(weights[order])  # (not np.argsort, np.cumsum: their wrappers cost as much)
     return float(values[order[cum.searchsorted(0.5 * cum[-1])]])
 
 

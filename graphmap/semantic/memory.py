@@ -393,11 +393,10 @@ class ShortTermBuffer:
         self.grid: ClassGrid[Candidate] = ClassGrid(reuse_radius_m)
         self._where: dict[int, tuple[int, int]] = {}  # id(candidate) -> (class index, grid key)
         self._rivalled: set[int] = set()  # ids of candidates seen beside a confirmed object
-        # (stamp past which a candidate expired when queued, queue order, candidate), one per live candidate:
-        # a candidate's deadline only moves later (last seen, hits), so `expire` pops only the entries that
-        # are due and queues again those whose candidate was seen since
+        # (stamp past which a candidate expired when queued, id, candidate), one per live candidate: a
+        # candidate's deadline only moves later (last seen, hits), so `expire` pops only the entries that are
+        # due and queues again those whose candidate was seen since
         self._deadlines: list[tuple[int, int, Candidate]] = []
-        self._pushed = 0
 
     def __len__(self) -> int:
         return len(self._items)
@@ -421,10 +420,6 @@ class ShortTermBuffer:
             return max(self.keep_ns, self.expiry_ns)
         return self.expiry_ns
 
-    def _schedule(self, c: Candidate, deadline: int) -> None:
-        self._pushed += 1
-        heapq.heappush(self._deadlines, (deadline, self._pushed, c))
-
     def expire(self, now_ns: int) -> int:
         """Drop candidates not seen for longer than the expiry (revisit: the long expiry for candidates
         with enough hits); returns how many."""
@@ -438,7 +433,7 @@ class ShortTermBuffer:
                 self.discard(c)
                 old += 1
             else:
-                self._schedule(c, deadline)
+                heapq.heappush(heap, (deadline, id(c), c))
         return old
 
     def nearest(self, cls_idx: int, o: ObjectObservation) -> Candidate | None:
@@ -458,7 +453,7 @@ class ShortTermBuffer:
         key = self.grid.key(cls_idx, c.x, c.y)
         self.grid.insert(key, c)
         self._where[id(c)] = (cls_idx, key)
-        self._schedule(c, c.last_seen_ns + self._expiry(c))
+        heapq.heappush(self._deadlines, (c.last_seen_ns + self._expiry(c), id(c), c))
         return c
 
     def update(self, c: Candidate, o: ObjectObservation) -> None:
@@ -519,7 +514,6 @@ class SemanticMemory:
                                           rv.min_hits_per_visit if rv.enabled else 0, round(rv.keep_s * NS))
         self._cls_idx: dict[str, int] = {}
         self._lengths = np.zeros(0)  # class index -> its size prior's length
-        self._lengths_sq = np.zeros(0)  # and its square
         self._dynamic = frozenset(cfg.dynamic_classes)
 
     def class_index(self, class_id: str) -> int:
@@ -528,7 +522,6 @@ class SemanticMemory:
             idx = self._cls_idx[class_id] = len(self._cls_idx)
             self.long_term.class_names.append(class_id)
             self._lengths = np.append(self._lengths, self.cfg.prior(class_id).length)
-            self._lengths_sq = self._lengths ** 2
         return idx
 
     def _class_indices(self, obs: Sequence[ObjectObservation]) -> np.ndarray:
@@ -568,7 +561,6 @@ class SemanticMemory:
             self._keep_aside(aside, cls, observations)
         promoted: list[int] = []
         fresh_ids: list[int] = []  # objects promoted or merged into earlier in this frame
-        min_hits = self.cfg.promotion.min_hits  # fewer hits, all told: not promotable (`_promotable`)
         for i in (~hit).nonzero()[0].tolist():
             o = observations[i]
             fresh = self._near_fresh(fresh_ids, int(cls[i]), o) if fresh_ids else None
@@ -585,8 +577,7 @@ class SemanticMemory:
                 self.short_term.update(c, o)
             if i in rivals:
                 self.short_term.seen_beside(c, rivals[i])
-            if (c.hits >= min_hits and self._promotable(c) and not self._confused(c)
-                    and c.aside_from in c.distinct_from | {None}):
+            if self._promotable(c) and not self._confused(c) and c.aside_from in c.distinct_from | {None}:
                 merged = self._merge_into_confirmed(c)
                 if merged is not None:
                     ids[i] = merged
@@ -601,7 +592,7 @@ class SemanticMemory:
         than the class prior's length: observation index -> object id (maybe a second object the reuse radius
         cannot tell apart)."""
         lt = self.long_term
-        far = d2 > self._lengths_sq[cls]
+        far = d2 > self._lengths[cls] ** 2
         far &= slots >= 0
         if not np.count_nonzero(far):
             return {}
@@ -661,6 +652,8 @@ class SemanticMemory:
 
     def _promotable(self, c: Candidate) -> bool:
         p, rv = self.cfg.promotion, self.cfg.revisit
+        if c.hits < p.min_hits:  # fewer hits, all told: neither gate can pass
+            return False
         if len(c.sightings) < p.min_hits:
             # revisit: the hits of earlier visits count (all sightings of this visit must agree)
             if not (rv.enabled and c.hits >= p.min_hits and len(c.sightings) >= rv.min_hits_this_visit
