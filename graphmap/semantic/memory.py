@@ -656,7 +656,7 @@ class SemanticMemory:
             return False
         if len(c.sightings) < p.min_hits:
             # revisit: the hits of earlier visits count (all sightings of this visit must agree)
-            if not (rv.enabled and c.hits >= p.min_hits and len(c.sightings) >= rv.min_hits_this_visit
+            if not (rv.enabled and len(c.sightings) >= rv.min_hits_this_visit
                     and c.score_sum / c.hits >= p.min_mean_score - SCORE_TOL):
                 return False
             min_hits = 1
