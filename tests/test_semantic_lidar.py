@@ -8,7 +8,8 @@ import pytest
 
 from graphmap.records import Scan
 from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, convex_part, depth_sigma,
-                                     fuse_ranges, lidar_scale, returns_at, silhouette_ends)
+                                     fuse_ranges, lidar_scale, returns_at, seed_surfaces, seen_past_end,
+                                     silhouette_ends)
 
 N = 360
 
@@ -109,6 +110,22 @@ def test_silhouette_ends_tell_background_occluder_and_open_ends_apart():
     wall = np.full(N, 3.0)  # a continuous surface: the cluster stops at max_beams, its ends are unknown
     idx = beam_cluster(scan(wall), np.array([beam(0.0)]), max_beams=5)
     assert {e.kind for e in silhouette_ends(scan(wall), idx)} == {"open"}
+
+
+def test_seeds_on_an_object_and_the_wall_past_its_end_are_two_surfaces():
+    """Seeds on an object's face (3 m) and on the wall 0.3 m behind it, seen past its right end: two
+    surfaces; the wall is seen past the object's end, not the object past the wall's."""
+    r = np.full(N, 9.0)
+    obj = [beam(a) for a in np.deg2rad(np.arange(-2, 9))]
+    wall = [beam(a) for a in np.deg2rad(np.arange(-20, -2))]
+    r[obj], r[wall] = 3.0, 3.3
+    surfaces = seed_surfaces(scan(r), np.array(obj[:4] + wall[-3:]))
+    assert sorted(map(set, (s.tolist() for s in surfaces)), key=len) == [set(obj), set(wall)]
+    face, behind = sorted(surfaces, key=len)
+    assert seen_past_end(scan(r), behind, face) and not seen_past_end(scan(r), face, behind)
+    assert len(seed_surfaces(scan(r), np.array(obj[:4]))) == 1
+    r[wall] = 3.1  # within the jump gate: one surface (a face and what it touches are not told apart here)
+    assert len(seed_surfaces(scan(r), np.array(obj[:4] + wall[-3:]))) == 1
 
 
 def test_an_occluders_shadow_goes_on_past_a_dropout_on_it():

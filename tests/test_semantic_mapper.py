@@ -199,30 +199,63 @@ def test_border_cut_couch_counts_as_a_partial_view():
     assert alone.stats.partial_views == 14 and np.hypot(obj.x - couch.x, obj.y - couch.y) < 0.06
 
 
+def _fixed_view_with_scan(obj, walls: np.ndarray, pose: np.ndarray, frames: int = 12, lidar=None,
+                          box=None) -> tuple[SemanticMapper, list]:
+    """`frames` frames of one object seen from a fixed pose, with the LiDAR scan of the world (`box`: maps
+    each frame's detection to the one given to the mapper); returns the mapper and the detections given."""
+    from graphmap.records import Detections, Scan
+    from graphmap.sim.sensors import LidarModel, laser_ranges_clean
+    from graphmap.sim.world import World
+
+    lidar = LidarModel() if lidar is None else lidar
+    ranges = laser_ranges_clean(World("t", walls, (obj,), np.zeros((2, 2))), pose, 0.45, 0.0, lidar)
+    mapper, given = SemanticMapper(load_config().semantic), []
+    for i in range(frames):
+        stamp = round(i / 15 * NS)
+        dets, depth, info = camera_frame([obj], pose, stamp, walls=walls)
+        if box is not None:
+            dets = Detections(dets.topic, dets.stamp_ns, dets.frame_id,
+                              tuple(box(d) for d in dets.detections))
+        given.append((dets.detections[0], info))
+        scan = Scan("/scan", stamp, "laser", lidar.angle_min, lidar.angle_increment, lidar.range_min,
+                    lidar.range_max, ranges.astype(np.float32))
+        mapper.add_frame(dets, depth, info, t_base_optical(), pose, 0, np.zeros(3), (scan, np.zeros(3)))
+    return mapper, given
+
+
 def test_border_cut_couch_against_a_wall_is_placed_from_its_silhouette_cut_at_the_box_edge():
     """A couch whose far end touches a wall, cut by the right image border: its LiDAR silhouette runs on
     along the wall past the box's uncut (left) edge. Cut there, it places the couch (before, the
     silhouette was longer than the couch and the view a partial one)."""
-    from graphmap.records import Scan
-    from graphmap.sim.sensors import LidarModel, laser_ranges_clean
-    from graphmap.sim.world import World
-
     couch = prism("couch", 3.0, -1.03, 0.0, "box", 2.0, 0.9, 0.9)
     walls = np.array([[[4.02, -1.5], [4.02, 6.0]]])
-    lidar = LidarModel()
-    pose = np.array([0.0, 0.0, 0.3])
-    ranges = laser_ranges_clean(World("t", walls, (couch,), np.zeros((2, 2))), pose, 0.45, 0.0, lidar)
-    mapper = SemanticMapper(load_config().semantic)
-    for i in range(12):
-        stamp = round(i / 15 * NS)
-        dets, depth, info = camera_frame([couch], pose, stamp, walls=walls)
-        assert dets.detections[0].cx + dets.detections[0].w / 2 >= info.width - 2  # cut on the right
-        scan = Scan("/scan", stamp, "laser", lidar.angle_min, lidar.angle_increment, lidar.range_min,
-                    lidar.range_max, ranges.astype(np.float32))
-        mapper.add_frame(dets, depth, info, t_base_optical(), pose, 0, np.zeros(3), (scan, np.zeros(3)))
+    mapper, given = _fixed_view_with_scan(couch, walls, np.array([0.0, 0.0, 0.3]))
+    assert all(d.cx + d.w / 2 >= info.width - 2 for d, info in given)  # cut on the right
     assert mapper.stats.lidar_silhouettes == 12 and mapper.stats.partial_views == 0
     (obj,) = mapper.objects()
     assert np.hypot(obj.x - couch.x, obj.y - couch.y) < 0.1
+
+
+def test_the_wall_seen_past_a_border_cut_tvs_end_is_not_its_silhouette():
+    """A TV 5 cm in front of a wall that goes on past its end, cut by the left image border; its box
+    reaches a few pixels past the TV's right end (a detector's box is off by a few % of the object's
+    size), so the camera outline and the LiDAR beams agreeing with it hold the wall seen past the end. The
+    wall's returns are another surface, seen past the TV's end and going on beyond the box edge: not the
+    TV's silhouette (before, the TV's face and the wall behind it made an L the TV was placed along,
+    turned, reaching through the wall)."""
+    from graphmap.records import Detection
+    from graphmap.sim.sensors import LidarModel
+
+    tv = prism("tv", 2.5, 3.0, 0.0, "box", 1.0, 0.18, 1.0)
+    mapper, given = _fixed_view_with_scan(
+        tv, np.array([[[0.0, 3.14], [6.0, 3.14]]]), np.array([0.0, 0.0, np.deg2rad(50.0 - 34.5)]),
+        lidar=LidarModel(n_beams=1440, sigma_m=0.0, dropout=0.0),  # the left border at 50 deg: 44-50 deg
+        box=lambda d: Detection(d.class_id, d.score, d.cx + 3.0, d.cy, d.w + 6.0, d.h))  # 6 px past its end
+    assert all(d.cx - d.w / 2 <= 1.0 for d, _ in given)  # cut on the left
+    assert mapper.stats.lidar_silhouettes == 12 and mapper.stats.background_past_end == 12
+    (obj,) = mapper.objects()
+    assert np.hypot(obj.x - tv.x, obj.y - tv.y) < 0.05
+    assert obj.footprint is not None and abs(obj.footprint.yaw) < np.deg2rad(5)  # along the wall
 
 
 def _scan_at(world_objects: list, pose: np.ndarray, stamp: int):

@@ -248,6 +248,41 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
     return np.flatnonzero(member)
 
 
+def seed_surfaces(scan: Scan, seeds: np.ndarray, **cluster: object) -> list[np.ndarray]:
+    """The separate surfaces the `seeds` lie on: per group of seeds, the `beam_cluster` (same `cluster`
+    arguments) grown from one of them, which holds the others of its group. One, unless the seeds fall
+    on returns that no surface connects (an object's face and the wall seen past its end)."""
+    left = np.unique(np.asarray(seeds, np.int64))
+    surfaces: list[np.ndarray] = []
+    while len(left):
+        idx = beam_cluster(scan, left[:1], **cluster)  # type: ignore[arg-type]
+        if len(idx) == 0:
+            left = left[1:]
+            continue
+        surfaces.append(idx)
+        left = left[~np.isin(left, idx) & (left != left[0])]
+    return surfaces
+
+
+def seen_past_end(scan: Scan, surface: np.ndarray, other: np.ndarray, jump_m: float = 0.15) -> bool:
+    """Whether `surface` (beam indices) is seen past an end of the nearer surface `other`: next to one of
+    its ends (past at most one dropout) lies a return of `other` nearer than its own by more than the jump
+    gate (`jump_m` + 1 % of the range)."""
+    r, valid = _valid_returns(scan)
+    n, full = len(r), _full_circle(scan)
+    member = np.zeros(n, bool)
+    member[surface] = True
+    theirs = np.zeros(n, bool)
+    theirs[other] = True
+    for i in np.flatnonzero(member).tolist():
+        for step in (1, -1):
+            q = _past_dropout(_neighbour(i, step, n, full), valid, step, n, full)
+            if (q is not None and not member[q] and theirs[q] and valid[q]
+                    and r[q] < r[i] - jump_m - 0.01 * r[i]):
+                return True
+    return False
+
+
 @dataclass(frozen=True)
 class SilhouetteEnd:
     """One end of a `beam_cluster` silhouette: its beam and what lies past it -- "background" (a farther

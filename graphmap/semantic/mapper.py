@@ -46,7 +46,7 @@ from graphmap.semantic.evidence import NegativeEvidence, expected_visible
 from graphmap.semantic.filters import filter_by_confidence, suppress_near_duplicates
 from graphmap.semantic.footprint import FootprintHypotheses
 from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, convex_part, lidar_scale,
-                                     silhouette_ends)
+                                     seed_surfaces, seen_past_end, silhouette_ends)
 from graphmap.semantic.memory import FrameUpdate, SemanticMemory
 from graphmap.semantic.neighbours import Neighbours, on_neighbours
 from graphmap.semantic.objects import Anchor, Candidate, ConfirmedObject, ObjectObservation, RemovedObject
@@ -100,6 +100,7 @@ class SemanticStats:
     partial_views: int = 0  # elongated objects cut by the image border placed without a silhouette
     behind_unknown: int = 0  # outlines looked for behind an undetected occluder (too near for the box)
     behind_neighbour: int = 0  # outlines looked for behind a confirmed object of another class
+    background_past_end: int = 0  # LiDAR silhouettes without the surface seen past the object's end
     removed: int = 0
     depth_scale: float = 1.0
     skipped: dict[str, int] = field(default_factory=dict)
@@ -446,26 +447,45 @@ class SemanticMapper:
             if len(seeds) < 3:
                 return None
         tol = max(0.05, 4.0 * self.cfg.lidar.lidar_sigma_m)  # a line's tolerance: a few sigma of the noise
-        idx = beam_cluster(scan[0], seeds, max_beams=len(scan[0].ranges), max_extent_m=diagonal + 0.1,
-                           blocked=blocked, line_tol_m=tol)
+        cluster = dict(max_beams=len(scan[0].ranges), max_extent_m=diagonal + 0.1, blocked=blocked,
+                       line_tol_m=tol)
+        idx = beam_cluster(scan[0], seeds, **cluster)
         if len(idx) < 5:
             return None
         mid = outline.bearing_centre
+        rot_laser = np.array([[c, -s], [s, c]])
 
         def camera_bearings(pts_map: np.ndarray) -> np.ndarray:
             rel = (pts_map - base_pose[:2]) @ to_base - outline.origin
             return mid + (np.arctan2(rel[:, 1], rel[:, 0]) - mid + np.pi) % (2 * np.pi) - np.pi
 
-        pts_laser = beam_points(scan[0], idx)
-        pts_map = pts_laser @ np.array([[c, -s], [s, c]]).T + laser_map[:2]
-        ang = camera_bearings(pts_map)
         margin = 1.5 * abs(scan[0].angle_increment)
-        keep = np.ones(len(idx), bool)
         uncut = None  # the side of the box's uncut edge (0 left, 1 right)
-        if outline.truncated_right and not outline.truncated_left:
-            keep, uncut = ang <= outline.bearing_left + margin, 0
-        elif outline.truncated_left and not outline.truncated_right:
-            keep, uncut = ang >= outline.bearing_right - margin, 1
+        if outline.truncated_right != outline.truncated_left:
+            uncut = 0 if outline.truncated_right else 1
+
+        def past_edge(beams: np.ndarray) -> np.ndarray:  # beyond the box's uncut edge
+            ang = camera_bearings(beam_points(scan[0], beams) @ rot_laser.T + laser_map[:2])
+            return ang > outline.bearing_left + margin if uncut == 0 else ang < outline.bearing_right - margin
+
+        if uncut is not None:
+            # the box goes on a little past the object's end: what the camera sees there is behind it, a
+            # surface (a wall) seen past the object's end that goes on beyond the box edge, not the object
+            surfaces = seed_surfaces(scan[0], seeds, **cluster)
+            behind = [a for a in surfaces if past_edge(a).any()
+                      and any(seen_past_end(scan[0], a, b) for b in surfaces if b is not a)]
+            if behind and len(behind) < len(surfaces):
+                seeds = seeds[~np.isin(seeds, np.concatenate(behind))]
+                idx = beam_cluster(scan[0], seeds, **cluster)
+                self.stats.background_past_end += 1
+                if len(idx) < 5:
+                    return None
+        pts_laser = beam_points(scan[0], idx)
+        pts_map = pts_laser @ rot_laser.T + laser_map[:2]
+        ang = camera_bearings(pts_map)
+        keep = np.ones(len(idx), bool)
+        if uncut is not None:
+            keep = ~past_edge(idx)
         # not round a corner onto the wall it touches
         convex, corners = convex_part(scan[0], idx, seeds, tol_m=tol)
         keep &= convex
