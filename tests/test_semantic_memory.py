@@ -279,18 +279,26 @@ def test_promotion_records_the_sightings_drift_speed():
 def test_partial_views_add_hits_but_do_not_place_objects():
     """A partial view (weight < 1: an elongated object cut by the image border) counts as a sighting of a
     candidate or object seen in full, pulls its position with its weight only, and places nothing alone
-    unless it sees the object's far end (`starts_candidates`)."""
+    unless it sees the object's far end (`places_object`): its hits count once a full view joins them,
+    before or after it."""
     mem = memory("semantic.mode=graphmap")
-    alone = [mem.update([replace(obs(i / 15, "couch", x=1.0), weight=0.01, starts_candidates=False)])
+    alone = [mem.update([replace(obs(i / 15, "couch", x=1.0), weight=0.01, places_object=False)])
              for i in range(15)]
-    assert all(u.object_ids == (-1,) for u in alone) and len(mem.short_term) == 0
+    assert all(u.object_ids == (-1,) for u in alone) and not mem.objects()
+    (kept,) = mem.short_term.items
+    assert kept.hits == 15 and not kept.placed
+    up = mem.update([obs(15 / 15, "couch", x=1.3)])  # one full view: the window's 15 partial hits count
+    (first,) = mem.objects()
+    assert up.promoted == (first.id,) and first.hits == 16
+    assert first.x == pytest.approx((0.01 * 15 * 1.0 + 1.3) / 1.15)  # the weighted mean
+    mem = memory("semantic.mode=graphmap")
     ends_seen = memory("semantic.mode=graphmap")
     for i in range(10):
         up = ends_seen.update([replace(obs(i / 15, "couch", x=1.0 + 0.01 * i), weight=0.01)])
     (placed,) = ends_seen.objects()
     assert up.promoted == (placed.id,) and placed.x == pytest.approx(1.045)  # their (equally weighted) mean
     full = [obs(1.0 + i / 15, "couch") for i in range(5)]
-    partial = [replace(obs(1.4 + i / 15, "couch", x=0.5), weight=0.01, starts_candidates=False)
+    partial = [replace(obs(1.4 + i / 15, "couch", x=0.5), weight=0.01, places_object=False)
                for i in range(5)]
     for o in full + partial:
         up = mem.update([o])

@@ -353,7 +353,7 @@ class SemanticMapper:
                 stamp_ns=detections.stamp_ns, class_id=d.class_id, score=float(d.score),
                 x=float(centre_m[0]), y=float(centre_m[1]), yaw=yaw, range_m=float(surface_range(outline)),
                 bearing_rad=float(np.arctan2(centre_b[1], centre_b[0])), box=(d.cx, d.cy, d.w, d.h),
-                camera_pose=cam, base_pose=base, weight=weight, starts_candidates=starts,
+                camera_pose=cam, base_pose=base, weight=weight, places_object=starts,
                 hypotheses=hypotheses))
         self.stats.depth_scale = self.depth_scale.factor
         if cfg.confusion_ratio > 0 and len(names):

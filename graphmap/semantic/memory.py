@@ -22,8 +22,8 @@ never merged into that object -- two chairs 0.7 m apart, inside the reuse radius
 farther than the prior's length from its object also feeds a candidate kept aside, promoted only once a frame
 shows both, so the second chair's earlier lone sightings count for it), and
 sighting weights (`ObjectObservation.weight`: a partial view of an object counts as a hit but pulls the
-candidate mean and the running mean only by its weight, and starts no candidate unless it sees the object's
-far end: `ObjectObservation.starts_candidates`), and with
+candidate mean and the running mean only by its weight, and no candidate is promoted before a sighting that
+sees the object's far end joins it: `ObjectObservation.places_object`, `Candidate.placed`), and with
 `centre.joint_orientation` a refined elongated object placed at the direction of its length axis its
 sightings agree on (`footprint.JointFootprint`, from its promoting sightings on; the candidate mean for
 association stays the plain one).
@@ -569,12 +569,14 @@ class SemanticMemory:
                 ids[i] = int(lt.ids[fresh])
                 continue
             c = self.short_term.nearest(int(cls[i]), o)
-            if c is None and not o.starts_candidates:
-                continue  # a partial view adds hits to an object seen in full, it does not place one
             if c is None:
                 c = self.short_term.start(int(cls[i]), o)
+                # a partial view adds hits to an object seen in full, it does not place one: the views
+                # before the first full one count when it comes (the border cuts an object first)
+                c.placed = o.places_object
             else:
                 self.short_term.update(c, o)
+                c.placed = c.placed or o.places_object
             if i in rivals:
                 self.short_term.seen_beside(c, rivals[i])
             if self._promotable(c) and not self._confused(c) and c.aside_from in c.distinct_from | {None}:
@@ -652,7 +654,7 @@ class SemanticMemory:
 
     def _promotable(self, c: Candidate) -> bool:
         p, rv = self.cfg.promotion, self.cfg.revisit
-        if c.hits < p.min_hits:  # fewer hits, all told: neither gate can pass
+        if c.hits < p.min_hits or not c.placed:  # fewer hits, all told: neither gate can pass
             return False
         if len(c.sightings) < p.min_hits:
             # revisit: the hits of earlier visits count (all sightings of this visit must agree)

@@ -39,8 +39,9 @@ class ObjectObservation:
     camera_pose: Pose2
     base_pose: Pose2
     weight: float = 1.0  # how much the sighting pulls positions (a partial view of the object: < 1)
-    # whether it may start a candidate (a partial view only where it sees the object's far end)
-    starts_candidates: bool = True
+    # whether it may place the object, i.e. let its candidate be promoted (a partial view only where it sees
+    # the object's far end)
+    places_object: bool = True
     # an elongated object's placements for every direction of its length axis (`footprint`), when fitted
     hypotheses: FootprintHypotheses | None = None
 
@@ -66,6 +67,9 @@ class Candidate:
     # sightings kept aside from this confirmed object (they lie beyond its size; they count on it too): not
     # promoted unless a frame shows both (the object in `distinct_from`)
     aside_from: int | None = None
+    # seen in full at least once: started by partial views (`ObjectObservation.places_object` False), it
+    # gathers their hits but is not promoted until a sighting that may place the object joins it
+    placed: bool = True
 
 
 @dataclass(frozen=True, slots=True)
