@@ -312,7 +312,7 @@ class SemanticMapper:
                     self.depth_scale.add(raw * global_factor)
                     self.stats.lidar_fused += 1
             elongated = prior.length >= ROUND_RATIO * prior.width
-            weight, starts = 1.0, True
+            weight, places = 1.0, True
             if elongated and (outline.truncated_left or outline.truncated_right):
                 # the camera sees part of it: take its silhouette in the LiDAR plane, which the border
                 # does not cut; without one, a side hidden behind an occluder is bounded by the
@@ -323,7 +323,7 @@ class SemanticMapper:
                     outline = silhouette
                 elif outline.border_cut and cfg.centre.partial_weight > 0:
                     # placed from the end it shows; alone it places an object only if that is seen to end
-                    weight, starts = cfg.centre.partial_weight, outline.far_end_seen
+                    weight, places = cfg.centre.partial_weight, outline.far_end_seen
                     self.stats.partial_views += 1
                 elif outline.border_cut:
                     self.stats.skip("elongated object cut by the image border, no LiDAR silhouette")
@@ -353,7 +353,7 @@ class SemanticMapper:
                 stamp_ns=detections.stamp_ns, class_id=d.class_id, score=float(d.score),
                 x=float(centre_m[0]), y=float(centre_m[1]), yaw=yaw, range_m=float(surface_range(outline)),
                 bearing_rad=float(np.arctan2(centre_b[1], centre_b[0])), box=(d.cx, d.cy, d.w, d.h),
-                camera_pose=cam, base_pose=base, weight=weight, places_object=starts,
+                camera_pose=cam, base_pose=base, weight=weight, places_object=places,
                 hypotheses=hypotheses))
         self.stats.depth_scale = self.depth_scale.factor
         if cfg.confusion_ratio > 0 and len(names):
@@ -430,7 +430,8 @@ class SemanticMapper:
         something nearer is truncated there, up to where the occluder's shadow ends. None with fewer than
         5 beams or when it reaches farther than the prior's `diagonal` from the agreeing beams. Returns on
         `neighbours` (confirmed objects of other classes, in base_link) are not the object's: it ends at
-        them, or goes on behind a nearer one."""
+        them, or goes on behind a nearer one. Nor are agreeing beams on a surface that is seen past the end
+        of a nearer one and goes on past the box's uncut edge: the background in the box's slack."""
         if scan is None or laser_map is None or len(seeds) < 3:
             return None
         cb, sb = np.cos(base_pose[2]), np.sin(base_pose[2])

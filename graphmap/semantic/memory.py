@@ -654,7 +654,8 @@ class SemanticMemory:
 
     def _promotable(self, c: Candidate) -> bool:
         p, rv = self.cfg.promotion, self.cfg.revisit
-        if c.hits < p.min_hits or not c.placed:  # fewer hits, all told: neither gate can pass
+        # fewer hits all told, or no view that places the object: neither gate can pass
+        if c.hits < p.min_hits or not c.placed:
             return False
         if len(c.sightings) < p.min_hits:
             # revisit: the hits of earlier visits count (all sightings of this visit must agree)
