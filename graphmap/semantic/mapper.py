@@ -465,9 +465,11 @@ class SemanticMapper:
         if outline.truncated_right != outline.truncated_left:
             uncut = 0 if outline.truncated_right else 1
 
-        def past_edge(beams: np.ndarray) -> np.ndarray:  # beyond the box's uncut edge
-            ang = camera_bearings(beam_points(scan[0], beams) @ rot_laser.T + laser_map[:2])
+        def beyond_edge(ang: np.ndarray) -> np.ndarray:  # camera bearings beyond the box's uncut edge
             return ang > outline.bearing_left + margin if uncut == 0 else ang < outline.bearing_right - margin
+
+        def past_edge(beams: np.ndarray) -> np.ndarray:
+            return beyond_edge(camera_bearings(beam_points(scan[0], beams) @ rot_laser.T + laser_map[:2]))
 
         if uncut is not None:
             # the box goes on a little past the object's end: what the camera sees there is behind it, a
@@ -486,7 +488,7 @@ class SemanticMapper:
         ang = camera_bearings(pts_map)
         keep = np.ones(len(idx), bool)
         if uncut is not None:
-            keep = ~past_edge(idx)
+            keep = ~beyond_edge(ang)
         # not round a corner onto the wall it touches
         convex, corners = convex_part(scan[0], idx, seeds, tol_m=tol)
         keep &= convex
