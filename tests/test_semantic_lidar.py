@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from graphmap.records import Scan
-from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, convex_part, depth_sigma,
-                                     fuse_ranges, lidar_scale, returns_at, seed_surfaces, seen_past_end,
-                                     silhouette_ends)
+from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, behind_surface, convex_part,
+                                     corner_beams, depth_sigma, fuse_ranges, lidar_scale, returns_at,
+                                     seed_surfaces, seen_past_end, silhouette_ends)
 
 N = 360
 
@@ -275,6 +275,35 @@ def test_a_silhouette_is_cut_where_it_turns_a_corner_onto_a_wall():
     idx = beam_cluster(scan(no_wall), seeds, max_beams=N, max_extent_m=2.5)
     mask, cuts = convex_part(scan(no_wall), idx, seeds)
     assert mask.all() and cuts == []  # a box's own corner is convex: nothing is cut
+
+
+def test_corner_beams_are_where_the_silhouette_turns_either_way():
+    """The couch against a wall above: its front corner (convex) and its back corner onto the wall (concave)
+    are both corners; a straight wall has none."""
+    front, back = 1.0, 1.9
+    r = cast([((front, 0.5), (front, 2.4)), ((front, 0.5), (back, 0.5)), ((back, -3.0), (back, 0.5))])
+    seeds = np.array([beam(np.arctan2(y, front)) for y in (1.0, 1.2, 1.4)])
+    idx = beam_cluster(scan(r), seeds, max_beams=N, max_extent_m=2.5)
+    at = beam_points(scan(r), corner_beams(scan(r), idx))
+    assert len(at) == 2
+    assert np.hypot(*(at - (front, 0.5)).T).min() < 0.15 and np.hypot(*(at - (back, 0.5)).T).min() < 0.15
+    straight = cast([((2.0, -2.0), (2.0, 2.0))])
+    idx = beam_cluster(scan(straight), np.array([beam(0.0)]), max_beams=N, max_extent_m=2.5)
+    assert len(idx) > 20 and len(corner_beams(scan(straight), idx)) == 0
+
+
+def test_a_return_behind_a_walls_line_is_hidden_by_it():
+    """A wall along y = 2 m ending at x = 1 m; past its end, returns of a surface 6 cm behind the wall's line
+    and of one 5 cm in front of it, within a range gate of the wall's end either way: only the first is
+    behind the wall (what goes on past it is hidden), told by the wall's line, not the ranges alone."""
+    wall = [((1.0, 2.0), (4.0, 2.0))]
+    for y, hidden in ((2.06, True), (1.95, False)):
+        r = cast(wall + [((0.0, y), (0.97, y))])
+        i = beam(np.arctan2(y, 0.9))  # the other surface, just past the wall's end
+        j = beam(np.arctan2(2.0, 1.1))  # the wall's end
+        j2 = beam(np.arctan2(2.0, 1.3))
+        assert abs(r[i] - r[j]) < 0.15
+        assert behind_surface(scan(r), i, j, j2, 0.02) is hidden
 
 
 def test_a_round_object_is_not_cut():

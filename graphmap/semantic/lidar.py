@@ -180,6 +180,18 @@ def line_range(point: np.ndarray, direction: np.ndarray, beam: np.ndarray) -> fl
     return float((point[0] * direction[1] - point[1] * direction[0]) / across)
 
 
+def behind_surface(scan: Scan, i: int, j: int, j2: int | None, tol_m: float) -> bool:
+    """Whether beam i's return lies behind the surface of beam j's (the line through the returns of j and
+    `j2`, the next beam on it; without one, or seen at a grazing angle, j's range), by more than `tol_m`:
+    that surface hides what goes on past i."""
+    r = scan.ranges
+    xy = beam_points(scan, np.array([i, j] if j2 is None else [i, j, j2]))
+    along = None if j2 is None else line_range(xy[1], xy[2] - xy[1], xy[0] / r[i])
+    if along is None or along <= 0:
+        along = float(r[j])
+    return bool(r[i] > along + tol_m)
+
+
 def _neighbour(i: int, step: int, n: int, full: bool) -> int | None:
     """The beam `step` from beam `i` (wrapping on a full circle); None past the scan's edge."""
     j = i + step
@@ -438,6 +450,54 @@ def _simplify(points: np.ndarray, tol_m: float) -> list[int]:
     return sorted(keep)
 
 
+def _polyline_turns(scan: Scan, idx: np.ndarray, tol_m: float, min_side_m: float, min_side_beams: int
+                    ) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int, int, float]]]:
+    """The silhouette `idx` (sorted beam indices) in the order of the beams (`order` over `idx`, starting
+    after the largest gap where the scan wraps), its points, and the turns of its polyline simplified within
+    `tol_m` between sides of at least `min_side_m` and `min_side_beams`: (the positions in that order of the
+    vertex before, the turning one and the one after, the turn angle; > 0 counter-clockwise, away from the
+    laser)."""
+    n = len(scan.ranges)
+    order = np.arange(len(idx))
+    if _full_circle(scan) and len(idx) > 1:  # start after the largest gap (the cluster may wrap past 0)
+        gaps = np.diff(np.append(idx, idx[0] + n))
+        order = np.roll(order, -(int(np.argmax(gaps)) + 1))
+    pts = beam_points(scan, idx[order])
+    if len(pts) < 3:
+        return order, pts, []
+    verts = _simplify(pts, tol_m)
+    turns = []
+    for a, v, b in zip(verts, verts[1:], verts[2:]):
+        d1, d2 = pts[v] - pts[a], pts[b] - pts[v]
+        if min(v - a, b - v) < min_side_beams or min(np.hypot(*d1), np.hypot(*d2)) < min_side_m:
+            continue
+        turns.append((a, v, b, float(np.arctan2(d1[0] * d2[1] - d1[1] * d2[0], d1 @ d2))))
+    return order, pts, turns
+
+
+def corner_beams(scan: Scan, idx: np.ndarray, tol_m: float = 0.05, min_turn_rad: float = np.deg2rad(25.0),
+                 min_side_m: float = 0.2, min_side_beams: int = 3) -> np.ndarray:
+    """Beams where the silhouette `idx` (sorted beam indices) turns a corner either way: between sides of
+    its polyline simplified within `tol_m` (at least `min_side_m` and `min_side_beams` long) whose lines
+    fitted to their returns turn by more than `min_turn_rad` (fitted lines, not the vertices' chords: a
+    noisy return picked as a vertex turns a chord, not the surface's line)."""
+    idx = np.asarray(idx, np.int64)
+    order, pts, turns = _polyline_turns(scan, idx, tol_m, min_side_m, min_side_beams)
+    out = []
+    for a, v, b, _ in turns:
+        d1, d2 = _line_direction(pts[a:v + 1]), _line_direction(pts[v:b + 1])
+        if abs(np.arctan2(d1[0] * d2[1] - d1[1] * d2[0], d1 @ d2)) > min_turn_rad:
+            out.append(int(idx[order[v]]))
+    return np.array(out, np.int64)
+
+
+def _line_direction(points: np.ndarray) -> np.ndarray:
+    """Unit direction of the least-squares line through `points` (n, 2), from the first towards the last."""
+    centred = points - points.mean(axis=0)
+    d = np.linalg.svd(centred, full_matrices=False)[2][0]
+    return d if d @ (points[-1] - points[0]) >= 0 else -d
+
+
 def convex_part(scan: Scan, idx: np.ndarray, seeds: np.ndarray, tol_m: float = 0.05,
                 min_turn_rad: float = np.deg2rad(25.0), min_side_m: float = 0.1,
                 min_side_beams: int = 3) -> tuple[np.ndarray, list[int]]:
@@ -449,24 +509,9 @@ def convex_part(scan: Scan, idx: np.ndarray, seeds: np.ndarray, tol_m: float = 0
     over `idx` of the stretch between such corners that holds the most `seeds`, and the beams where it was
     cut."""
     idx = np.asarray(idx, np.int64)
-    n = len(scan.ranges)
-    order = np.arange(len(idx))
-    if _full_circle(scan) and len(idx) > 1:  # start after the largest gap (the cluster may wrap past 0)
-        gaps = np.diff(np.append(idx, idx[0] + n))
-        order = np.roll(order, -(int(np.argmax(gaps)) + 1))
-    pts = beam_points(scan, idx[order])
+    order, pts, turns = _polyline_turns(scan, idx, tol_m, min_side_m, min_side_beams)
     mask = np.ones(len(idx), bool)
-    if len(pts) < 3:
-        return mask, []
-    verts = _simplify(pts, tol_m)
-    corners = []
-    for a, v, b in zip(verts, verts[1:], verts[2:]):
-        d1, d2 = pts[v] - pts[a], pts[b] - pts[v]
-        if min(v - a, b - v) < min_side_beams or min(np.hypot(*d1), np.hypot(*d2)) < min_side_m:
-            continue
-        turn = np.arctan2(d1[0] * d2[1] - d1[1] * d2[0], d1 @ d2)  # > 0: counter-clockwise, away
-        if turn > min_turn_rad:
-            corners.append(v)
+    corners = [v for _, v, _, turn in turns if turn > min_turn_rad]
     if not corners:
         return mask, []
     bounds = [0, *corners, len(pts) - 1]
