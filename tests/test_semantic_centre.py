@@ -11,8 +11,9 @@ import pytest
 from graphmap.config import load_config
 from graphmap.geometry import quat_from_rpy, se3
 from graphmap.records import CameraInfo, Depth, Detection, Detections
-from graphmap.semantic.centre import (DIRECTIONS, Outline, circle_fit, footprint_centre, nanquantile_columns,
-                                      rect_centre, rect_hypotheses, round_centre, side_end, surface_outline)
+from graphmap.semantic.centre import (DIRECTIONS, FreeRays, Outline, circle_fit, footprint_centre,
+                                      hidden_chord, nanquantile_columns, rect_centre, rect_hypotheses,
+                                      round_centre, side_end, surface_above_box, surface_outline)
 from graphmap.semantic.projection import project_detections
 from graphmap.sim.camera import CameraModel
 from graphmap.sim.views import FAR_ROOM, level_view
@@ -405,3 +406,37 @@ def test_a_border_cut_arc_is_fitted_without_the_corner_beside_it():
                   float(np.arctan2(arc[12, 1], arc[12, 0])), truncated_right=True)
     c = round_centre(cut, 0.55, 0.5)
     assert c is not None and np.linalg.norm(c - centre) < 0.05
+
+
+def test_a_wall_goes_on_above_the_box_the_object_does_not():
+    """A TV 0.2 m in front of a wall: above its box's top edge the depth image shows the wall, 0.29 m behind
+    its face: the face does not go on above the box, the wall beside it does. A box reaching the image's top
+    tells nothing."""
+    tv = prism("tv", 3.8, 0.0, np.pi / 2, "box", 1.0, 0.18, 1.0)
+    walls = np.array([[[4.0, -3.0], [4.0, 3.0]]])
+    dets, depth, info = camera_frame([tv], np.zeros(3), walls=walls)
+    (d,) = dets.detections
+    box = (d.cx, d.cy, d.w, d.h)
+    points = np.array([[3.71, 0.0], [3.71, 0.3], [4.0, 0.7], [4.0, -0.9]])  # face, face, wall, wall
+    above = surface_above_box(depth.depth_m, box, CAM.k, (1.0, 1.0), t_base_optical(), points)
+    assert above.tolist() == [False, False, True, True]
+    tall = (d.cx, 0.5 * (d.cy + d.h / 2), d.w, d.cy + d.h / 2)  # its top at the image's top row
+    assert not surface_above_box(depth.depth_m, tall, CAM.k, (1.0, 1.0), t_base_optical(), points).any()
+
+
+def test_hidden_chord_is_half_the_ray_inside_the_rectangle_shrunk_by_its_margin():
+    """A 2 x 1 m rectangle at (1, 2) along y: a ray along its axis hides 2 m of it (1 m counted), one ending
+    at its centre 1 m, one stopping short of it nothing; one 0.45 m off its axis hides 2 m of it, or
+    nothing where a ray must pass 0.1 m inside."""
+    axes = np.array([[[0.0, 1.0], [-1.0, 0.0]]])  # rows: its length axis (y), its width axis (-x)
+    centre_local = (axes[0] @ np.array([1.0, 2.0]))[None]
+    ext = np.array([[2.0, 1.0]])
+
+    def chords(origin: list[float], points: list[list[float]], margin: float) -> np.ndarray:
+        free = FreeRays(np.array(origin), np.array(points), np.full(len(points), margin))
+        return hidden_chord(free, centre_local, axes, ext)[0]
+
+    assert chords([1.0, -1.0], [[1.0, 5.0], [1.0, 2.0], [1.0, 0.5]], 0.0) == pytest.approx([1.0, 0.5, 0.0])
+    assert chords([1.0, -1.0], [[1.0, 5.0], [1.0, 2.0]], 0.1) == pytest.approx([0.9, 0.45])
+    assert chords([1.45, -1.0], [[1.45, 5.0]], 0.0) == pytest.approx([1.0])
+    assert chords([1.45, -1.0], [[1.45, 5.0]], 0.1) == pytest.approx([0.0])

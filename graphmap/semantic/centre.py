@@ -40,7 +40,9 @@ Per detection:
    spans within `size_tolerance` of the prior is measured: the rectangle takes the seen length (plus
    half the beam spacing at each end), within that tolerance -- unless it runs into a truncated end. A
    measured side pays the length penalty per unit |log ratio| to the prior's: of two rectangles that fit
-   a face, one as the prior's length and one as its width stretched, the first is taken.
+   a face, one as the prior's length and one as its width stretched, the first is taken. Returns a
+   silhouette was cut from as not the object's (a wall beside it: `Outline.free`) were seen through where
+   the object is not: a placement that hides them pays half their chord through it (`hidden_chord`).
 
 Geometry is planar in base_link (x forward, y left), rays from the optical centre. Errors left: the prior
 size vs the true size on the hidden side (a 1.2 x 0.7 table with the 1.5 x 0.85 prior: up to 0.15 m; less
@@ -54,6 +56,7 @@ The depth rows assume objects are roughly vertical prisms (furniture seen from a
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -68,6 +71,21 @@ ROWS_TOP, ROWS_BOTTOM = 0.05, 0.55  # rows of the box used (fractions from its t
 # are off by a few % of the box size)
 EDGE_STRIP = 0.1
 DEPTH_SIGMA_PER_M2 = 0.002  # D435 RMS depth error ~ 0.002 z^2: jumps and surface continuations allow 3 sigma
+# a surface going on above a box's top edge is looked for in these rows (fractions of the box height above it:
+# a detector's box edge is off by a few % of its size), within this tolerance of its depth (+ 3 sigma)
+ABOVE_ROWS = (0.25, 0.08)
+ABOVE_TOL_M = 0.05
+
+
+@dataclass(frozen=True)
+class FreeRays:
+    """Returns seen through the space an object might fill (a wall the LiDAR sees beside or behind it): rays
+    from `origin` (2,) to `points` (n, 2), base_link xy; a placement that hides one pays for it. `margins`
+    (n,): how far inside a rectangle a ray must pass to count (about a beam spacing at its range)."""
+
+    origin: np.ndarray
+    points: np.ndarray
+    margins: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -95,6 +113,7 @@ class Outline:
     # an untruncated side ends at a depth edge to the background (the object's end seen, not only the box's)
     edge_left: bool = False
     edge_right: bool = False
+    free: FreeRays | None = None  # returns the object does not hide (LiDAR silhouettes)
 
     @property
     def border_sides(self) -> tuple[bool, bool]:
@@ -440,7 +459,7 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
                 bearings: tuple[float, float], trunc: tuple[bool, bool] = (False, False),
                 size_tolerance: float = 0.0, reach: tuple[float, float] = (np.inf, -np.inf),
                 border: tuple[bool, bool] = (False, False),
-                size_penalty_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                size_penalty_m: float = 0.0, free: FreeRays | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Place rectangles of extents `ext` (H, 2) (along yaw, across) at `yaws` (H,) against the outline
     (all hypotheses at once); returns (costs (H,) [m], centres (H, 2)). Along each axis: seen from in front
     of a span that covers >= 75 % of the extent, its middle; seen from beside it, the near face (or end) plus
@@ -453,7 +472,8 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     is not placed as the 1.5 m prior: its far end would overshoot the silhouette), centred on the seen
     interval (the ends' point spacings differ: a far end seen obliquely). A side measured longer or shorter
     than the hypothesis' extent costs `size_penalty_m` per unit |log ratio| (a rectangle the view fits only
-    stretched is the less likely one)."""
+    stretched is the less likely one). A placement that hides `free` returns (seen through it) adds their
+    `hidden_chord`s summed over the outline's point count: each counts as a point that far off."""
     n_h = len(yaws)
     # what depends on the direction only is computed once per direction (U of them), shared by its lengths
     dirs, of = np.unique(yaws, return_inverse=True)
@@ -499,6 +519,8 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     m = of[hh]
     cost[hh, cc] = _placement_costs((along_u[m], across_u[m]), centres[hh, cc], axes[hh], origin, ext[hh],
                                     bearings, trunc, reach)
+    if free is not None and len(free.points):
+        cost[hh, cc] += hidden_chord(free, centres[hh, cc], axes[hh], ext[hh]).sum(axis=1) / len(pts)
     best = np.argmin(cost, axis=1)
     rows = np.arange(n_h)
     stretch = size_penalty_m * np.abs(np.log(ext / prior)).sum(axis=1)
@@ -546,6 +568,27 @@ def _runs_along(pts: np.ndarray, origin: np.ndarray, axes: np.ndarray) -> np.nda
 def _runs_into(runs: np.ndarray, sides: tuple[bool, bool]) -> np.ndarray:
     """(H, 2): whether the outline runs along each axis into one of `sides` (left, right; `_runs_along`)."""
     return (runs[0] & sides[0]) | (runs[1] & sides[1])
+
+
+def hidden_chord(free: FreeRays, centres_local: np.ndarray, axes: np.ndarray, ext: np.ndarray) -> np.ndarray:
+    """Per rectangle (K: centres in its own axes `axes` (K, 2, 2), extents `ext` (K, 2)) and free ray (F):
+    half the length of the ray's segment from its origin to its return inside the rectangle, shrunk by the
+    ray's margin (K, F): a rectangle that hides a return seen through it pays half the chord (zero for
+    one the ray misses or grazes within the margin)."""
+    a = axes @ free.origin - centres_local  # (K, 2): the ray origin in each rectangle's axes
+    b = np.einsum("fj,kaj->kfa", free.points, axes) - centres_local[:, None, :]  # (K, F, 2)
+    d = b - a[:, None, :]
+    half = np.maximum(0.5 * ext[:, None, :] - free.margins[None, :, None], 0.0)  # (K, F, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (-half - a[:, None, :]) / d
+        t2 = (half - a[:, None, :]) / d
+    inside = np.abs(a[:, None, :]) <= half  # a ray parallel to an axis: all or nothing along it
+    parallel = np.abs(d) < 1e-12
+    lo = np.where(parallel, np.where(inside, 0.0, np.inf), np.minimum(t1, t2))
+    hi = np.where(parallel, np.where(inside, 1.0, -np.inf), np.maximum(t1, t2))
+    t0 = np.maximum(lo.max(axis=2), 0.0)
+    t_end = np.minimum(hi.min(axis=2), 1.0)
+    return 0.5 * np.maximum(t_end - t0, 0.0) * np.hypot(d[..., 0], d[..., 1])
 
 
 def _placement_costs(local: tuple[np.ndarray, np.ndarray], centre_local: np.ndarray, axes: np.ndarray,
@@ -620,7 +663,7 @@ def rect_hypotheses(outline: Outline, length: float, width: float, size_toleranc
     costs, centres = _rect_costs(pts, outline.origin, yaws, ext, (left, right),
                                  (outline.truncated_left, outline.truncated_right), tol,
                                  (outline.reach_left, outline.reach_right), outline.border_sides,
-                                 length_penalty_m)
+                                 length_penalty_m, outline.free)
     return costs + length_penalty_m * np.repeat(np.abs(np.log(scales)).sum(axis=1), DIRECTIONS), centres
 
 
@@ -641,6 +684,46 @@ def footprint_centre(outline: Outline, length: float, width: float, size_toleran
     if len(outline.points) < 3 or length < ROUND_RATIO * width:
         return round_centre(outline, length, width, size_tolerance, circular)
     return rect_centre(outline, length, width, size_tolerance)
+
+
+def surface_above_box(depth_m: np.ndarray, box: tuple[float, float, float, float], k: np.ndarray,
+                      scale_uv: tuple[float, float], t_base_optical: np.ndarray, points: np.ndarray,
+                      scale: float = 1.0, rows: tuple[float, float] = ABOVE_ROWS,
+                      tol_m: float = ABOVE_TOL_M) -> np.ndarray:
+    """Per point (n, 2) in base_link xy, at the camera's height (LiDAR returns): whether the depth image
+    (times the depth `scale` correction) shows its surface going on above the top edge of the `box` (cx,
+    cy, w, h in colour pixels) -- the median depth of the rows `rows` (fractions of the box height) above
+    it, in the point's column, within `tol_m` + 1.2 x 0.002 z^2 of the point's optical depth z (3 sigma of
+    that median, whose noise is ~0.4 of a pixel's): a wall the box overlaps, not the object, which ends at
+    its box's top. False
+    where that is not seen (the box's top at the image's, a column outside the image, no depth there)."""
+    cx, cy, bw, bh = box
+    su, sv = scale_uv
+    dh, dw = depth_m.shape
+    v_top = cy - 0.5 * bh
+    r0 = max(0, int(np.floor((v_top - rows[0] * bh + 0.5) * sv - 0.5)))
+    r1 = int(np.floor((v_top - rows[1] * bh + 0.5) * sv - 0.5))
+    out = np.zeros(len(points), bool)
+    if r1 <= r0 or len(points) == 0:
+        return out
+    rot, trans = t_base_optical[:3, :3], t_base_optical[:3, 3]
+    p_base = np.column_stack([points, np.full(len(points), trans[2])])
+    p_opt = (p_base - trans) @ rot  # rot.T applied to each row
+    z = p_opt[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = k[0, 0] * p_opt[:, 0] / z + k[0, 2]
+    col = np.floor((u + 0.5) * su)  # the depth column holding colour column u
+    seen = (z > 0) & np.isfinite(col) & (col >= 0) & (col < dw)
+    if not seen.any():
+        return out
+    block = depth_m[r0:r1, col[seen].astype(np.int64)].astype(float)
+    block[~(np.isfinite(block) & (block > 0))] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: no depth above the box there
+        above = scale * np.nanmedian(block, axis=0)
+    zs = z[seen]
+    out[seen] = np.abs(above - zs) <= tol_m + 1.2 * DEPTH_SIGMA_PER_M2 * zs ** 2
+    return out
 
 
 def surface_range(outline: Outline) -> float:
