@@ -258,6 +258,51 @@ def test_the_wall_seen_past_a_border_cut_tvs_end_is_not_its_silhouette():
     assert obj.footprint is not None and abs(obj.footprint.yaw) < np.deg2rad(5)  # along the wall
 
 
+def test_a_wall_in_front_of_a_couch_seen_past_its_end_is_cut_from_the_silhouette():
+    """A couch behind a wall whose end is 10 cm past the couch's: seen end-on past the wall's end, cut by
+    the right image border, the LiDAR sees the wall's face and the couch's end as one corner, the corner
+    of a longer object. The wall goes on above the couch's box in the depth image, the couch's end does not:
+    the silhouette is the end face, the couch going on hidden behind the wall (before, the silhouette
+    reached past the prior's size and every view was a partial one, which places nothing)."""
+    couch = prism("couch", 1.1, 1.51, 0.0, "box", 2.0, 0.9, 0.9)
+    walls = np.array([[[0.0, 1.0], [6.0, 1.0]]])
+    mapper, given = _fixed_view_with_scan(couch, walls, np.array([-2.0, -0.5, np.deg2rad(30.0 + 34.5)]))
+    assert all(d.cx + d.w / 2 >= info.width - 2 for d, info in given)  # cut on the right
+    assert mapper.stats.above_box_cut == 12 and mapper.stats.partial_views == 0
+    (obj,) = mapper.objects()
+    assert np.hypot(obj.x - couch.x, obj.y - couch.y) < 0.15
+
+
+def test_a_tv_longer_than_its_prior_is_placed_from_its_whole_silhouette():
+    """A 1.4 m TV (the prior: 1.0 m) seen from past its right end, cut by the left image border: its LiDAR
+    silhouette reaches farther from the beams the camera sees than the prior's diagonal, along the face the
+    camera sees. It is the TV's own (before, it was taken for a wall: partial views placed it from its right
+    end at the prior's length, 0.24 m off)."""
+    tv = prism("tv", 2.5, 1.5, 0.0, "box", 1.4, 0.2, 0.7)
+    wall = np.array([[[0.0, 2.3], [6.0, 2.3]]])
+    mapper, given = _fixed_view_with_scan(tv, wall, np.array([3.5, 0.0, np.pi / 2]))
+    assert all(d.cx - d.w / 2 <= 1.0 for d, _ in given)  # cut on the left
+    assert mapper.stats.lidar_silhouettes == 12 and mapper.stats.partial_views == 0
+    (obj,) = mapper.objects()
+    assert np.hypot(obj.x - tv.x, obj.y - tv.y) < 0.05
+    assert obj.footprint is not None and abs(obj.footprint.yaw) < np.deg2rad(5) and obj.footprint.length > 1.1
+
+
+def test_a_silhouette_larger_than_the_prior_round_a_corner_out_of_view_is_not_the_objects():
+    """A couch seen end-on past the end of a wall 4 cm in front of it, cut by the right image border: the
+    wall lies out of the camera's view, and the LiDAR sees the couch's end and the wall as one corner of an
+    object 2.6 m long, farther from the beams the camera sees than the prior's diagonal. It may be the
+    couch's, or the wall's: it is no silhouette (the views are partial ones). A 1.4 m TV's silhouette, as
+    long past the prior's size but on along the face the camera sees, is (above)."""
+    couch = prism("couch", 1.37, -1.635, np.pi / 2, "box", 2.0, 0.9, 0.9)
+    mapper, given = _fixed_view_with_scan(couch, np.array([[[0.86, -0.59], [0.86, -3.2]]]), np.zeros(3))
+    assert all(d.cx + d.w / 2 >= info.width - 2 for d, info in given)  # cut on the right
+    assert mapper.stats.lidar_silhouettes == 0 and mapper.stats.partial_views == 12
+    shorter = np.array([[[0.86, -0.59], [0.86, -2.0]]])  # a wall within the prior's diagonal: the couch's
+    mapper, _ = _fixed_view_with_scan(couch, shorter, np.zeros(3))
+    assert mapper.stats.lidar_silhouettes == 12
+
+
 def _scan_at(world_objects: list, pose: np.ndarray, stamp: int):
     from graphmap.records import Scan
     from graphmap.sim.sensors import LidarModel, laser_ranges_clean

@@ -32,7 +32,9 @@ re-expressed from its anchor, so a loop closure moves it with the map.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 
@@ -40,13 +42,15 @@ from graphmap.config import Semantic
 from graphmap.geometry import se2_between, se2_compose
 from graphmap.records import CameraInfo, Depth, Detection, Detections, Scan
 from graphmap.semantic.anchors import KeyframeSightings
-from graphmap.semantic.centre import (DIRECTIONS, ROUND_RATIO, Outline, footprint_centre, rect_hypotheses,
-                                      scale_outline, surface_outline, surface_range)
+from graphmap.semantic.centre import (DIRECTIONS, ROUND_RATIO, FreeRays, Outline, footprint_centre,
+                                      rect_hypotheses, scale_outline, surface_above_box, surface_outline,
+                                      surface_range)
 from graphmap.semantic.evidence import NegativeEvidence, expected_visible
 from graphmap.semantic.filters import filter_by_confidence, suppress_near_duplicates
 from graphmap.semantic.footprint import FootprintHypotheses
-from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, convex_part, lidar_scale,
-                                     seed_surfaces, seen_past_end, silhouette_ends)
+from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, behind_surface, convex_part,
+                                     corner_beams, lidar_scale, seed_surfaces, seen_past_end,
+                                     silhouette_ends)
 from graphmap.semantic.memory import FrameUpdate, SemanticMemory
 from graphmap.semantic.neighbours import Neighbours, on_neighbours
 from graphmap.semantic.objects import Anchor, Candidate, ConfirmedObject, ObjectObservation, RemovedObject
@@ -101,6 +105,7 @@ class SemanticStats:
     behind_unknown: int = 0  # outlines looked for behind an undetected occluder (too near for the box)
     behind_neighbour: int = 0  # outlines looked for behind a confirmed object of another class
     background_past_end: int = 0  # LiDAR silhouettes without the surface seen past the object's end
+    above_box_cut: int = 0  # LiDAR silhouettes cut where their surface goes on above the box (a wall)
     removed: int = 0
     depth_scale: float = 1.0
     skipped: dict[str, int] = field(default_factory=dict)
@@ -317,8 +322,15 @@ class SemanticMapper:
                 # the camera sees part of it: take its silhouette in the LiDAR plane, which the border
                 # does not cut; without one, a side hidden behind an occluder is bounded by the
                 # occluder's end, one cut by the border only by the border (a partial view)
+                above = partial(surface_above_box, depth.depth_m, (d.cx, d.cy, d.w, d.h), k, scale_uv,
+                                t_base_optical, scale=global_factor)  # does the surface go on above the box?
+                # as large as the largest size its sightings may agree on (a 1.4 m TV with the 1.0 m prior
+                # is no wall): the silhouette of an object longer than the prior's diagonal is its own
+                largest = float(np.hypot(prior.length * max(cfg.placement_scales()),
+                                         prior.width * max(cfg.placement_width_scales())))
                 silhouette = self._lidar_outline(scan, beams_agree, laser_map, base_pose, outline,
-                                                 float(np.hypot(prior.length, prior.width)), neighbours, own)
+                                                 (float(np.hypot(prior.length, prior.width)), largest),
+                                                 neighbours, own, above)
                 if silhouette is not None:
                     outline = silhouette
                 elif outline.border_cut and cfg.centre.partial_weight > 0:
@@ -422,16 +434,22 @@ class SemanticMapper:
 
     def _lidar_outline(self, scan: tuple[Scan, np.ndarray] | None, seeds: np.ndarray,
                        laser_map: np.ndarray | None, base_pose: np.ndarray, outline: Outline,
-                       diagonal: float, neighbours: Neighbours | None = None, own: Neighbours | None = None
-                       ) -> Outline | None:
+                       diagonals: tuple[float, float], neighbours: Neighbours | None = None,
+                       own: Neighbours | None = None,
+                       above: Callable[[np.ndarray], np.ndarray] | None = None) -> Outline | None:
         """The object's LiDAR silhouette (beams connected to those agreeing with the camera outline) as an
         outline in base_link at the image stamp, cut at the box's uncut edge (the detector says the object
         ends there; beyond it lies what the object touches, e.g. a wall). A silhouette end hidden by
         something nearer is truncated there, up to where the occluder's shadow ends. None with fewer than
-        5 beams or when it reaches farther than the prior's `diagonal` from the agreeing beams. Returns on
-        `neighbours` (confirmed objects of other classes, in base_link) are not the object's: it ends at
-        them, or goes on behind a nearer one. Nor are agreeing beams on a surface that is seen past the end
-        of a nearer one and goes on past the box's uncut edge: the background in the box's slack."""
+        5 beams or when it reaches farther from the agreeing beams than the largest size's diagonal (the
+        second of `diagonals`), or than the prior's (the first) and turns a corner out of the camera's view
+        (it may be what the object touches there). Returns on `neighbours` (confirmed objects of other classes, in
+        base_link) are not the object's: it ends at them, or goes on behind a nearer one. Nor are agreeing
+        beams on a surface that is seen past the end of a nearer one and goes on past the box's uncut edge
+        (the background in the box's slack), nor those whose surface goes on above the box's top in the
+        depth image (`above`: a wall the box overlaps); where the silhouette meets such a wall, the object
+        ends, or goes on behind it if the wall is in front. The returns cut off as not the object's are
+        kept as free space (`Outline.free`): the object does not hide them."""
         if scan is None or laser_map is None or len(seeds) < 3:
             return None
         cb, sb = np.cos(base_pose[2]), np.sin(base_pose[2])
@@ -448,7 +466,8 @@ class SemanticMapper:
             if len(seeds) < 3:
                 return None
         tol = max(0.05, 4.0 * self.cfg.lidar.lidar_sigma_m)  # a line's tolerance: a few sigma of the noise
-        cluster = dict(max_beams=len(scan[0].ranges), max_extent_m=diagonal + 0.1, blocked=blocked,
+        diagonal, largest = diagonals
+        cluster = dict(max_beams=len(scan[0].ranges), max_extent_m=largest + 0.1, blocked=blocked,
                        line_tol_m=tol)
         idx = beam_cluster(scan[0], seeds, **cluster)
         if len(idx) < 5:
@@ -494,13 +513,30 @@ class SemanticMapper:
         keep &= convex
         if keep.sum() < 5:
             return None
+        box_cut = uncut is not None and not keep.all()
+        junctions: list[tuple[int, int, int | None]] = []
+        wall = np.zeros(len(idx), bool)  # a surface going on above the box's top: a wall the box overlaps
+        if above is not None:
+            wall = above(self._to_base(pts_map, base_pose)) & keep
+        if wall.any():
+            keep, junctions = self._below_box_top(idx, keep, seeds, wall)
+            if keep.sum() < 5:
+                return None
         seed_mean = beam_points(scan[0], seeds).mean(axis=0)
-        if np.max(np.linalg.norm(pts_laser[keep] - seed_mean, axis=1)) > diagonal:
-            return None  # connected to something larger than the object (a wall, a neighbour)
+        reach = float(np.max(np.linalg.norm(pts_laser[keep] - seed_mean, axis=1)))
+        if reach > largest or (reach > diagonal and self._turns_out_of_view(scan[0], idx[keep], ang[keep],
+                                                                            outline, tol)):
+            # connected to something larger than the object (a wall, a neighbour); larger than the prior,
+            # it is the object's own only along the face the camera sees: round a corner out of its view it
+            # may be what the object touches (a couch seen end-on past the end of a wall in front of it)
+            return None
+        free = None if not wall.any() else FreeRays(  # the wall is seen through where the object is not
+            self._to_base(laser_map[:2], base_pose), self._to_base(pts_map[wall], base_pose),
+            scan[0].ranges[idx[wall]] * abs(scan[0].angle_increment))
         left, right = float(ang[keep].max()), float(ang[keep].min())
         shadows: tuple[list[float], list[float]] = ([], [])  # per side (left, right)
         known = [False, False]
-        if uncut is not None and not keep.all():
+        if box_cut:
             known[uncut] = True  # cut at the box edge: the object ends there
 
         def side_of(beam: int) -> int:  # 0: the left end of the kept silhouette, 1: the right one
@@ -523,12 +559,58 @@ class SemanticMapper:
             r_end = float(scan[0].ranges[end.beam])
             at_shadow = laser_map[:2] + r_end * np.array([np.cos(a_map), np.sin(a_map)])
             shadows[side].append(float(camera_bearings(at_shadow[None])[0]))
+        for i, j, j2 in junctions:  # where a wall going on above the box begins, the object ends or
+            side = side_of(i)      # -- the wall in front of it -- may go on behind it up to the box's edge
+            known[side] = True
+            if behind_surface(scan[0], i, j, j2, self.cfg.lidar.lidar_sigma_m):
+                box_side = (outline.bearing_left, outline.bearing_right)[side]
+                cut = (outline.truncated_left, outline.truncated_right)[side]
+                shadows[side].append((np.inf, -np.inf)[side] if cut else box_side)
         self.stats.lidar_silhouettes += 1
         return Outline((pts_map[keep] - base_pose[:2]) @ to_base, outline.origin, left, right,
                        float(np.mean(ang[keep])), bool(shadows[0]), bool(shadows[1]),
                        reach_left=max(shadows[0], default=np.inf),
                        reach_right=min(shadows[1], default=-np.inf), ends_seen=known[0] and known[1],
-                       occluded_left=bool(shadows[0]), occluded_right=bool(shadows[1]))
+                       occluded_left=bool(shadows[0]), occluded_right=bool(shadows[1]), free=free)
+
+    @staticmethod
+    def _to_base(points_map: np.ndarray, base_pose: np.ndarray) -> np.ndarray:
+        """Map-frame xy (n, 2 or 2,) in base_link at `base_pose`."""
+        c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
+        return (points_map - base_pose[:2]) @ np.array([[c, -s], [s, c]])
+
+    @staticmethod
+    def _turns_out_of_view(scan: Scan, idx: np.ndarray, ang: np.ndarray, outline: Outline, tol_m: float
+                           ) -> bool:
+        """Whether the silhouette `idx` (its camera bearings `ang`) turns a corner (`lidar.corner_beams`,
+        within `tol_m`) beyond a side of the box the image border cuts: out of the camera's view."""
+        left_cut, right_cut = outline.border_sides
+        at = ang[np.searchsorted(idx, corner_beams(scan, idx, tol_m=tol_m))]
+        return bool((left_cut and np.any(at > outline.bearing_left))
+                    or (right_cut and np.any(at < outline.bearing_right)))
+
+    def _below_box_top(self, idx: np.ndarray, keep: np.ndarray, seeds: np.ndarray, tall: np.ndarray
+                       ) -> tuple[np.ndarray, list[tuple[int, int, int | None]]]:
+        """The silhouette `idx` (kept: `keep`) without the beams whose surface goes on above the box's top
+        (`tall`, some of `keep`: a wall the box overlaps): the run between such beams that holds the most
+        seeds, and the junctions where it meets them (its end beam, the next tall one, the one after that
+        if tall too)."""
+        self.stats.above_box_cut += 1
+        label = np.cumsum(tall)
+        own = keep & ~tall
+        in_seeds = np.isin(idx, seeds) & own
+        if not in_seeds.any():
+            return np.zeros_like(keep), []
+        best = int(np.argmax(np.bincount(label[in_seeds])))
+        kept = own & (label == best)
+        pos = np.flatnonzero(kept)
+        junctions = []
+        for p, step in ((pos[0], -1), (pos[-1], 1)):
+            q, q2 = p + step, p + 2 * step
+            if 0 <= q < len(idx) and tall[q]:
+                junctions.append((int(idx[p]), int(idx[q]), int(idx[q2]) if 0 <= q2 < len(idx) and tall[q2]
+                                  else None))
+        return kept, junctions
 
     def _negative_evidence(self, update: FrameUpdate, depth: Depth, info: CameraInfo,
                            t_base_optical: np.ndarray, base_pose: np.ndarray, stamp_ns: int) -> None:
