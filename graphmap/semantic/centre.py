@@ -695,11 +695,11 @@ def surface_above_box(depth_m: np.ndarray, box: tuple[float, float, float, float
     cy, w, h in colour pixels) -- the median depth of the rows `rows` (fractions of the box height) above
     it, in the point's column, within `tol_m` + 1.2 x 0.002 z^2 of the point's optical depth z (3 sigma of
     that median, whose noise is ~0.4 of a pixel's): a wall the box overlaps, not the object, which ends at
-    its box's top. False
-    where that is not seen (the box's top at the image's, a column outside the image, no depth there)."""
+    its box's top. False where that is not seen (the box's top at the image's, a column outside the image,
+    no depth there)."""
     cx, cy, bw, bh = box
     su, sv = scale_uv
-    dh, dw = depth_m.shape
+    dw = depth_m.shape[1]
     v_top = cy - 0.5 * bh
     r0 = max(0, int(np.floor((v_top - rows[0] * bh + 0.5) * sv - 0.5)))
     r1 = int(np.floor((v_top - rows[1] * bh + 0.5) * sv - 0.5))

@@ -324,8 +324,8 @@ class SemanticMapper:
                 # occluder's end, one cut by the border only by the border (a partial view)
                 above = partial(surface_above_box, depth.depth_m, (d.cx, d.cy, d.w, d.h), k, scale_uv,
                                 t_base_optical, scale=global_factor)  # does the surface go on above the box?
-                # as large as the largest size its sightings may agree on (a 1.4 m TV with the 1.0 m prior
-                # is no wall): the silhouette of an object longer than the prior's diagonal is its own
+                # up to the largest size its sightings may agree on (a 1.4 m TV with the 1.0 m prior is no
+                # wall) along the face the camera sees, the prior's round a corner out of its view
                 largest = float(np.hypot(prior.length * max(cfg.placement_scales()),
                                          prior.width * max(cfg.placement_width_scales())))
                 silhouette = self._lidar_outline(scan, beams_agree, laser_map, base_pose, outline,
@@ -443,13 +443,13 @@ class SemanticMapper:
         something nearer is truncated there, up to where the occluder's shadow ends. None with fewer than
         5 beams or when it reaches farther from the agreeing beams than the largest size's diagonal (the
         second of `diagonals`), or than the prior's (the first) and turns a corner out of the camera's view
-        (it may be what the object touches there). Returns on `neighbours` (confirmed objects of other classes, in
-        base_link) are not the object's: it ends at them, or goes on behind a nearer one. Nor are agreeing
-        beams on a surface that is seen past the end of a nearer one and goes on past the box's uncut edge
-        (the background in the box's slack), nor those whose surface goes on above the box's top in the
-        depth image (`above`: a wall the box overlaps); where the silhouette meets such a wall, the object
-        ends, or goes on behind it if the wall is in front. The returns cut off as not the object's are
-        kept as free space (`Outline.free`): the object does not hide them."""
+        (it may be what the object touches there). Returns on `neighbours` (confirmed objects of other
+        classes, in base_link) are not the object's: it ends at them, or goes on behind a nearer one. Nor
+        are agreeing beams on a surface that is seen past the end of a nearer one and goes on past the box's
+        uncut edge (the background in the box's slack), nor those whose surface goes on above the box's top
+        in the depth image (`above`: a wall the box overlaps); where the silhouette meets such a wall, the
+        object ends, or goes on behind it if the wall is in front. The wall's returns are kept as free space
+        (`Outline.free`): the object does not hide them."""
         if scan is None or laser_map is None or len(seeds) < 3:
             return None
         cb, sb = np.cos(base_pose[2]), np.sin(base_pose[2])
@@ -517,7 +517,7 @@ class SemanticMapper:
         junctions: list[tuple[int, int, int | None]] = []
         wall = np.zeros(len(idx), bool)  # a surface going on above the box's top: a wall the box overlaps
         if above is not None:
-            wall = above(self._to_base(pts_map, base_pose)) & keep
+            wall = above((pts_map - base_pose[:2]) @ to_base) & keep
         if wall.any():
             keep, junctions = self._below_box_top(idx, keep, seeds, wall)
             if keep.sum() < 5:
@@ -531,7 +531,7 @@ class SemanticMapper:
             # may be what the object touches (a couch seen end-on past the end of a wall in front of it)
             return None
         free = None if not wall.any() else FreeRays(  # the wall is seen through where the object is not
-            self._to_base(laser_map[:2], base_pose), self._to_base(pts_map[wall], base_pose),
+            (laser_map[:2] - base_pose[:2]) @ to_base, (pts_map[wall] - base_pose[:2]) @ to_base,
             scan[0].ranges[idx[wall]] * abs(scan[0].angle_increment))
         left, right = float(ang[keep].max()), float(ang[keep].min())
         shadows: tuple[list[float], list[float]] = ([], [])  # per side (left, right)
@@ -572,12 +572,6 @@ class SemanticMapper:
                        reach_left=max(shadows[0], default=np.inf),
                        reach_right=min(shadows[1], default=-np.inf), ends_seen=known[0] and known[1],
                        occluded_left=bool(shadows[0]), occluded_right=bool(shadows[1]), free=free)
-
-    @staticmethod
-    def _to_base(points_map: np.ndarray, base_pose: np.ndarray) -> np.ndarray:
-        """Map-frame xy (n, 2 or 2,) in base_link at `base_pose`."""
-        c, s = np.cos(base_pose[2]), np.sin(base_pose[2])
-        return (points_map - base_pose[:2]) @ np.array([[c, -s], [s, c]])
 
     @staticmethod
     def _turns_out_of_view(scan: Scan, idx: np.ndarray, ang: np.ndarray, outline: Outline, tol_m: float
