@@ -504,6 +504,7 @@ class SemanticMapper:
                     return None
         pts_laser = beam_points(scan[0], idx)
         pts_map = pts_laser @ rot_laser.T + laser_map[:2]
+        pts_base = (pts_map - base_pose[:2]) @ to_base
         ang = camera_bearings(pts_map)
         keep = np.ones(len(idx), bool)
         if uncut is not None:
@@ -517,7 +518,7 @@ class SemanticMapper:
         junctions: list[tuple[int, int, int | None]] = []
         wall = np.zeros(len(idx), bool)  # a surface going on above the box's top: a wall the box overlaps
         if above is not None:
-            wall = above((pts_map - base_pose[:2]) @ to_base) & keep
+            wall = above(pts_base) & keep
         if wall.any():
             keep, junctions = self._below_box_top(idx, keep, seeds, wall)
             if keep.sum() < 5:
@@ -531,7 +532,7 @@ class SemanticMapper:
             # may be what the object touches (a couch seen end-on past the end of a wall in front of it)
             return None
         free = None if not wall.any() else FreeRays(  # the wall is seen through where the object is not
-            (laser_map[:2] - base_pose[:2]) @ to_base, (pts_map[wall] - base_pose[:2]) @ to_base,
+            (laser_map[:2] - base_pose[:2]) @ to_base, pts_base[wall],
             scan[0].ranges[idx[wall]] * abs(scan[0].angle_increment))
         left, right = float(ang[keep].max()), float(ang[keep].min())
         shadows: tuple[list[float], list[float]] = ([], [])  # per side (left, right)
@@ -567,7 +568,7 @@ class SemanticMapper:
                 cut = (outline.truncated_left, outline.truncated_right)[side]
                 shadows[side].append((np.inf, -np.inf)[side] if cut else box_side)
         self.stats.lidar_silhouettes += 1
-        return Outline((pts_map[keep] - base_pose[:2]) @ to_base, outline.origin, left, right,
+        return Outline(pts_base[keep], outline.origin, left, right,
                        float(np.mean(ang[keep])), bool(shadows[0]), bool(shadows[1]),
                        reach_left=max(shadows[0], default=np.inf),
                        reach_right=min(shadows[1], default=-np.inf), ends_seen=known[0] and known[1],
