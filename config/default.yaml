@@ -78,8 +78,8 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
       tv: {length: 1.0, width: 0.2}           # 40-50 inch screen on a stand
       potted plant: {length: 0.4, width: 0.4, round: true} # pot 0.25-0.5 m
       bench: {length: 1.5, width: 0.45}
-      refrigerator: {length: 0.75, width: 0.7}
-      oven: {length: 0.6, width: 0.6}
+      refrigerator: {length: 0.75, width: 0.7, box: true}  # box: flat faces, placed as a rectangle
+      oven: {length: 0.6, width: 0.6, box: true}
       sink: {length: 0.6, width: 0.5}
       suitcase: {length: 0.7, width: 0.45}
       backpack: {length: 0.35, width: 0.25}

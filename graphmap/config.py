@@ -85,11 +85,14 @@ class SizePrior(_Section):
     length: float = Field(gt=0)
     width: float = Field(gt=0)
     round: bool = False  # a circular footprint (a plant's pot): its radius is measured from the box's extent
+    box: bool = False  # a solid box (a refrigerator): flat faces, placed as a rectangle even when near square
 
     @model_validator(mode="after")
     def _ordered(self) -> SizePrior:
         if self.width > self.length:
             raise ValueError(f"width ({self.width}) must not exceed length ({self.length})")
+        if self.round and self.box:
+            raise ValueError("a prior is round or a box, not both")
         return self
 
 

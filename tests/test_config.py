@@ -45,6 +45,7 @@ def test_file_then_set_overrides(tmp_path: Path):
         ("semantic.centre.length_scales=[1.1, 1.2]", "semantic.centre.length_scales"),  # no 1.0 (the prior)
         ("semantic.centre.length_scales=[1.0, -1.0]", "semantic.centre.length_scales"),
         ("semantic.centre.width_scales=[0.9, 1.1]", "semantic.centre.width_scales"),  # no 1.0 (the prior)
+        ("semantic.centre.priors.refrigerator.round=true", "semantic.centre.priors.refrigerator"),  # a box
     ],
 )
 def test_bad_values_name_the_key(override: str, named: str):

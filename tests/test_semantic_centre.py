@@ -199,6 +199,29 @@ def test_chair_behind_an_obliquely_seen_refrigerator_is_not_placed_on_its_side()
     assert np.linalg.norm(fixed - [-0.73, -5.38]) < 0.1
 
 
+def test_a_solid_box_is_placed_as_a_rectangle_though_near_square():
+    """A refrigerator (0.75 x 0.7) 6 cm from a wall, seen head-on and 34 deg off its face normal, whole and
+    cut by the image border on either side: placed as a rectangle (`box`) it is within 0.05 m in every
+    view; pushed back along the box-centre ray as a round object, its flat front slides sideways with the
+    view (0.05-0.12 m off)."""
+    walls = np.concatenate([WALLS, np.array([[[-10, 2.0], [10, 2.0]]])])
+    fridge = prism("refrigerator", 0.0, 2.0 - 0.06 - 0.35, 0.0, "box", 0.75, 0.7, 1.8)
+    errors = {False: [], True: []}
+    for bearing in (-np.pi / 2, -np.pi / 2 + 0.6, -np.pi / 2 - 0.6):
+        for turn in (0.0, 0.5, -0.5):
+            pose = looking_at((fridge.x, fridge.y), 3.0, bearing)
+            pose[2] += turn
+            outline = outline_of([fridge], pose, 0.75, 0.7, np.random.default_rng(1), walls=walls)
+            assert outline.border_cut == (turn != 0.0)
+            c, s = np.cos(pose[2]), np.sin(pose[2])
+            for box in (False, True):
+                centre = np.array([[c, -s], [s, c]]) @ footprint_centre(outline, 0.75, 0.7, 0.3, box=box)
+                errors[box].append(np.hypot(*(centre + pose[:2] - [fridge.x, fridge.y])))
+    assert max(errors[True]) < 0.05
+    assert np.mean(errors[True]) < 0.5 * np.mean(errors[False])
+    assert max(errors[False]) > 0.1
+
+
 def test_oblique_view_of_a_long_object_anchors_at_its_near_end():
     """A couch against a wall seen from 40 deg off its axis: the near end (the end face is visible) is a real
     end, the far one is trimmed by the box core, so the middle of the visible span is not the centre (it was

@@ -18,7 +18,9 @@ Per detection:
    the radius of the circle the box's edges are tangent to, within the size tolerance); a box cut by the
    image border fits a circle of the prior's mean radius to the visible arc (`circle_fit`; where the whole
    outline fits none behind it -- the arc with a table's corner beside it -- the piece at the box centre).
-   Elongated priors (table, tv, couch, bed) use a rectangle of the prior's size (`rect_centre`): for every
+   Elongated priors (table, tv, couch, bed) and solid boxes (`box`: a refrigerator, whose flat front
+   pushed back along the ray would slide sideways, seen obliquely or cut by the image border) use a
+   rectangle of the prior's size (`rect_centre`): for every
    direction of its length axis (`rect_hypotheses`, 2.5 deg steps) it is placed against the outline --
    along each axis, if the outline spans >= 75 % of the extent and the camera is in front of the span the
    centre is its middle,
@@ -676,12 +678,13 @@ def rect_centre(outline: Outline, length: float, width: float, size_tolerance: f
 
 
 def footprint_centre(outline: Outline, length: float, width: float, size_tolerance: float = 0.0,
-                     circular: bool = False) -> np.ndarray | None:
+                     circular: bool = False, box: bool = False) -> np.ndarray | None:
     """Footprint centre (base_link xy) of an object of prior `length` x `width` (`circular`: see
     `round_centre`) from its visible outline (None: a round object's arc does not fit). An elongated
     object's box truncated by the image border is placed with the border constraint only (the rectangle
-    must reach beyond it): weak, the mapper uses the LiDAR silhouette instead."""
-    if len(outline.points) < 3 or length < ROUND_RATIO * width:
+    must reach beyond it): weak, the mapper uses the LiDAR silhouette instead. A `box` (a solid box with
+    flat faces, a refrigerator) is placed as a rectangle even when its prior is near square."""
+    if len(outline.points) < 3 or (length < ROUND_RATIO * width and not box):
         return round_centre(outline, length, width, size_tolerance, circular)
     return rect_centre(outline, length, width, size_tolerance)
 

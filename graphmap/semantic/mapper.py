@@ -356,7 +356,7 @@ class SemanticMapper:
                 centre_b = centres[at_prior][int(np.argmin(costs[at_prior]))]
             else:
                 centre_b = footprint_centre(outline, prior.length, prior.width, cfg.centre.size_tolerance,
-                                            prior.round)
+                                            prior.round, prior.box)
             if centre_b is None:
                 self.stats.skip("no footprint fit (box truncated by the image border)")
                 continue
