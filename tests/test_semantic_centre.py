@@ -203,7 +203,7 @@ def test_a_solid_box_is_placed_as_a_rectangle_though_near_square():
     """A refrigerator (0.75 x 0.7) 6 cm from a wall, seen head-on and 34 deg off its face normal, whole and
     cut by the image border on either side: placed as a rectangle (`box`) it is within 0.05 m in every
     view; pushed back along the box-centre ray as a round object, its flat front slides sideways with the
-    view (0.05-0.12 m off)."""
+    view (up to 0.12 m off)."""
     walls = np.concatenate([WALLS, np.array([[[-10, 2.0], [10, 2.0]]])])
     fridge = prism("refrigerator", 0.0, 2.0 - 0.06 - 0.35, 0.0, "box", 0.75, 0.7, 1.8)
     errors = {False: [], True: []}
