@@ -351,8 +351,8 @@ BG, RUN = (0, 200, 5.0), (60, 120, 3.0)  # background at 5 m, the object's surfa
     ("background within the margin (a depth edge)", [BG, (60, 111, 3.0)], 109, ("edge", None)),
     ("occluder straddling the edge", [BG, RUN, (110, 150, 2.0)], 109, ("occluded", 150)),
     ("occluder to the image border", [BG, RUN, (110, 200, 2.0)], 109, ("occluded", None)),
-    ("occluder ending inside the margin", [BG, RUN, (110, 115, 2.0)], 109, ("end", None)),
-    ("box over the occluder (amodal)", [BG, RUN, (100, 150, 2.0)], 99, ("end", None)),
+    ("occluder ending inside the margin", [BG, RUN, (110, 115, 2.0)], 109, ("hidden", None)),
+    ("box over the occluder (amodal)", [BG, RUN, (100, 150, 2.0)], 99, ("hidden", None)),
     ("surface on to the border", [BG, (60, 200, 3.0)], 109, ("border", None)),
     ("surface on past the margin", [BG, (60, 160, 3.0)], 109, ("end", None)),
 ])
@@ -389,6 +389,34 @@ def test_an_object_behind_an_occluder_is_seen_on_both_its_sides():
     y = behind.points[:, 1]
     assert (y > 0.3).sum() >= 5 and (y < -0.3).sum() >= 5  # both sides of the plant's shadow
     assert np.all(np.abs(behind.points[:, 0] - 4.275) < 0.02)  # on the TV's face
+
+
+def test_an_end_hidden_inside_an_amodal_box_is_not_where_the_object_ends():
+    """A 1.37 m TV against a wall seen 23 deg off its axis, a plant in front of its near end (office seed
+    13): the amodal box covers the whole TV, its surface run stops at the plant's shadow 0.4 m short of that
+    end. That side is `hidden`: the box edge is the TV's end, the run's is not, so along the TV the
+    rectangle may be placed from either end of the run. With the 1.0 m prior, at the TV's direction the
+    longer rectangle from the far end (1.3 x the prior) then fits best, 0.11-0.14 m off (the far end seen
+    trimmed by the box core: sightings from elsewhere and the LiDAR place it better); placed from the
+    shadow's edge as from a near end, the prior's length fitted best and was 0.20 m off."""
+    walls = np.concatenate([WALLS, np.array([[[4.668, -10.0], [4.668, 10.0]]])])
+    tv = prism("tv", 4.46, 1.87, np.pi / 2, "box", 1.37, 0.3, 1.24, oid=0)
+    plant = prism("potted plant", 3.06, 0.84, 0.0, "circle", 0.43, 0.43, 1.2, oid=1)
+    scales = [0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5]
+    for rng in (None, np.random.default_rng(1), np.random.default_rng(2)):
+        outline = outline_of([tv, plant], np.zeros(3), 1.37, 0.3, rng=rng, walls=walls)
+        assert outline.hidden_right and not outline.truncated_right and not outline.hidden_left
+        assert outline.points[:, 1].min() > tv.y - 0.5 * tv.length + 0.3  # the run stops at the shadow
+        errors = {}
+        for hidden in (True, False):
+            seen = outline if hidden else replace(outline, hidden_right=False)
+            costs, centres = rect_hypotheses(seen, 1.0, 0.2, 0.0, 0.0, scales, 0.1)
+            k = DIRECTIONS // 2  # the length axis along y, the TV's
+            along = costs.reshape(len(scales), DIRECTIONS)[:, k]
+            best = int(np.argmin(along))
+            assert scales[best] in ((1.2, 1.3, 1.4) if hidden else (0.9, 1.0, 1.1))
+            errors[hidden] = np.hypot(*(centres.reshape(len(scales), DIRECTIONS, 2)[best, k] - [tv.x, tv.y]))
+        assert errors[True] < 0.15 and errors[True] < 0.75 * errors[False]
 
 
 def test_a_cut_object_seen_from_beside_is_placed_from_its_far_end():

@@ -36,7 +36,10 @@ Per detection:
    detector's modal box ends at the occluder; an amodal one reaching over it says where the object
    ends): that side is truncated, and the rectangle may go on behind the occluder but not past where it
    ends (`reach_left` / `reach_right`); where the depth jumps farther instead, the object's end is seen
-   (`edge_left` / `edge_right`). A surface that goes on to the image border is cut by the border,
+   (`edge_left` / `edge_right`). Where an amodal box reaches over an occluder, its edge is the object's
+   end but the surface run's end is the occluder's (`hidden_left` / `hidden_right`: a plant before a TV's
+   near end): along an axis the outline runs into that side, the rectangle may end at either end of the
+   span. A surface that goes on to the image border is cut by the border,
    whatever the box edge's last few pixels say. A LiDAR silhouette (the mapper's, for truncated boxes)
    is truncated the same way where its scan end is occluded. When both its ends are seen, a side it
    spans within `size_tolerance` of the prior is measured: the rectangle takes the seen length (plus
@@ -115,6 +118,10 @@ class Outline:
     # an untruncated side ends at a depth edge to the background (the object's end seen, not only the box's)
     edge_left: bool = False
     edge_right: bool = False
+    # an untruncated side whose end an occluder inside the (amodal) box hides: the box edge is the object's
+    # end, the outline's last points there are not
+    hidden_left: bool = False
+    hidden_right: bool = False
     free: FreeRays | None = None  # returns the object does not hide (LiDAR silhouettes)
 
     @property
@@ -308,12 +315,13 @@ def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float],
         b = bearing((end[1] + 0.5) / su - 0.5)
         return max(b, box_bearing) if side == 0 else min(b, box_bearing)
 
-    ends = ("end", "edge")
+    ends = ("end", "edge", "hidden")
     return Outline(pts, trans[:2].copy(), left, right, bearing(cx), end_l[0] not in ends,
                    end_r[0] not in ends,
                    cols.copy(), z.copy(), reach(end_l, left, 0), reach(end_r, right, 1),
                    occluded_left=end_l[0] == "occluded", occluded_right=end_r[0] == "occluded",
-                   edge_left=end_l[0] == "edge", edge_right=end_r[0] == "edge")
+                   edge_left=end_l[0] == "edge", edge_right=end_r[0] == "edge",
+                   hidden_left=end_l[0] == "hidden", hidden_right=end_r[0] == "hidden")
 
 
 def side_end(depth_m: np.ndarray, rows: tuple[float, float], near_quantile: float, end_col: int, end_z: float,
@@ -323,9 +331,11 @@ def side_end(depth_m: np.ndarray, rows: tuple[float, float], near_quantile: floa
     the run's jump gate) up to `margin` columns past the box edge `edge_col`; the first jump decides:
     ("edge", None) -- farther: the background beyond the object's end, a depth edge seen there;
     ("end", None) -- no jump before the margin (the surface goes on: what the object touches, or the
-    surface is not the object's), or an occluder that starts more than half the margin inside the box (the
-    detector drew the hidden part: an amodal box) or ends before the margin (the object shows again within
-    its box): the box edge is the object's end (the detector says so; the depth does not show it);
+    surface is not the object's): the box edge is the object's end (the detector says so; the depth does
+    not show it);
+    ("hidden", None) -- an occluder that starts more than half the margin inside the box (the detector drew
+    the hidden part: an amodal box) or ends before the margin (the object shows again within its box): the
+    box edge is the object's end, the run's end is the occluder's, not the object's;
     ("occluded", col) -- nearer, an occluder straddling the box edge (a modal box ends at it): `col` is
     the depth column where it ends (the first one not nearer than the run's end again), None when it
     reaches the image border;
@@ -357,7 +367,7 @@ def side_end(depth_m: np.ndarray, rows: tuple[float, float], near_quantile: floa
     if start is None:
         return ("border", None) if beyond_image else ("end", None)
     if (start - (edge_col - 0.5 * step * margin)) * step < 0:
-        return "end", None  # the box reaches over the occluder
+        return "hidden", None  # the box reaches over the occluder
     far = 0 if step < 0 else w - 1
     chunk = max(16, int(4 * margin))  # most occluders end within a few box margins: walk in chunks
     c0 = start
@@ -367,7 +377,7 @@ def side_end(depth_m: np.ndarray, rows: tuple[float, float], near_quantile: floa
         back = np.isfinite(z) & (z >= prev - OCCLUDER_TOL_M)
         if back.any():
             reach = int(cols[int(np.argmax(back))])
-            return ("occluded", reach) if (reach - lim) * step > 0 else ("end", None)
+            return ("occluded", reach) if (reach - lim) * step > 0 else ("hidden", None)
         c0 = c1 + step
     return "occluded", None
 
@@ -461,15 +471,17 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
                 bearings: tuple[float, float], trunc: tuple[bool, bool] = (False, False),
                 size_tolerance: float = 0.0, reach: tuple[float, float] = (np.inf, -np.inf),
                 border: tuple[bool, bool] = (False, False),
-                size_penalty_m: float = 0.0, free: FreeRays | None = None) -> tuple[np.ndarray, np.ndarray]:
+                size_penalty_m: float = 0.0, free: FreeRays | None = None,
+                hidden: tuple[bool, bool] = (False, False)) -> tuple[np.ndarray, np.ndarray]:
     """Place rectangles of extents `ext` (H, 2) (along yaw, across) at `yaws` (H,) against the outline
     (all hypotheses at once); returns (costs (H,) [m], centres (H, 2)). Along each axis: seen from in front
     of a span that covers >= 75 % of the extent, its middle; seen from beside it, the near face (or end) plus
     half the extent (or of the span, if longer) -- the far one where the image border (`border`) cuts the
     near end, as the object goes on hidden towards the camera there; partly seen from within and cut by the
     image border, or running along the axis into an occluder, the span's middle or either end of it (the
-    other end is hidden) -- every combination is tried, the cheapest wins. With `size_tolerance`, an axis
-    the outline spans (seen within that fraction of the extent) and does not run along into a truncated
+    other end is hidden), or running along it into a `hidden` side (an occluder inside the box hides the
+    object's end there), either end of the span -- every combination is tried, the cheapest wins. With
+    `size_tolerance`, an axis the outline spans (seen within that fraction of the extent) and does not run along into a truncated
     side is as long as seen (plus half the point spacing at each end), within that fraction (a 1.2 m table
     is not placed as the 1.5 m prior: its far end would overshoot the silhouette), centred on the seen
     interval (the ends' point spacings differ: a far end seen obliquely). A side measured longer or shorter
@@ -509,7 +521,8 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     first = np.where(in_front, middle, beside)
     either_end = ~in_front & ~below & ~above & (trunc[0] or trunc[1])
     # along an axis the outline runs into an occluder, the object may end at it or go on behind it
-    either_end |= _runs_into(runs, (trunc[0] and not border[0], trunc[1] and not border[1]))[of]
+    either_end |= _runs_into(runs, (trunc[0] and not border[0] or hidden[0],
+                                    trunc[1] and not border[1] or hidden[1]))[of]
     options = np.stack([first, lo + 0.5 * ext, hi - 0.5 * ext], -1)  # (H, 2 axes, 3)
     valid = np.stack([np.ones_like(either_end), either_end, either_end], -1)
     u, v = np.broadcast_arrays(options[:, 0, :, None], options[:, 1, None, :])
@@ -665,7 +678,7 @@ def rect_hypotheses(outline: Outline, length: float, width: float, size_toleranc
     costs, centres = _rect_costs(pts, outline.origin, yaws, ext, (left, right),
                                  (outline.truncated_left, outline.truncated_right), tol,
                                  (outline.reach_left, outline.reach_right), outline.border_sides,
-                                 length_penalty_m, outline.free)
+                                 length_penalty_m, outline.free, (outline.hidden_left, outline.hidden_right))
     return costs + length_penalty_m * np.repeat(np.abs(np.log(scales)).sum(axis=1), DIRECTIONS), centres
 
 
