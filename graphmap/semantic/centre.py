@@ -473,20 +473,20 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
                 border: tuple[bool, bool] = (False, False),
                 size_penalty_m: float = 0.0, free: FreeRays | None = None,
                 hidden: tuple[bool, bool] = (False, False)) -> tuple[np.ndarray, np.ndarray]:
-    """Place rectangles of extents `ext` (H, 2) (along yaw, across) at `yaws` (H,) against the outline
-    (all hypotheses at once); returns (costs (H,) [m], centres (H, 2)). Along each axis: seen from in front
-    of a span that covers >= 75 % of the extent, its middle; seen from beside it, the near face (or end) plus
-    half the extent (or of the span, if longer) -- the far one where the image border (`border`) cuts the
-    near end, as the object goes on hidden towards the camera there; partly seen from within and cut by the
-    image border, or running along the axis into an occluder, the span's middle or either end of it (the
-    other end is hidden), or running along it into a `hidden` side (an occluder inside the box hides the
-    object's end there), either end of the span -- every combination is tried, the cheapest wins. With
-    `size_tolerance`, an axis the outline spans (seen within that fraction of the extent) and does not run along into a truncated
-    side is as long as seen (plus half the point spacing at each end), within that fraction (a 1.2 m table
-    is not placed as the 1.5 m prior: its far end would overshoot the silhouette), centred on the seen
-    interval (the ends' point spacings differ: a far end seen obliquely). A side measured longer or shorter
-    than the hypothesis' extent costs `size_penalty_m` per unit |log ratio| (a rectangle the view fits only
-    stretched is the less likely one). A placement that hides `free` returns (seen through it) adds their
+    """Place rectangles of extents `ext` (H, 2) (along yaw, across) at `yaws` (H,) against the outline (all
+    hypotheses at once); returns (costs (H,) [m], centres (H, 2)). Along each axis: seen from in front of a
+    span that covers >= 75 % of the extent, its middle; seen from beside it, the near face (or end) plus half
+    the extent (or of the span, if longer) -- the far one where the image border (`border`) cuts the near end,
+    as the object goes on hidden towards the camera there; partly seen from within and cut by the image
+    border, or running along the axis into an occluder, the span's middle or either end of it (the other end
+    is hidden), or running along it into a `hidden` side (an occluder inside the box hides the object's end
+    there), either end of the span -- every combination is tried, the cheapest wins. With `size_tolerance`, an
+    axis the outline spans (seen within that fraction of the extent) and does not run along into a truncated
+    side is as long as seen (plus half the point spacing at each end), within that fraction (a 1.2 m table is
+    not placed as the 1.5 m prior: its far end would overshoot the silhouette), centred on the seen interval
+    (the ends' point spacings differ: a far end seen obliquely). A side measured longer or shorter than the
+    hypothesis' extent costs `size_penalty_m` per unit |log ratio| (a rectangle the view fits only stretched
+    is the less likely one). A placement that hides `free` returns (seen through it) adds their
     `hidden_chord`s summed over the outline's point count: each counts as a point that far off."""
     n_h = len(yaws)
     # what depends on the direction only is computed once per direction (U of them), shared by its lengths
