@@ -521,8 +521,9 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     first = np.where(in_front, middle, beside)
     either_end = ~in_front & ~below & ~above & (trunc[0] or trunc[1])
     # along an axis the outline runs into an occluder, the object may end at it or go on behind it
-    either_end |= _runs_into(runs, (trunc[0] and not border[0] or hidden[0],
-                                    trunc[1] and not border[1] or hidden[1]))[of]
+    # (or into a hidden side: the run's end there is the occluder's shadow, not the object's end)
+    either_end |= _runs_into(runs, ((trunc[0] and not border[0]) or hidden[0],
+                                    (trunc[1] and not border[1]) or hidden[1]))[of]
     options = np.stack([first, lo + 0.5 * ext, hi - 0.5 * ext], -1)  # (H, 2 axes, 3)
     valid = np.stack([np.ones_like(either_end), either_end, either_end], -1)
     u, v = np.broadcast_arrays(options[:, 0, :, None], options[:, 1, None, :])
