@@ -93,6 +93,16 @@ def test_beam_cluster_follows_the_object_and_stops_at_range_jumps():
     assert set(idx.tolist()) == set(obj) - {obj[4]}
     pts = beam_points(scan(r), idx)
     assert np.all(np.abs(np.hypot(pts[:, 0], pts[:, 1]) - 3.06) < 0.07)
+    r[obj[3]] = np.nan  # and two in a row (once in ~25 silhouettes of 100 beams at 2 % dropouts)
+    idx = beam_cluster(scan(r), np.array(obj[6:8]))
+    assert set(idx.tolist()) == set(obj) - {obj[3], obj[4]}
+    ends = {e.beam: e.kind for e in silhouette_ends(scan(r), idx)}
+    assert ends == {obj[0]: "background", obj[-1]: "background"}  # the gap is no end
+    r[obj[2]] = np.nan  # three: a gap the silhouette ends at, nothing returning past it
+    idx = beam_cluster(scan(r), np.array(obj[6:8]))
+    assert set(idx.tolist()) == set(obj[5:])
+    ends = {e.beam: e.kind for e in silhouette_ends(scan(r), idx)}
+    assert ends == {obj[5]: "background", obj[-1]: "background"}
 
 
 def test_silhouette_ends_tell_background_occluder_and_open_ends_apart():
@@ -128,10 +138,11 @@ def test_seeds_on_an_object_and_the_wall_past_its_end_are_two_surfaces():
     assert len(seed_surfaces(scan(r), np.array(obj[:4] + wall[-3:]))) == 1
 
 
-def test_an_occluders_shadow_goes_on_past_a_dropout_on_it():
-    """A bed in front of the object's left part spans 30 beams; a single beam of it returns nothing (a
-    dropout, 2 % of beams on the simulated LiDAR). The shadow goes on to the bed's last beam: the object may
-    go on behind all of it. Two dropouts in a row, or a farther return after one, end the shadow there."""
+def test_an_occluders_shadow_goes_on_past_dropouts_on_it():
+    """A bed in front of the object's left part spans 30 beams; a beam of it, or two in a row, return
+    nothing (dropouts, 2 % of beams on the simulated LiDAR). The shadow goes on to the bed's last beam: the
+    object may go on behind all of it. Three dropouts in a row, or a farther return after one, end the
+    shadow there."""
     r = np.full(N, 9.0)
     obj = [beam(a) for a in np.deg2rad(np.arange(-6, 7))]
     r[obj] = 3.0
@@ -144,7 +155,11 @@ def test_an_occluders_shadow_goes_on_past_a_dropout_on_it():
     assert ends[obj[-1]].shadow_rad == pytest.approx(np.deg2rad(36.5), abs=1e-6)
     r[bed[11]] = np.inf
     ends = {e.beam: e for e in silhouette_ends(scan(r), idx)}
+    assert ends[obj[-1]].shadow_rad == pytest.approx(np.deg2rad(36.5), abs=1e-6)
+    r[bed[12]] = np.inf
+    ends = {e.beam: e for e in silhouette_ends(scan(r), idx)}
     assert ends[obj[-1]].shadow_rad == pytest.approx(np.deg2rad(16.5), abs=1e-6)  # before the gap
+    r[bed[11:13]] = 2.0, 2.0
     r[bed[11]] = 9.0
     ends = {e.beam: e for e in silhouette_ends(scan(r), idx)}
     assert ends[obj[-1]].shadow_rad == pytest.approx(np.deg2rad(16.5), abs=1e-6)

@@ -29,6 +29,10 @@ GRAZING_SIN = float(np.sin(GRAZING_MIN_RAD))
 # longest straight stretch; at least 3 returns within the line tolerance)
 BRIDGE_BASE_M = (0.3, 0.6, 1.0)
 BRIDGE_BEAMS = 3
+# beams in a row without a return that a surface goes on across (dropouts: the simulated LiDAR drops 2 % of
+# beams, two in a row about once in 2,500 beams -- once in 25 silhouettes of 100 beams -- and a real one more
+# on dark or shiny surfaces); more in a row is a gap: nothing returns there
+DROPOUTS_BRIDGED = 2
 
 
 def depth_sigma(z: np.ndarray, sigma_per_m2: float, scale_sigma: float) -> np.ndarray:
@@ -237,7 +241,7 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
             i, count = s0, 0
             prev = _member_before(i, step, member, n, full)
             while count < max_beams:
-                # the next beam; one dropout is bridged
+                # the next beam; dropouts are bridged
                 j = _past_dropout(_neighbour(i, step, n, full), valid, step, n, full)
                 if j is None or not valid[j]:
                     break
@@ -278,8 +282,8 @@ def seed_surfaces(scan: Scan, seeds: np.ndarray, **cluster: object) -> list[np.n
 
 def seen_past_end(scan: Scan, surface: np.ndarray, other: np.ndarray, jump_m: float = 0.15) -> bool:
     """Whether `surface` (beam indices) is seen past an end of the nearer surface `other`: next to one of
-    its ends (past at most one dropout) lies a return of `other` nearer than its own by more than the jump
-    gate (`jump_m` + 1 % of the range)."""
+    its ends (past dropouts, `DROPOUTS_BRIDGED`) lies a return of `other` nearer than its own by more than
+    the jump gate (`jump_m` + 1 % of the range)."""
     r, valid = _valid_returns(scan)
     n, full = len(r), _full_circle(scan)
     member = np.zeros(n, bool)
@@ -311,8 +315,8 @@ class SilhouetteEnd:
 def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams: int = 90,
                     blocked: np.ndarray | None = None) -> list[SilhouetteEnd]:
     """The ends of the silhouette `idx` (a `beam_cluster` with the same `jump_m` and `blocked`), classified
-    by the next return outwards (past at most one dropout; an occluder's shadow, too, goes on past single
-    dropouts on the occluder); see `SilhouetteEnd`. A `blocked` return (another
+    by the next return outwards (past dropouts, `DROPOUTS_BRIDGED`; an occluder's shadow, too, goes on
+    past dropouts on the occluder); see `SilhouetteEnd`. A `blocked` return (another
     object) next to an end and not farther than it (beyond the jump gate) is an occluder: the object may go
     on behind it (a table's end under a chair)."""
     r, valid = _valid_returns(scan)
@@ -330,8 +334,8 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams
                 continue
             if member[q]:
                 continue
-            if not valid[q]:  # one dropout is bridged
-                q2 = _neighbour(q, step, n, full)
+            if not valid[q]:  # dropouts are bridged
+                q2 = _past_dropout(q, valid, step, n, full)
                 if q2 is not None and member[q2]:
                     continue
                 if q2 is None or not valid[q2]:
@@ -355,8 +359,14 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams
 
 
 def _past_dropout(q: int | None, valid: np.ndarray, step: int, n: int, full: bool) -> int | None:
-    """Beam q, or the one past it where q returns nothing (one dropout is bridged)."""
-    return _neighbour(q, step, n, full) if q is not None and not valid[q] else q
+    """Beam q, or where q returns nothing the first beam past it that does, across at most
+    `DROPOUTS_BRIDGED` dropouts in a row (else the beam after them, itself without a return; None past the
+    scan's edge)."""
+    for _ in range(DROPOUTS_BRIDGED):
+        if q is None or valid[q]:
+            break
+        q = _neighbour(q, step, n, full)
+    return q
 
 
 def _occludes(r: np.ndarray, valid: np.ndarray, other: np.ndarray, i: int, b: int, tol: float) -> bool:
@@ -368,7 +378,7 @@ def _occludes(r: np.ndarray, valid: np.ndarray, other: np.ndarray, i: int, b: in
 def _shadow_end(r: np.ndarray, valid: np.ndarray, other: np.ndarray, i: int, q: int, step: int, tol: float,
                 max_beams: int, full: bool) -> int:
     """The last beam of the shadow of the occluder at beam q next to surface beam i, walking `step`
-    (`_occludes`), past single dropouts."""
+    (`_occludes`), past dropouts."""
     n = len(r)
     last, count = q, 0
     while count < max_beams:
