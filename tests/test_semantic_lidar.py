@@ -8,8 +8,8 @@ import pytest
 
 from graphmap.records import Scan
 from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, behind_surface, convex_part,
-                                     corner_beams, depth_sigma, fuse_ranges, lidar_scale, returns_at,
-                                     seed_surfaces, seen_past_end, silhouette_ends)
+                                     corner_beams, cut_sides, depth_sigma, fuse_ranges, lidar_scale,
+                                     returns_at, seed_surfaces, seen_past_end, silhouette_ends)
 
 N = 360
 
@@ -253,11 +253,12 @@ def test_a_nearer_object_past_a_grazing_wall_is_not_on_it():
 Segment = tuple[tuple[float, float], tuple[float, float]]
 
 
-def cast(segments: list[Segment], noise_m: float = 0.015) -> np.ndarray:
-    """Ranges from the laser at the origin to the nearest of `segments` (9 m background), with noise."""
-    ang = -np.pi + 2 * np.pi / N * np.arange(N)
+def cast(segments: list[Segment], noise_m: float = 0.015, n: int = N, seed: int = 1) -> np.ndarray:
+    """Ranges of `n` beams round the circle from the laser at the origin to the nearest of `segments` (9 m
+    background), with noise."""
+    ang = -np.pi + 2 * np.pi / n * np.arange(n)
     u = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    r = np.full(N, 9.0)
+    r = np.full(n, 9.0)
     for (ax, ay), (bx, by) in segments:
         d = np.array([bx - ax, by - ay])
         den = u[:, 0] * d[1] - u[:, 1] * d[0]
@@ -266,7 +267,7 @@ def cast(segments: list[Segment], noise_m: float = 0.015) -> np.ndarray:
             t = (ax * u[:, 1] - ay * u[:, 0]) / den  # position along the segment
         hit = np.isfinite(s_) & (s_ > 0) & (t >= 0) & (t <= 1)
         r = np.where(hit & (s_ < r), s_, r)
-    return r + np.random.default_rng(1).normal(0.0, noise_m, N)
+    return r + np.random.default_rng(seed).normal(0.0, noise_m, n)
 
 
 def test_a_silhouette_is_cut_where_it_turns_a_corner_onto_a_wall():
@@ -316,9 +317,55 @@ def test_a_return_behind_a_walls_line_is_hidden_by_it():
         r = cast(wall + [((0.0, y), (0.97, y))])
         i = beam(np.arctan2(y, 0.9))  # the other surface, just past the wall's end
         j = beam(np.arctan2(2.0, 1.1))  # the wall's end
-        j2 = beam(np.arctan2(2.0, 1.3))
         assert abs(r[i] - r[j]) < 0.15
-        assert behind_surface(scan(r), i, j, j2, 0.02) is hidden
+        assert behind_surface(scan(r), np.arange(i, i + 5), np.arange(j, j - 40, -1), 0.02) is hidden
+
+
+def _fine_scan(segments: list[Segment], seed: int, n: int = 1440, noise_m: float = 0.02) -> Scan:
+    """A 0.25 deg scan (UST-10LX class: 2 cm noise) from the origin of the nearest of `segments`."""
+    r = cast(segments, noise_m, n, seed)
+    return Scan("/scan", 0, "laser", -np.pi, 2 * np.pi / n, 0.1, 20.0, r.astype(np.float32))
+
+
+def test_a_face_past_a_door_jambs_end_is_behind_the_wall_in_noise():
+    """A couch's end face seen through a door, 4 cm past the end of the wall it stands behind (office
+    ust-10lx seed 2's door-side couch): the wall hides the couch's part past the jamb, within the range gate
+    of the face. At 0.25 deg and 2 cm noise two neighbouring wall returns, 4-8 mm apart, give the wall's
+    line only to their noise; the line fitted to its returns over 0.3 m tells it in every draw, also where
+    the junction's own beam is the wall's (the median of the face's first returns). A face meeting a wall
+    from in front of it (a couch's end against the wall behind) is not behind it."""
+    def fine(angle: float) -> int:  # its beam at 0.25 deg
+        return int(round((angle + np.pi) / (2 * np.pi / 1440))) % 1440
+
+    jamb = np.arctan2(1.0, 0.5)  # the wall's end, seen from the laser
+    wall = np.arange(fine(jamb) - 1, fine(np.arctan2(1.0, 2.0)), -1)  # nearest the jamb first
+    face = np.arange(fine(jamb), fine(np.arctan2(2.0, 0.54)))
+    for seed in range(20):
+        sc = _fine_scan([((0.5, 1.0), (3.0, 1.0)), ((0.54, 1.06), (0.54, 2.0))], seed)
+        assert abs(sc.ranges[face[0]] - sc.ranges[wall[0]]) < 0.15 + 0.01  # within the jump gate
+        assert behind_surface(sc, face, wall, 0.04)
+        assert behind_surface(sc, np.concatenate([wall[:1], face]), wall[1:], 0.04)
+    # the couch of the corner test above, its end face (y = 0.5 m) meeting the wall behind it (x = 1.9 m)
+    corner = np.arctan2(0.5, 1.9)
+    end_face = np.arange(fine(corner) + 1, fine(np.arctan2(0.5, 1.0)))  # from the corner inwards
+    behind = np.arange(fine(corner) - 1, fine(np.arctan2(-1.0, 1.9)), -1)
+    for seed in range(20):
+        sc = _fine_scan([((1.0, 0.5), (1.0, 2.4)), ((1.0, 0.5), (1.9, 0.5)), ((1.9, -3.0), (1.9, 0.5))], seed)
+        assert not behind_surface(sc, end_face, behind, 0.04)
+
+
+def test_cut_sides_are_the_kept_run_and_the_surface_cut_off_nearest_first():
+    """A silhouette of beams 350-359 and 0-9 on the 360-beam circle (it wraps), kept from beam 355 on: at the
+    cut, the kept beams walk away from it and the cut-off ones towards the silhouette's other end."""
+    idx = np.array(list(range(0, 10)) + list(range(350, 360)))
+    keep = ~np.isin(idx, np.arange(350, 355))
+    own, off = cut_sides(scan(np.full(N, 3.0)), idx, keep, 355)
+    assert own.tolist() == [355, 356, 357, 358, 359, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+    assert off.tolist() == [354, 353, 352, 351, 350]
+    keep = idx < 5  # cut at beam 4, the rest cut off past it (and, round the wrap, on the other side)
+    own, off = cut_sides(scan(np.full(N, 3.0)), idx, keep, 4)
+    assert own.tolist() == [4, 3, 2, 1, 0] and off.tolist()[:2] == [5, 6]
+    assert [a.tolist() for a in cut_sides(scan(np.full(N, 3.0)), idx, np.ones(len(idx), bool), 4)] == [[], []]
 
 
 def test_a_round_object_is_not_cut():

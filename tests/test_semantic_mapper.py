@@ -269,6 +269,7 @@ def test_a_wall_in_front_of_a_couch_seen_past_its_end_is_cut_from_the_silhouette
     mapper, given = _fixed_view_with_scan(couch, walls, np.array([-2.0, -0.5, np.deg2rad(30.0 + 34.5)]))
     assert all(d.cx + d.w / 2 >= info.width - 2 for d, info in given)  # cut on the right
     assert mapper.stats.above_box_cut == 12 and mapper.stats.partial_views == 0
+    assert mapper.stats.behind_nearer == 12  # the couch's end face lies behind the wall's line
     (obj,) = mapper.objects()
     assert np.hypot(obj.x - couch.x, obj.y - couch.y) < 0.15
 

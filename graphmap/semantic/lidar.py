@@ -29,6 +29,8 @@ GRAZING_SIN = float(np.sin(GRAZING_MIN_RAD))
 # longest straight stretch; at least 3 returns within the line tolerance)
 BRIDGE_BASE_M = (0.3, 0.6, 1.0)
 BRIDGE_BEAMS = 3
+# an object's returns next to where it meets a nearer surface: how many tell whether they lie behind it
+JUNCTION_BEAMS = 5
 # beams in a row without a return that a surface goes on across (dropouts: the simulated LiDAR drops 2 % of
 # beams, two in a row about once in 2,500 beams -- once in 25 silhouettes of 100 beams -- and a real one more
 # on dark or shiny surfaces); more in a row is a gap: nothing returns there
@@ -184,16 +186,55 @@ def line_range(point: np.ndarray, direction: np.ndarray, beam: np.ndarray) -> fl
     return float((point[0] * direction[1] - point[1] * direction[0]) / across)
 
 
-def behind_surface(scan: Scan, i: int, j: int, j2: int | None, tol_m: float) -> bool:
-    """Whether beam i's return lies behind the surface of beam j's (the line through the returns of j and
-    `j2`, the next beam on it; without one, or seen at a grazing angle, j's range), by more than `tol_m`:
-    that surface hides what goes on past i."""
-    r = scan.ranges
-    xy = beam_points(scan, np.array([i, j] if j2 is None else [i, j, j2]))
-    along = None if j2 is None else line_range(xy[1], xy[2] - xy[1], xy[0] / r[i])
-    if along is None or along <= 0:
-        along = float(r[j])
-    return bool(r[i] > along + tol_m)
+def behind_surface(scan: Scan, own: np.ndarray, surface: np.ndarray, tol_m: float) -> bool:
+    """Whether an object's returns next to where it meets another surface (`own`: its beams, the one at the
+    junction first; the median of the first `JUNCTION_BEAMS`) lie behind that surface by more than `tol_m`
+    along their beams: behind the line fitted to its returns (`surface`: its beams, the one next to the
+    object first) within `BRIDGE_BASE_M[0]` of the first -- at a 0.25 deg LiDAR's spacing two neighbouring
+    returns give a line's direction only to their noise, and the junction's own beam may be either's --
+    or, with a single return or a line seen at a grazing angle, behind its range. That surface hides what
+    goes on past them."""
+    pts = beam_points(scan, np.asarray(surface, np.int64))
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    own = np.asarray(own, np.int64)[:JUNCTION_BEAMS]
+    mine = beam_points(scan, own)
+    fine = np.isfinite(mine).all(axis=1)
+    own, mine = own[fine], mine[fine]
+    if len(pts) == 0 or len(own) == 0:
+        return False
+    pts = pts[np.hypot(*(pts - pts[0]).T) <= BRIDGE_BASE_M[0]]
+    mean = pts.mean(axis=0)
+    direction = np.linalg.svd(pts - mean)[2][0] if len(pts) >= 2 else None
+    r = np.hypot(mine[:, 0], mine[:, 1])
+    behind = []
+    for rho, xy in zip(r, mine):
+        along = None if direction is None else line_range(mean, direction, xy / rho)
+        behind.append(rho - (along if along is not None and along > 0 else float(np.hypot(*pts[0]))))
+    return bool(np.median(behind) > tol_m)
+
+
+def cut_sides(scan: Scan, idx: np.ndarray, keep: np.ndarray, cut: int) -> tuple[np.ndarray, np.ndarray]:
+    """Either side of the kept beam `cut` of the silhouette `idx` (sorted; `keep`: the kept mask over it),
+    nearest first: (the kept beams from `cut` on, the cut-off ones past it: the surface it was cut from).
+    Both empty where no neighbour of `cut` was cut off."""
+    n, full = len(idx), _full_circle(scan)
+    p = int(np.searchsorted(idx, cut))
+
+    def walk(step: int, kept: bool) -> list[int]:
+        out, q = [], p + step
+        while (0 <= q < n or full) and len(out) < n:
+            q %= n
+            if bool(keep[q]) != kept:
+                break
+            out.append(int(idx[q]))
+            q += step
+        return out
+
+    for step in (-1, 1):
+        off = walk(step, False)
+        if off:
+            return np.array([int(idx[p])] + walk(-step, True), np.int64), np.array(off, np.int64)
+    return np.zeros(0, np.int64), np.zeros(0, np.int64)
 
 
 def _neighbour(i: int, step: int, n: int, full: bool) -> int | None:

@@ -49,7 +49,7 @@ from graphmap.semantic.evidence import NegativeEvidence, expected_visible
 from graphmap.semantic.filters import filter_by_confidence, suppress_near_duplicates
 from graphmap.semantic.footprint import FootprintHypotheses
 from graphmap.semantic.lidar import (DepthScale, beam_cluster, beam_points, behind_surface, convex_part,
-                                     corner_beams, lidar_scale, seed_surfaces, seen_past_end,
+                                     corner_beams, cut_sides, lidar_scale, seed_surfaces, seen_past_end,
                                      silhouette_ends)
 from graphmap.semantic.memory import FrameUpdate, SemanticMemory
 from graphmap.semantic.neighbours import Neighbours, on_neighbours
@@ -106,6 +106,7 @@ class SemanticStats:
     behind_neighbour: int = 0  # outlines looked for behind a confirmed object of another class
     background_past_end: int = 0  # LiDAR silhouettes without the surface seen past the object's end
     above_box_cut: int = 0  # LiDAR silhouettes cut where their surface goes on above the box (a wall)
+    behind_nearer: int = 0  # silhouette ends cut where they meet a nearer surface they go on behind (a jamb)
     removed: int = 0
     depth_scale: float = 1.0
     skipped: dict[str, int] = field(default_factory=dict)
@@ -515,7 +516,7 @@ class SemanticMapper:
         if keep.sum() < 5:
             return None
         box_cut = uncut is not None and not keep.all()
-        junctions: list[tuple[int, int, int | None]] = []
+        junctions: list[tuple[int, np.ndarray]] = []
         wall = np.zeros(len(idx), bool)  # a surface going on above the box's top: a wall the box overlaps
         if above is not None:
             wall = above(pts_base) & keep
@@ -544,8 +545,13 @@ class SemanticMapper:
             a = ang[int(np.searchsorted(idx, beam))]
             return 0 if abs(a - left) < abs(a - right) else 1
 
-        for beam in corners:  # cut at a corner onto another surface: the object ends there
-            known[side_of(beam)] = True
+        in_front = 2.0 * self.cfg.lidar.lidar_sigma_m  # a return this far behind a surface's line is hidden
+        for beam in corners:  # cut at a corner onto another surface: the object ends there, or -- that
+            side = side_of(beam)  # surface in front of it (a door jamb) -- may go on behind it
+            known[side] = True
+            if behind_surface(scan[0], *cut_sides(scan[0], idx, keep, beam), in_front):
+                shadows[side].append(self._past_nearer(outline, side))
+                self.stats.behind_nearer += 1
         for end in silhouette_ends(scan[0], idx, blocked=blocked):
             i = int(np.searchsorted(idx, end.beam))
             if not keep[i]:
@@ -560,19 +566,26 @@ class SemanticMapper:
             r_end = float(scan[0].ranges[end.beam])
             at_shadow = laser_map[:2] + r_end * np.array([np.cos(a_map), np.sin(a_map)])
             shadows[side].append(float(camera_bearings(at_shadow[None])[0]))
-        for i, j, j2 in junctions:  # where a wall going on above the box begins, the object ends or
-            side = side_of(i)      # -- the wall in front of it -- may go on behind it up to the box's edge
+        for i, wall_beams in junctions:  # where a wall going on above the box begins, the object ends or
+            side = side_of(i)            # -- the wall in front of it -- may go on behind it
             known[side] = True
-            if behind_surface(scan[0], i, j, j2, self.cfg.lidar.lidar_sigma_m):
-                box_side = (outline.bearing_left, outline.bearing_right)[side]
-                cut = (outline.truncated_left, outline.truncated_right)[side]
-                shadows[side].append((np.inf, -np.inf)[side] if cut else box_side)
+            own, _ = cut_sides(scan[0], idx, keep, i)
+            if behind_surface(scan[0], own, wall_beams, in_front):
+                shadows[side].append(self._past_nearer(outline, side))
+                self.stats.behind_nearer += 1
         self.stats.lidar_silhouettes += 1
         return Outline(pts_base[keep], outline.origin, left, right,
                        float(np.mean(ang[keep])), bool(shadows[0]), bool(shadows[1]),
                        reach_left=max(shadows[0], default=np.inf),
                        reach_right=min(shadows[1], default=-np.inf), ends_seen=known[0] and known[1],
                        occluded_left=bool(shadows[0]), occluded_right=bool(shadows[1]), free=free)
+
+    @staticmethod
+    def _past_nearer(outline: Outline, side: int) -> float:
+        """How far (camera bearing) an object may go on behind a nearer surface on `side` (0 left, 1 right)
+        of its silhouette: up to the box's edge, without bound where the box is cut there."""
+        cut = (outline.truncated_left, outline.truncated_right)[side]
+        return (np.inf, -np.inf)[side] if cut else (outline.bearing_left, outline.bearing_right)[side]
 
     @staticmethod
     def _turns_out_of_view(scan: Scan, idx: np.ndarray, ang: np.ndarray, outline: Outline, tol_m: float
@@ -585,11 +598,11 @@ class SemanticMapper:
                     or (right_cut and np.any(at < outline.bearing_right)))
 
     def _below_box_top(self, idx: np.ndarray, keep: np.ndarray, seeds: np.ndarray, tall: np.ndarray
-                       ) -> tuple[np.ndarray, list[tuple[int, int, int | None]]]:
+                       ) -> tuple[np.ndarray, list[tuple[int, np.ndarray]]]:
         """The silhouette `idx` (kept: `keep`) without the beams whose surface goes on above the box's top
         (`tall`, some of `keep`: a wall the box overlaps): the run between such beams that holds the most
-        seeds, and the junctions where it meets them (its end beam, the next tall one, the one after that
-        if tall too)."""
+        seeds, and the junctions where it meets them (its end beam, the tall run's beams beyond it, nearest
+        first)."""
         self.stats.above_box_cut += 1
         label = np.cumsum(tall)
         own = keep & ~tall
@@ -601,10 +614,13 @@ class SemanticMapper:
         pos = np.flatnonzero(kept)
         junctions = []
         for p, step in ((pos[0], -1), (pos[-1], 1)):
-            q, q2 = p + step, p + 2 * step
-            if 0 <= q < len(idx) and tall[q]:
-                junctions.append((int(idx[p]), int(idx[q]), int(idx[q2]) if 0 <= q2 < len(idx) and tall[q2]
-                                  else None))
+            q = p + step
+            run = []
+            while 0 <= q < len(idx) and tall[q]:
+                run.append(int(idx[q]))
+                q += step
+            if run:
+                junctions.append((int(idx[p]), np.array(run, np.int64)))
         return kept, junctions
 
     def _negative_evidence(self, update: FrameUpdate, depth: Depth, info: CameraInfo,
