@@ -293,6 +293,34 @@ def test_a_silhouette_is_cut_where_it_turns_a_corner_onto_a_wall():
     assert mask.all() and cuts == []  # a box's own corner is convex: nothing is cut
 
 
+def test_a_corner_cut_keeps_no_returns_of_the_wall_past_it():
+    """A bed's head end 6 cm before a wall, seen past its corner by a 0.25 deg LiDAR with 2 cm noise: the
+    silhouette runs up the bed's side and on along the wall; cut at that corner, the returns past the
+    crossing of the two lines, or nearer the wall's line than the side's, are the wall's (the polyline's
+    vertex was often one: the bed 8 cm wider in the median of 40 draws, a wall return kept in all). Near the
+    crossing the two lines cannot tell a return's surface; a side meeting the wall without a gap (the couch
+    above) keeps its length to within the noise."""
+    n = 1440
+
+    def fine(angle: float) -> int:
+        return int(round((angle + np.pi) / (2 * np.pi / n))) % n
+
+    def kept(segments: list[Segment], seed: int) -> np.ndarray:
+        sc = Scan("/scan", 0, "laser", -np.pi, 2 * np.pi / n, 0.1, 20.0, cast(segments, 0.02, n, seed))
+        seeds = np.array([fine(np.arctan2(y, 1.0)) for y in (1.0, 1.2, 1.4)])
+        idx = beam_cluster(sc, seeds, max_beams=n, max_extent_m=3.5)
+        mask, _ = convex_part(sc, idx, seeds, tol_m=0.08)
+        return beam_points(sc, idx)[mask]
+
+    bed = [((1.0, 0.5), (3.0, 0.5)), ((1.0, 0.5), (1.0, 2.06)), ((-1.0, 2.12), (3.0, 2.12))]
+    ends = np.array([kept(bed, seed)[:, 1].max() for seed in range(40)])
+    assert np.median(ends) < 2.08 and (ends > 2.09).sum() <= 20
+    couch = [((1.0, 0.5), (1.0, 2.4)), ((1.0, 0.5), (1.9, 0.5)), ((1.9, -3.0), (1.9, 0.5))]
+    faces = [k[k[:, 1] < 0.6, 0] for k in (kept(couch, seed) for seed in range(40))]
+    ends = np.array([f.max() for f in faces if len(f)])  # (a stray cut drops the end face in a few draws)
+    assert len(ends) >= 30 and abs(np.median(ends) - 1.9) < 0.03
+
+
 def test_corner_beams_are_where_the_silhouette_turns_either_way():
     """The couch against a wall above: its front corner (convex) and its back corner onto the wall (concave)
     are both corners; a straight wall has none."""

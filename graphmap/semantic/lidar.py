@@ -557,8 +557,8 @@ def convex_part(scan: Scan, idx: np.ndarray, seeds: np.ndarray, tol_m: float = 0
     the polyline (simplified within `tol_m`: a few sigma of the range noise) turns away by more than
     `min_turn_rad` between sides of at least `min_side_m` and `min_side_beams` (not a stray return), it has
     gone on onto another surface (the wall a couch stands against, round its back corner). Returns the mask
-    over `idx` of the stretch between such corners that holds the most `seeds`, and the beams where it was
-    cut."""
+    over `idx` of the stretch between such corners that holds the most `seeds` (without the returns at a cut
+    that are the other surface's, `_past_crossing`), and the beams where it was cut."""
     idx = np.asarray(idx, np.int64)
     order, pts, turns = _polyline_turns(scan, idx, tol_m, min_side_m, min_side_beams)
     mask = np.ones(len(idx), bool)
@@ -569,7 +569,46 @@ def convex_part(scan: Scan, idx: np.ndarray, seeds: np.ndarray, tol_m: float = 0
     is_seed = np.isin(idx[order], np.asarray(seeds, np.int64))
     best = max(range(len(bounds) - 1), key=lambda k: (int(is_seed[bounds[k]:bounds[k + 1] + 1].sum()), -k))
     lo, hi = bounds[best], bounds[best + 1]
+    if lo > 0:
+        lo = _past_crossing(pts, lo, hi, 1)
+    if hi < len(pts) - 1:
+        hi = _past_crossing(pts, hi, lo, -1)
     mask[order[:lo]] = False
     mask[order[hi + 1:]] = False
     cuts = [int(idx[order[j]]) for j in (lo, hi) if 0 < j < len(pts) - 1]  # at a corner, not a cluster end
     return mask, cuts
+
+
+def _past_crossing(pts: np.ndarray, cut: int, other_end: int, step: int) -> int:
+    """The kept stretch's bound at a corner cut `cut` (positions in beam order over `pts`; the stretch runs
+    from there towards `other_end`, walking `step`), moved inwards past the returns that are the surface's it
+    turned onto: beyond the crossing of the two surfaces' lines along the stretch, or nearer that surface's
+    line than the stretch's own. The polyline's vertex may be one of them (a wall 6 cm behind a bed's head
+    end, seen past its corner: two wall returns kept made the bed 0.1 m wider); near the crossing no line
+    tells a return's surface. Lines fitted to each side's returns within `BRIDGE_BASE_M[0]` of the vertex (the
+    vertex itself in neither); unchanged where a side has fewer than `BRIDGE_BEAMS` returns or the lines turn
+    by less than `GRAZING_MIN_RAD`."""
+    near = np.hypot(*(pts - pts[cut]).T) <= BRIDGE_BASE_M[0]
+    pos = np.arange(len(pts))
+    own = near & ((pos - cut) * step > 0) & ((pos - other_end) * step <= 0)
+    off = near & ((pos - cut) * step < 0)
+    if own.sum() < BRIDGE_BEAMS or off.sum() < BRIDGE_BEAMS:
+        return cut
+    (m1, d1), (m2, d2) = ((side.mean(axis=0), np.linalg.svd(side - side.mean(axis=0))[2][0])
+                          for side in (pts[own], pts[off]))
+    den = d1[0] * d2[1] - d1[1] * d2[0]
+    if abs(den) < GRAZING_SIN:
+        return cut
+    delta = m2 - m1
+    crossing = m1 + d1 * ((delta[0] * d2[1] - delta[1] * d2[0]) / den)
+    if (pts[cut] - m1) @ d1 < 0:
+        d1 = -d1  # towards the cut
+    n1, n2 = np.array([-d1[1], d1[0]]), np.array([-d2[1], d2[0]])
+
+    def theirs(p: np.ndarray) -> bool:  # past the crossing, or nearer the other surface's line than its own
+        return bool((p - crossing) @ d1 > 0 or abs((p - m2) @ n2) < abs((p - m1) @ n1))
+
+    j = cut
+    while (j - other_end) * step < 0 and theirs(pts[j]):
+        j += step
+    return j if abs(j - other_end) >= BRIDGE_BEAMS else cut
