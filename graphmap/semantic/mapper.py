@@ -545,11 +545,15 @@ class SemanticMapper:
             a = ang[int(np.searchsorted(idx, beam))]
             return 0 if abs(a - left) < abs(a - right) else 1
 
+        # where it was cut at a corner onto another surface, or where a wall going on above the box begins,
+        # the object ends, or -- that surface in front of it (a door jamb) -- may go on behind it
+        meets = [(beam, *cut_sides(scan[0], idx, keep, beam)) for beam in corners]
+        meets += [(i, cut_sides(scan[0], idx, keep, i)[0], wall_beams) for i, wall_beams in junctions]
         in_front = 2.0 * self.cfg.lidar.lidar_sigma_m  # a return this far behind a surface's line is hidden
-        for beam in corners:  # cut at a corner onto another surface: the object ends there, or -- that
-            side = side_of(beam)  # surface in front of it (a door jamb) -- may go on behind it
+        for beam, own, other in meets:
+            side = side_of(beam)
             known[side] = True
-            if behind_surface(scan[0], *cut_sides(scan[0], idx, keep, beam), in_front):
+            if behind_surface(scan[0], own, other, in_front):
                 shadows[side].append(self._past_nearer(outline, side))
                 self.stats.behind_nearer += 1
         for end in silhouette_ends(scan[0], idx, blocked=blocked):
@@ -566,13 +570,6 @@ class SemanticMapper:
             r_end = float(scan[0].ranges[end.beam])
             at_shadow = laser_map[:2] + r_end * np.array([np.cos(a_map), np.sin(a_map)])
             shadows[side].append(float(camera_bearings(at_shadow[None])[0]))
-        for i, wall_beams in junctions:  # where a wall going on above the box begins, the object ends or
-            side = side_of(i)            # -- the wall in front of it -- may go on behind it
-            known[side] = True
-            own, _ = cut_sides(scan[0], idx, keep, i)
-            if behind_surface(scan[0], own, wall_beams, in_front):
-                shadows[side].append(self._past_nearer(outline, side))
-                self.stats.behind_nearer += 1
         self.stats.lidar_silhouettes += 1
         return Outline(pts_base[keep], outline.origin, left, right,
                        float(np.mean(ang[keep])), bool(shadows[0]), bool(shadows[1]),
