@@ -293,6 +293,20 @@ def test_a_silhouette_is_cut_where_it_turns_a_corner_onto_a_wall():
     assert mask.all() and cuts == []  # a box's own corner is convex: nothing is cut
 
 
+FINE = 1440  # beams of a 0.25 deg scan
+
+
+def _fine_scan(segments: list[Segment], seed: int, noise_m: float = 0.02) -> Scan:
+    """A 0.25 deg scan (UST-10LX class: 2 cm noise) from the origin of the nearest of `segments`."""
+    r = cast(segments, noise_m, FINE, seed)
+    return Scan("/scan", 0, "laser", -np.pi, 2 * np.pi / FINE, 0.1, 20.0, r.astype(np.float32))
+
+
+def _fine_beam(angle: float) -> int:
+    """The beam of a `_fine_scan` at `angle`."""
+    return int(round((angle + np.pi) / (2 * np.pi / FINE))) % FINE
+
+
 def test_a_corner_cut_keeps_no_returns_of_the_wall_past_it():
     """A bed's head end 6 cm before a wall, seen past its corner by a 0.25 deg LiDAR with 2 cm noise: the
     silhouette runs up the bed's side and on along the wall; cut at that corner, the returns past the
@@ -300,15 +314,10 @@ def test_a_corner_cut_keeps_no_returns_of_the_wall_past_it():
     vertex was often one: the bed 8 cm wider in the median of 40 draws, a wall return kept in all). Near the
     crossing the two lines cannot tell a return's surface; a side meeting the wall without a gap (the couch
     above) keeps its length to within the noise."""
-    n = 1440
-
-    def fine(angle: float) -> int:
-        return int(round((angle + np.pi) / (2 * np.pi / n))) % n
-
     def kept(segments: list[Segment], seed: int) -> np.ndarray:
-        sc = Scan("/scan", 0, "laser", -np.pi, 2 * np.pi / n, 0.1, 20.0, cast(segments, 0.02, n, seed))
-        seeds = np.array([fine(np.arctan2(y, 1.0)) for y in (1.0, 1.2, 1.4)])
-        idx = beam_cluster(sc, seeds, max_beams=n, max_extent_m=3.5)
+        sc = _fine_scan(segments, seed)
+        seeds = np.array([_fine_beam(np.arctan2(y, 1.0)) for y in (1.0, 1.2, 1.4)])
+        idx = beam_cluster(sc, seeds, max_beams=FINE, max_extent_m=3.5)
         mask, _ = convex_part(sc, idx, seeds, tol_m=0.08)
         return beam_points(sc, idx)[mask]
 
@@ -349,12 +358,6 @@ def test_a_return_behind_a_walls_line_is_hidden_by_it():
         assert behind_surface(scan(r), np.arange(i, i + 5), np.arange(j, j - 40, -1), 0.02) is hidden
 
 
-def _fine_scan(segments: list[Segment], seed: int, n: int = 1440, noise_m: float = 0.02) -> Scan:
-    """A 0.25 deg scan (UST-10LX class: 2 cm noise) from the origin of the nearest of `segments`."""
-    r = cast(segments, noise_m, n, seed)
-    return Scan("/scan", 0, "laser", -np.pi, 2 * np.pi / n, 0.1, 20.0, r.astype(np.float32))
-
-
 def test_a_face_past_a_door_jambs_end_is_behind_the_wall_in_noise():
     """A couch's end face seen through a door, 4 cm past the end of the wall it stands behind (office
     ust-10lx seed 2's door-side couch): the wall hides the couch's part past the jamb, within the range gate
@@ -362,12 +365,9 @@ def test_a_face_past_a_door_jambs_end_is_behind_the_wall_in_noise():
     line only to their noise; the line fitted to its returns over 0.3 m tells it in every draw, also where
     the junction's own beam is the wall's (the median of the face's first returns). A face meeting a wall
     from in front of it (a couch's end against the wall behind) is not behind it."""
-    def fine(angle: float) -> int:  # its beam at 0.25 deg
-        return int(round((angle + np.pi) / (2 * np.pi / 1440))) % 1440
-
     jamb = np.arctan2(1.0, 0.5)  # the wall's end, seen from the laser
-    wall = np.arange(fine(jamb) - 1, fine(np.arctan2(1.0, 2.0)), -1)  # nearest the jamb first
-    face = np.arange(fine(jamb), fine(np.arctan2(2.0, 0.54)))
+    wall = np.arange(_fine_beam(jamb) - 1, _fine_beam(np.arctan2(1.0, 2.0)), -1)  # nearest the jamb first
+    face = np.arange(_fine_beam(jamb), _fine_beam(np.arctan2(2.0, 0.54)))
     for seed in range(20):
         sc = _fine_scan([((0.5, 1.0), (3.0, 1.0)), ((0.54, 1.06), (0.54, 2.0))], seed)
         assert abs(sc.ranges[face[0]] - sc.ranges[wall[0]]) < 0.15 + 0.01  # within the jump gate
@@ -375,8 +375,8 @@ def test_a_face_past_a_door_jambs_end_is_behind_the_wall_in_noise():
         assert behind_surface(sc, np.concatenate([wall[:1], face]), wall[1:], 0.04)
     # the couch of the corner test above, its end face (y = 0.5 m) meeting the wall behind it (x = 1.9 m)
     corner = np.arctan2(0.5, 1.9)
-    end_face = np.arange(fine(corner) + 1, fine(np.arctan2(0.5, 1.0)))  # from the corner inwards
-    behind = np.arange(fine(corner) - 1, fine(np.arctan2(-1.0, 1.9)), -1)
+    end_face = np.arange(_fine_beam(corner) + 1, _fine_beam(np.arctan2(0.5, 1.0)))  # from the corner inwards
+    behind = np.arange(_fine_beam(corner) - 1, _fine_beam(np.arctan2(-1.0, 1.9)), -1)
     for seed in range(20):
         sc = _fine_scan([((1.0, 0.5), (1.0, 2.4)), ((1.0, 0.5), (1.9, 0.5)), ((1.9, -3.0), (1.9, 0.5))], seed)
         assert not behind_surface(sc, end_face, behind, 0.04)

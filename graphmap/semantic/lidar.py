@@ -204,7 +204,7 @@ def behind_surface(scan: Scan, own: np.ndarray, surface: np.ndarray, tol_m: floa
         return False
     pts = pts[np.hypot(*(pts - pts[0]).T) <= BRIDGE_BASE_M[0]]
     mean = pts.mean(axis=0)
-    direction = np.linalg.svd(pts - mean)[2][0] if len(pts) >= 2 else None
+    direction = _line_direction(pts) if len(pts) >= 2 else None
     r = np.hypot(mine[:, 0], mine[:, 1])
     behind = []
     for rho, xy in zip(r, mine):
@@ -594,8 +594,8 @@ def _past_crossing(pts: np.ndarray, cut: int, other_end: int, step: int) -> int:
     off = near & ((pos - cut) * step < 0)
     if own.sum() < BRIDGE_BEAMS or off.sum() < BRIDGE_BEAMS:
         return cut
-    (m1, d1), (m2, d2) = ((side.mean(axis=0), np.linalg.svd(side - side.mean(axis=0))[2][0])
-                          for side in (pts[own], pts[off]))
+    m1, d1 = pts[own].mean(axis=0), _line_direction(pts[own])
+    m2, d2 = pts[off].mean(axis=0), _line_direction(pts[off])
     den = d1[0] * d2[1] - d1[1] * d2[0]
     if abs(den) < GRAZING_SIN:
         return cut
