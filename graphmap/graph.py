@@ -76,10 +76,13 @@ class PoseGraph:
         kernel = robust_kernel(edge.robust, edge.robust_width)
         self._pending.add(between_factor(X(edge.i), X(edge.j), edge.measurement, edge.covariance, kernel))
 
-    def replace_measurement(self, index: int, measurement: np.ndarray) -> None:
-        """Give constraint `index` a new measurement for the batch pass and the written graph (the online
-        iSAM2 solution keeps the factor it was given)."""
-        self.constraints[index] = replace(self.constraints[index], measurement=np.asarray(measurement, float))
+    def replace_measurement(self, index: int, measurement: np.ndarray,
+                            covariance: np.ndarray | None = None) -> None:
+        """Give constraint `index` a new measurement (and covariance) for the batch pass and the written graph
+        (the online iSAM2 solution keeps the factor it was given)."""
+        old = self.constraints[index]
+        cov = old.covariance if covariance is None else np.asarray(covariance, float)
+        self.constraints[index] = replace(old, measurement=np.asarray(measurement, float), covariance=cov)
 
     def update(self, refresh_all: bool = False, extra_iterations: int = 0) -> None:
         """Run iSAM2 on what was queued. Refreshes the latest pose, or every pose when asked (after a loop

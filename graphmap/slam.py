@@ -108,6 +108,7 @@ class Slam:
         self.odometry_calibration = OdometryNoiseCalibration()
         self.odometry_scale = OdometryScaleCalibration(config.odometry_scale)
         self._odometry_raw: dict[int, np.ndarray] = {}  # constraint index -> unscaled odometry motion
+        self._odometry_cov: dict[int, np.ndarray] = {}  # ... and its covariance without the scale's uncertainty
         self.graph_version = 0  # bumped whenever optimisation may have moved old keyframes
         self.latest_scan: tuple[Scan, np.ndarray] | None = None  # last processed scan and laser pose in base_link
         # every processed scan: stamp, keyframe it hangs off, pose relative to that keyframe, odometry
@@ -193,8 +194,9 @@ class Slam:
                 self.odometry_scale.observe(raw_delta, measurement, local_cov, match.degenerate)
                 self.odometry_calibration.observe(delta, measurement, cov)
                 self.graph.add_constraint(Constraint(index - 1, index, measurement, local_cov, "scan"))
-            self._odometry_raw[len(self.graph.constraints)] = raw_delta
-            cov_factor = self.odometry_scale.covariance(raw_delta, self.odometry_calibration.apply(cov))
+            k = len(self.graph.constraints)
+            self._odometry_raw[k], self._odometry_cov[k] = raw_delta, self.odometry_calibration.apply(cov)
+            cov_factor = self.odometry_scale.covariance(raw_delta, self._odometry_cov[k])
             self.graph.add_constraint(Constraint(index - 1, index, delta, cov_factor,
                                                  "odometry", noise.kernel, noise.kernel_width))
         self.keyframes.append(Keyframe(scan.stamp_ns, odom, odom_cov, points, scan,
@@ -338,11 +340,13 @@ class Slam:
 
     def _rescale_odometry(self) -> None:
         """Odometry factors with the final scale estimate: those added before the scale was known (or while
-        it was still converging) carry the odometry's raw error, e.g. along the first corridor."""
+        it was still converging) carry the odometry's raw error, e.g. along the first corridor, and, before
+        it was known, the scale's uncertainty, which the final estimate no longer has."""
         for k, raw in self._odometry_raw.items():
             z = self.odometry_scale.apply(raw)
-            if np.abs(z[:2] - self.graph.constraints[k].measurement[:2]).max() > 1e-9:
-                self.graph.replace_measurement(k, z)
+            base = self._odometry_cov.get(k)
+            cov = None if base is None else self.odometry_scale.covariance(raw, base)
+            self.graph.replace_measurement(k, z, cov)
 
     # ------------------------------------------------------------------ persistence
 
@@ -375,6 +379,8 @@ class Slam:
             "odom_scale_state": self.odometry_scale.state(),
             "c_odom_raw": np.array([self._odometry_raw.get(k, np.full(3, np.nan)) for k in range(len(cons))]
                                    ).reshape(-1, 3),
+            "c_odom_cov": np.array([self._odometry_cov.get(k, nan_cov) for k in range(len(cons))]
+                                   ).reshape(-1, 3, 3),
         }
         buffer = io.BytesIO()
         np.savez_compressed(buffer, **arrays)
@@ -409,6 +415,9 @@ class Slam:
                 slam.odometry_scale.restore(data["odom_scale_state"])
                 slam._odometry_raw = {k: raw for k, raw in enumerate(data["c_odom_raw"])
                                       if not np.isnan(raw).any()}
+            if "c_odom_cov" in data:  # nor (saved before it) the covariances without the scale's uncertainty
+                slam._odometry_cov = {k: cov for k, cov in enumerate(data["c_odom_cov"])
+                                      if not np.isnan(cov).any()}
         except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
             raise InputError(f"{path}: not a readable SLAM state ({exc})") from None
         return slam

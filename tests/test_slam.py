@@ -141,6 +141,12 @@ def test_batch_rescales_every_odometry_factor_when_asked(tmp_path: Path, config)
     used = np.hypot(*state["c_measurement"][odo][:, :2].T)
     moving = raw > 0.05
     np.testing.assert_allclose(used[moving] / raw[moving], scale, rtol=1e-9)
+    # ... and none keeps the scale's uncertainty (prior_std x d along the motion) it had before then
+    cov = state["c_covariance"][odo]
+    assert np.isfinite(state["c_odom_cov"][odo]).all()
+    np.testing.assert_array_equal(cov, state["c_odom_cov"][odo])
+    step = raw > 0.4  # keyframe steps (min_travel_m 0.5): the prior would give them a std >= 8 cm along
+    assert np.sqrt(cov[step, 0, 0]).max() < 0.5 * config.slam.odometry_scale.prior_std * 0.4
     restored = Slam.load(run_dir / "slam_state.npz", config.slam)  # what `graphmap optimize` resumes from
     assert restored.odometry_scale.scale() == scale
     assert sorted(restored._odometry_raw) == np.flatnonzero(odo).tolist()
