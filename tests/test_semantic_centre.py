@@ -143,6 +143,22 @@ def test_circle_fit_recovers_a_partly_seen_arc():
     assert circle_fit(pts[:2], np.zeros(2), r) is None
 
 
+@pytest.mark.parametrize("circular", [False, True])
+def test_a_round_front_is_taken_at_its_apex(circular: bool):
+    """A 0.5 m cylinder (a chair, a pot) 2.5 m away seen at 0.25 deg: the front beside the box-centre ray
+    lies behind its apex by the sagitta there (up to 3 cm at a quarter of the width); the median of it, taken
+    for the apex, placed the centre 0.8 cm too far. Now within 2 mm, with the prior's size or, circular, the
+    radius the box's tangents give."""
+    ang = np.radians(np.arange(-5.5, 5.51, 0.25))
+    off = 2.5 * np.sin(ang)
+    r = 2.5 * np.cos(ang) - np.sqrt(0.25**2 - off**2)
+    pts = np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
+    half = float(np.arcsin(0.25 / 2.5))
+    outline = Outline(pts, np.zeros(2), half, -half, 0.0)
+    centre = round_centre(outline, 0.55, 0.5, 0.3, circular)
+    assert np.hypot(*(centre - (2.5, 0.0))) < 0.002
+
+
 def test_round_centre_is_bounded_by_the_prior():
     # a wide box (the detector's box is twice the object) cannot push the centre beyond half the length
     pts = np.array([[2.0, y] for y in np.linspace(-0.1, 0.1, 11)])
@@ -267,6 +283,28 @@ def test_a_rectangle_that_fits_only_stretched_pays_for_the_stretch():
     along, across = DIRECTIONS // 2, 0  # length axis along the face (y), or across it (x)
     assert paid[along] == pytest.approx(free[along], abs=1e-3)
     assert paid[across] - free[across] == pytest.approx(0.05 * np.log(1.3), abs=1e-3)
+
+
+@pytest.mark.parametrize("sigma", [0.015, 0.02])
+def test_a_noisy_face_seen_head_on_is_placed_at_its_returns_not_at_the_nearest(sigma: float):
+    """A couch's 1.9 m front seen straight on from 3 m at 1 deg beams: the nearest of its ~35 returns lies
+    about two sigmas before the face, and a rectangle placed there sat 3 cm short of the couch's centre
+    (office and corridor couches, beds and TVs were placed 2.5-3.5 cm towards the camera). Told the range
+    noise (1.5 cm here; as the configured 2 cm too), it is placed within 3 mm of the centre on average."""
+    rng = np.random.default_rng(0)
+    ang = np.radians(np.arange(-17.0, 17.01, 1.0))
+    errors = {0.0: [], sigma: []}
+    for _ in range(100):
+        r = 3.0 / np.cos(ang) + rng.normal(0.0, 0.015, len(ang))
+        pts = np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
+        for noise in errors:
+            face = Outline(pts, np.zeros(2), float(ang.max()) + 0.005, float(ang.min()) - 0.005, 0.0,
+                           ends_seen=True, noise_m=noise)
+            errors[noise].append(rect_centre(face, 2.0, 0.9, size_tolerance=0.3) - (3.45, 0.0))
+    nearest, inside = np.mean(errors[0.0], axis=0), np.mean(errors[sigma], axis=0)
+    assert nearest[0] < -0.02
+    assert abs(inside[0]) < 0.003 and abs(inside[1]) < 0.003
+    assert np.std(np.array(errors[sigma])[:, 0]) < np.std(np.array(errors[0.0])[:, 0])
 
 
 @pytest.mark.parametrize("view", ["occluded", "border", "camera"])

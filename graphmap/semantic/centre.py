@@ -71,6 +71,12 @@ OCCLUDER_TOL_M = 0.2  # a surface run this close to an occluder's range is the o
 SAME_SURFACE_M = 0.03  # a column depth this close to its unmasked value is the same surface
 ROUND_RATIO = 1.25  # priors closer to square than this are treated as round
 DIRECTIONS = 72  # hypotheses for the direction of a rectangle's length axis over [0, pi) (2.5 deg)
+# a face's returns lie within about two sigmas of it, the nearest about two sigmas in front: it is the median
+# of the points up to this many sigmas of the range noise behind the nearest, over this middle fraction of
+# the face (where there are this many)
+FACE_BAND_SIGMAS = 4.0
+FACE_CORE = 0.5
+FACE_MIN_POINTS = 5
 ROWS_TOP, ROWS_BOTTOM = 0.05, 0.55  # rows of the box used (fractions from its top): floor pixels lie lower
 # an occluder at a box edge is looked for within this fraction of the box width of it (detectors' box edges
 # are off by a few % of the box size)
@@ -123,6 +129,9 @@ class Outline:
     hidden_left: bool = False
     hidden_right: bool = False
     free: FreeRays | None = None  # returns the object does not hide (LiDAR silhouettes)
+    # range noise (1 sigma) of the points (LiDAR silhouettes): a face lies inside its returns, not at the
+    # nearest (0: taken at its extreme point)
+    noise_m: float = 0.0
 
     @property
     def border_sides(self) -> tuple[bool, bool]:
@@ -407,18 +416,26 @@ def round_centre(outline: Outline, length: float, width: float, size_tolerance: 
     along = rel @ ray
     across = rel @ np.array([-ray[1], ray[0]])
     near = np.abs(across) <= max(0.25 * width, 0.05)
-    r_surface = float(np.median(along[near])) if near.any() else float(np.min(along))
     half_span = 0.5 * abs(float(_wrap(outline.bearing_left - outline.bearing_right)))
-    if circular and size_tolerance > 0:
-        sin_half = min(np.sin(half_span), 0.5)
-        radius = r_surface * sin_half / (1.0 - sin_half)
-        push = float(np.clip(radius, 0.5 * (1 - size_tolerance) * width, 0.5 * (1 + size_tolerance) * length))
-        return o + (r_surface + push) * ray
     push = 0.5 * width
-    for _ in range(3):  # visible width at the centre range
-        visible = 2.0 * (r_surface + push) * np.tan(half_span)
-        push = float(np.clip(0.5 * visible, 0.5 * width, 0.5 * length))
+    for _ in range(3):
+        # the nearest surface: beside the ray a round front lies behind its apex by the sagitta there
+        r_surface = (float(np.median(along[near] - sagitta(across[near], push))) if near.any()
+                     else float(np.min(along)))
+        if circular and size_tolerance > 0:
+            sin_half = min(np.sin(half_span), 0.5)
+            radius = r_surface * sin_half / (1.0 - sin_half)
+            push = float(np.clip(radius, 0.5 * (1 - size_tolerance) * width,
+                                 0.5 * (1 + size_tolerance) * length))
+        else:  # the visible width at the centre range
+            visible = 2.0 * (r_surface + push) * np.tan(half_span)
+            push = float(np.clip(0.5 * visible, 0.5 * width, 0.5 * length))
     return o + (r_surface + push) * ray
+
+
+def sagitta(offset: np.ndarray, radius: float) -> np.ndarray:
+    """How far behind a circle's apex (radius `radius`) its surface lies at `offset` beside it."""
+    return radius - np.sqrt(np.maximum(radius**2 - np.asarray(offset, float) ** 2, 0.0))
 
 
 def _piece_at_centre(outline: Outline, gap_m: float) -> np.ndarray:
@@ -472,7 +489,8 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
                 size_tolerance: float = 0.0, reach: tuple[float, float] = (np.inf, -np.inf),
                 border: tuple[bool, bool] = (False, False),
                 size_penalty_m: float = 0.0, free: FreeRays | None = None,
-                hidden: tuple[bool, bool] = (False, False)) -> tuple[np.ndarray, np.ndarray]:
+                hidden: tuple[bool, bool] = (False, False), noise_m: float = 0.0
+                ) -> tuple[np.ndarray, np.ndarray]:
     """Place rectangles of extents `ext` (H, 2) (along yaw, across) at `yaws` (H,) against the outline (all
     hypotheses at once); returns (costs (H,) [m], centres (H, 2)). Along each axis: seen from in front of a
     span that covers >= 75 % of the extent, its middle; seen from beside it, the near face (or end) plus half
@@ -515,8 +533,9 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     below, above = ~in_front & (cam < lo), ~in_front & (cam > hi)
     reach_out = 0.5 * np.maximum(ext, span)
     near_cut = _near_end_cut(pts, origin, local_u, lo_u, hi_u, runs, border)[of]  # (H, 2 axes, 2 sides)
-    below_from = np.where(near_cut[..., 0], hi - reach_out, lo + reach_out)
-    above_from = np.where(near_cut[..., 1], lo + reach_out, hi - reach_out)
+    face_lo, face_hi = (face[of] for face in near_faces(local_u, lo_u, hi_u, axes_u @ origin, noise_m))
+    below_from = np.where(near_cut[..., 0], hi - reach_out, face_lo + 0.5 * np.maximum(ext, hi - face_lo))
+    above_from = np.where(near_cut[..., 1], lo + reach_out, face_hi - 0.5 * np.maximum(ext, face_hi - lo))
     beside = np.where(below, below_from, np.where(above, above_from, half_sum))
     first = np.where(in_front, middle, beside)
     either_end = ~in_front & ~below & ~above & (trunc[0] or trunc[1])
@@ -541,6 +560,34 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     rows = np.arange(n_h)
     stretch = size_penalty_m * np.abs(np.log(ext / prior)).sum(axis=1)
     return cost[rows, best] + stretch, np.einsum("ha,haj->hj", centres[rows, best], axes)
+
+
+def near_faces(local: np.ndarray, lo: np.ndarray, hi: np.ndarray, cam: np.ndarray, noise_m: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Per direction (U) and rectangle axis: where the faces across that axis at the low and the high end of
+    the outline's span lie (U, 2) each. Seen from in front (the camera `cam` (U, 2) within the span along the
+    other axis), the extreme point (`lo` / `hi`, (U, 2)) is the nearest of the face's noisy returns, about two
+    sigmas (`noise_m`) before it (a couch's front 3 cm before it at 1.5 cm): the face is the median of the
+    points within FACE_BAND_SIGMAS sigmas of the extreme over the middle FACE_CORE of that span (a round
+    object's front curves away beside its apex: a person's), where there are FACE_MIN_POINTS of them. Else
+    (an end seen past, whose extreme is where the beams reach it) the extreme point."""
+    if noise_m <= 0:
+        return lo, hi
+    band = FACE_BAND_SIGMAS * noise_m
+    faces = []
+    for end, sign in ((lo, 1.0), (hi, -1.0)):
+        face = end.copy()
+        for a in (0, 1):
+            b = 1 - a
+            mid, half = 0.5 * (lo[:, b] + hi[:, b]), 0.5 * (hi[:, b] - lo[:, b])
+            depth = sign * (local[..., a] - end[:, a, None])  # (U, n) behind the extreme point
+            on = (depth <= band) & (np.abs(local[..., b] - mid[:, None]) <= FACE_CORE * half[:, None])
+            enough = (on.sum(axis=1) >= FACE_MIN_POINTS) & (lo[:, b] <= cam[:, b]) & (cam[:, b] <= hi[:, b])
+            if enough.any():
+                med = np.nanmedian(np.where(on[enough], depth[enough], np.nan), axis=1)
+                face[enough, a] = end[enough, a] + sign * med
+        faces.append(face)
+    return faces[0], faces[1]
 
 
 def _near_end_cut(pts: np.ndarray, origin: np.ndarray, local: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -679,7 +726,8 @@ def rect_hypotheses(outline: Outline, length: float, width: float, size_toleranc
     costs, centres = _rect_costs(pts, outline.origin, yaws, ext, (left, right),
                                  (outline.truncated_left, outline.truncated_right), tol,
                                  (outline.reach_left, outline.reach_right), outline.border_sides,
-                                 length_penalty_m, outline.free, (outline.hidden_left, outline.hidden_right))
+                                 length_penalty_m, outline.free, (outline.hidden_left, outline.hidden_right),
+                                 outline.noise_m)
     return costs + length_penalty_m * np.repeat(np.abs(np.log(scales)).sum(axis=1), DIRECTIONS), centres
 
 

@@ -575,7 +575,8 @@ class SemanticMapper:
                        float(np.mean(ang[keep])), bool(shadows[0]), bool(shadows[1]),
                        reach_left=max(shadows[0], default=np.inf),
                        reach_right=min(shadows[1], default=-np.inf), ends_seen=known[0] and known[1],
-                       occluded_left=bool(shadows[0]), occluded_right=bool(shadows[1]), free=free)
+                       occluded_left=bool(shadows[0]), occluded_right=bool(shadows[1]), free=free,
+                       noise_m=self.cfg.lidar.lidar_sigma_m)
 
     @staticmethod
     def _past_nearer(outline: Outline, side: int) -> float:
