@@ -13,9 +13,10 @@ Per detection:
    chair), the pixels at and in front of it are masked and the object is looked for behind -- on both
    sides of it where the surface behind continues as one plane (`same_surface`: a TV behind a plant).
 2. `footprint_centre`: near-round priors (length / width < 1.25: chair, person, plant) use a circle: the
-   visible surface on the box-centre ray pushed back by half the visible width (the box's angular extent at
-   the centre range), bounded by the prior's half width and half length (a circular prior, a plant's pot:
-   the radius of the circle the box's edges are tangent to, within the size tolerance); a box cut by the
+   visible surface on the box-centre ray (its apex: the outline beside the ray less its `sagitta`) pushed
+   back by half the visible width (the box's angular extent at the centre range), bounded by the prior's
+   half width and half length (a circular prior, a plant's pot: the radius of the circle the box's edges are
+   tangent to, within the size tolerance); a box cut by the
    image border fits a circle of the prior's mean radius to the visible arc (`circle_fit`; where the whole
    outline fits none behind it -- the arc with a table's corner beside it -- the piece at the box centre).
    Elongated priors (table, tv, couch, bed) and solid boxes (`box`: a refrigerator, whose flat front
@@ -24,7 +25,8 @@ Per detection:
    direction of its length axis (`rect_hypotheses`, 2.5 deg steps) it is placed against the outline --
    along each axis, if the outline spans >= 75 % of the extent and the camera is in front of the span the
    centre is its middle,
-   otherwise the near face or, seen obliquely, the near end plus half the extent (or of the span, if longer;
+   otherwise the near face (a LiDAR silhouette's seen from in front amid its noisy returns: `near_faces`) or,
+   seen obliquely, the near end plus half the extent (or of the span, if longer;
    the far end where the image border cuts the near one: the object goes on hidden towards the camera) -- and
    costs the RMS distance of the outline points to its boundary plus the mismatch of its angular extent with
    the box's (on a border-cut side it only has to reach beyond the border). The cheapest placement wins. Cut
@@ -574,20 +576,20 @@ def near_faces(local: np.ndarray, lo: np.ndarray, hi: np.ndarray, cam: np.ndarra
     if noise_m <= 0:
         return lo, hi
     band = FACE_BAND_SIGMAS * noise_m
-    faces = []
-    for end, sign in ((lo, 1.0), (hi, -1.0)):
-        face = end.copy()
-        for a in (0, 1):
-            b = 1 - a
-            mid, half = 0.5 * (lo[:, b] + hi[:, b]), 0.5 * (hi[:, b] - lo[:, b])
+    faces = (lo.copy(), hi.copy())
+    for a in (0, 1):
+        b = 1 - a
+        mid, half = 0.5 * (lo[:, b] + hi[:, b]), 0.5 * (hi[:, b] - lo[:, b])
+        core = np.abs(local[..., b] - mid[:, None]) <= FACE_CORE * half[:, None]  # (U, n)
+        in_front = (lo[:, b] <= cam[:, b]) & (cam[:, b] <= hi[:, b])
+        for face, end, sign in ((faces[0], lo, 1.0), (faces[1], hi, -1.0)):
             depth = sign * (local[..., a] - end[:, a, None])  # (U, n) behind the extreme point
-            on = (depth <= band) & (np.abs(local[..., b] - mid[:, None]) <= FACE_CORE * half[:, None])
-            enough = (on.sum(axis=1) >= FACE_MIN_POINTS) & (lo[:, b] <= cam[:, b]) & (cam[:, b] <= hi[:, b])
+            on = core & (depth <= band)
+            enough = in_front & (on.sum(axis=1) >= FACE_MIN_POINTS)
             if enough.any():
                 med = np.nanmedian(np.where(on[enough], depth[enough], np.nan), axis=1)
                 face[enough, a] = end[enough, a] + sign * med
-        faces.append(face)
-    return faces[0], faces[1]
+    return faces
 
 
 def _near_end_cut(pts: np.ndarray, origin: np.ndarray, local: np.ndarray, lo: np.ndarray, hi: np.ndarray,
