@@ -516,8 +516,8 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     local_u = np.einsum("nj,haj->hna", pts, axes_u)  # (U, n, 2) coordinates along the rectangle axes
     lo_u, hi_u = local_u.min(axis=1), local_u.max(axis=1)
     runs = _runs_along(pts, origin, axes_u)  # (2 sides, U, 2 axes)
-    axes, lo, hi = axes_u[of], lo_u[of], hi_u[of]
-    cam = axes @ origin
+    cam_u = axes_u @ origin  # (U, 2): the camera along the rectangle axes
+    axes, lo, hi, cam = axes_u[of], lo_u[of], hi_u[of], cam_u[of]
     span = hi - lo
     prior = np.asarray(ext, float)
     full = span >= 0.75 * prior
@@ -535,7 +535,7 @@ def _rect_costs(pts: np.ndarray, origin: np.ndarray, yaws: np.ndarray, ext: np.n
     below, above = ~in_front & (cam < lo), ~in_front & (cam > hi)
     reach_out = 0.5 * np.maximum(ext, span)
     near_cut = _near_end_cut(pts, origin, local_u, lo_u, hi_u, runs, border)[of]  # (H, 2 axes, 2 sides)
-    face_lo, face_hi = (face[of] for face in near_faces(local_u, lo_u, hi_u, axes_u @ origin, noise_m))
+    face_lo, face_hi = (face[of] for face in near_faces(local_u, lo_u, hi_u, cam_u, noise_m))
     below_from = np.where(near_cut[..., 0], hi - reach_out, face_lo + 0.5 * np.maximum(ext, hi - face_lo))
     above_from = np.where(near_cut[..., 1], lo + reach_out, face_hi - 0.5 * np.maximum(ext, face_hi - lo))
     beside = np.where(below, below_from, np.where(above, above_from, half_sum))
