@@ -58,13 +58,16 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
     size_tolerance: 0.3       # a side its LiDAR silhouette spans is as long as seen, within 30 % of the prior
     joint_orientation: true   # an elongated object takes the orientation its sightings agree on
     # ... and the length among these multiples of the prior's: a far end's bearing shows a table or TV longer
-    # than its prior; a shorter one is told by where its sightings agree it stands (footprint.py's spread)
-    length_scales: [0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5]
+    # than its prior; a shorter one is told by where its sightings agree it stands (footprint.py's spread);
+    # 5 % apart: a long object placed from its near end sits half the length's error off (0.1 apart, a
+    # couch's 0.2 m: up to 5 cm)
+    length_scales: [0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15, 1.2, 1.25, 1.3, 1.35, 1.4, 1.45, 1.5]
     # ... and the width among these multiples of the prior's: seen across a corner, the end face shows it
     width_scales: [0.85, 1.0, 1.15]
-    length_penalty_m: 0.10    # fit cost [m] per unit |log multiple|, and per unit |log ratio| of a side
-                              # measured within size_tolerance (the prior's size is preferred: from one
-                              # viewpoint a shorter rectangle often fits a few mm better)
+    length_penalty_m: 0.10    # fit cost [m] per unit |log multiple|, and twice that per unit |log ratio| of
+                              # a side measured within size_tolerance (the prior's size is preferred: from
+                              # one viewpoint a shorter rectangle often fits a few mm better; a measured
+                              # side, more: centre.STRETCH_WEIGHT)
     # Typical horizontal footprints [m] (length >= width) of COCO classes, from common furniture and
     # anthropometric dimensions (e.g. Neufert; dining table 4-6 seats 1.2-1.8 x 0.75-1.0 m).
     default_prior: {length: 0.4, width: 0.4}

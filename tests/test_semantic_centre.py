@@ -11,9 +11,10 @@ import pytest
 from graphmap.config import load_config
 from graphmap.geometry import quat_from_rpy, se3
 from graphmap.records import CameraInfo, Depth, Detection, Detections
-from graphmap.semantic.centre import (DIRECTIONS, FreeRays, Outline, circle_fit, footprint_centre,
-                                      hidden_chord, nanquantile_columns, rect_centre, rect_hypotheses,
-                                      round_centre, side_end, surface_above_box, surface_outline)
+from graphmap.semantic.centre import (DIRECTIONS, STRETCH_WEIGHT, FreeRays, Outline, circle_fit,
+                                      footprint_centre, hidden_chord, nanquantile_columns, rect_centre,
+                                      rect_hypotheses, round_centre, side_end, surface_above_box,
+                                      surface_outline)
 from graphmap.semantic.projection import project_detections
 from graphmap.sim.camera import CameraModel
 from graphmap.sim.views import FAR_ROOM, level_view
@@ -270,9 +271,9 @@ def test_a_silhouette_seen_end_to_end_measures_the_side():
 
 def test_a_rectangle_that_fits_only_stretched_pays_for_the_stretch():
     """A bed's 2 m face seen straight on, both ends seen: it is the 2.05 m prior's length, or its 1.5 m width
-    stretched to 1.95 m by the size tolerance (30 %). The stretched rectangle pays the length penalty per
-    unit |log ratio| of the stretch (corridor_loop seed 2's bed was confirmed turned by 90 deg, 0.24 m off);
-    the one that fits as the prior is does not."""
+    stretched to 1.95 m by the size tolerance (30 %). The stretched rectangle pays STRETCH_WEIGHT times the
+    length penalty per unit |log ratio| of the stretch (corridor_loop seed 2's bed was confirmed turned by 90
+    deg, 0.24 m off); the one that fits as the prior is does not."""
     ys = np.arange(-1.0, 1.001, 0.05)
     pts = np.stack([np.full(len(ys), 2.0), ys], axis=1)
     ang = np.arctan2(pts[:, 1], pts[:, 0])
@@ -282,7 +283,27 @@ def test_a_rectangle_that_fits_only_stretched_pays_for_the_stretch():
     paid, _ = rect_hypotheses(face, 2.05, 1.5, size_tolerance=0.3, length_penalty_m=0.05)
     along, across = DIRECTIONS // 2, 0  # length axis along the face (y), or across it (x)
     assert paid[along] == pytest.approx(free[along], abs=1e-3)
-    assert paid[across] - free[across] == pytest.approx(0.05 * np.log(1.3), abs=1e-3)
+    assert paid[across] - free[across] == pytest.approx(STRETCH_WEIGHT * 0.05 * np.log(1.3), abs=1e-3)
+
+
+def test_a_side_measured_longer_than_the_prior_is_as_long_as_measured():
+    """A 1.4 m TV's front seen straight on, both ends seen (the prior: 1.0 m). A length between the prior
+    and the measured side paid as much for its distance from the prior as it saved on the stretch, so every
+    length from 1.0 to 1.4 m tied and the published one was whichever small effects preferred (1.15 m here,
+    1.05 m in the mapper's test with lengths 0.05 apart). The stretch costs more than the prior's
+    preference: the measured length wins."""
+    ys = np.arange(-0.7, 0.701, 0.02)
+    pts = np.stack([np.full(len(ys), 2.0), ys], axis=1)
+    ang = np.arctan2(pts[:, 1], pts[:, 0])
+    face = Outline(pts, np.zeros(2), float(ang.max()) + 0.005, float(ang.min()) - 0.005, 0.0,
+                   ends_seen=True)
+    scales = np.round(np.arange(0.8, 1.501, 0.05), 2)
+    costs, _ = rect_hypotheses(face, 1.0, 0.2, size_tolerance=0.3, length_scales=scales,
+                               length_penalty_m=0.1)
+    along = DIRECTIONS // 2  # the length axis along the face (y)
+    at_direction = costs[along::DIRECTIONS]
+    assert scales[int(np.argmin(at_direction))] == pytest.approx(1.4)
+    assert np.sort(at_direction)[1] - at_direction.min() > 0.002  # not a tie (0.1 x log(1.4 / 1.35) apart)
 
 
 @pytest.mark.parametrize("sigma", [0.015, 0.02])

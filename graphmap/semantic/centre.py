@@ -79,6 +79,10 @@ DIRECTIONS = 72  # hypotheses for the direction of a rectangle's length axis ove
 FACE_BAND_SIGMAS = 4.0
 FACE_CORE = 0.5
 FACE_MIN_POINTS = 5
+# a side measured longer or shorter than a hypothesis costs this many times the length penalty per unit
+# |log ratio|: at the same weight as the prior's preference every length between the prior's and the measured
+# one cost the same (a 1.4 m TV with the 1.0 m prior published at 1.05 m), now the measured one wins
+STRETCH_WEIGHT = 2.0
 ROWS_TOP, ROWS_BOTTOM = 0.05, 0.55  # rows of the box used (fractions from its top): floor pixels lie lower
 # an occluder at a box edge is looked for within this fraction of the box width of it (detectors' box edges
 # are off by a few % of the box size)
@@ -712,10 +716,10 @@ def rect_hypotheses(outline: Outline, length: float, width: float, size_toleranc
     axis, theta_k = k pi / DIRECTIONS - `yaw_offset` in base_link (k pi / DIRECTIONS in a frame rotated by
     `yaw_offset`, e.g. the map's with the base yaw: sightings from several viewpoints then share the
     directions), and for each size: `length_scales` x the prior's length by `width_scales` x its width (the
-    fit cost plus `length_penalty_m` x (|log length scale| + |log width scale|), and as much per unit |log
-    ratio| of a side measured within `size_tolerance`): (costs (S * DIRECTIONS,) [m], centres (S *
-    DIRECTIONS, 2) in base_link), hypothesis s * DIRECTIONS + k for direction k and size s = width index x
-    len(length_scales) + length index. See the module doc."""
+    fit cost plus `length_penalty_m` x (|log length scale| + |log width scale|), and STRETCH_WEIGHT times as
+    much per unit |log ratio| of a side measured within `size_tolerance`): (costs (S * DIRECTIONS,) [m],
+    centres (S * DIRECTIONS, 2) in base_link), hypothesis s * DIRECTIONS + k for direction k and size s =
+    width index x len(length_scales) + length index. See the module doc."""
     left, right = outline.bearing_left, outline.bearing_right  # left > right (y left)
     pts = outline.points
     if outline.truncated_left != outline.truncated_right and outline.columns is not None:
@@ -728,8 +732,8 @@ def rect_hypotheses(outline: Outline, length: float, width: float, size_toleranc
     costs, centres = _rect_costs(pts, outline.origin, yaws, ext, (left, right),
                                  (outline.truncated_left, outline.truncated_right), tol,
                                  (outline.reach_left, outline.reach_right), outline.border_sides,
-                                 length_penalty_m, outline.free, (outline.hidden_left, outline.hidden_right),
-                                 outline.noise_m)
+                                 STRETCH_WEIGHT * length_penalty_m, outline.free,
+                                 (outline.hidden_left, outline.hidden_right), outline.noise_m)
     return costs + length_penalty_m * np.repeat(np.abs(np.log(scales)).sum(axis=1), DIRECTIONS), centres
 
 
