@@ -328,6 +328,47 @@ def test_a_noisy_face_seen_head_on_is_placed_at_its_returns_not_at_the_nearest(s
     assert np.std(np.array(errors[sigma])[:, 0]) < np.std(np.array(errors[0.0])[:, 0])
 
 
+def _box_returns(centre: tuple[float, float], size: tuple[float, float], sigma: float,
+                 rng: np.random.Generator, step_deg: float = 0.5) -> np.ndarray:
+    """A LiDAR at the origin: its returns (range noise `sigma`) on an axis-aligned box (length along x)."""
+    (cx, cy), (half_x, half_y) = centre, (0.5 * size[0], 0.5 * size[1])
+    ang = np.radians(np.arange(-180.0, 180.0, step_deg))
+    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    ranges = np.full(len(ang), np.inf)
+    for axis, value, other, c, half in ((0, cx - half_x, 1, cy, half_y), (0, cx + half_x, 1, cy, half_y),
+                                        (1, cy - half_y, 0, cx, half_x), (1, cy + half_y, 0, cx, half_x)):
+        with np.errstate(divide="ignore"):
+            t = value / d[:, axis]
+        hit = (t > 0) & (np.abs(t * d[:, other] - c) <= half)
+        ranges = np.where(hit, np.minimum(ranges, t), ranges)
+    seen = np.isfinite(ranges)
+    r = ranges[seen] + rng.normal(0.0, sigma, int(seen.sum()))
+    return np.stack([r * d[seen, 0], r * d[seen, 1]], axis=1)
+
+
+@pytest.mark.parametrize("centre", [(3.5, 1.8), (3.0, 2.5)])
+def test_a_noisy_face_seen_obliquely_is_placed_at_its_returns(centre: tuple[float, float]):
+    """A 2 m couch seen from beyond its end, across its corner (the camera outside both faces' spans): each
+    face is a spread of noisy returns, and a rectangle placed at the nearest of them sat 2.3 cm short of the
+    centre along the view (the floors' couches 2.7 cm, beds 2.8, TVs 2.2). The face is the median of its
+    returns here too: within 6 mm of the centre on average."""
+    rng = np.random.default_rng(1)
+    errors: dict[float, list[np.ndarray]] = {0.0: [], 0.02: []}
+    for _ in range(60):
+        pts = _box_returns(centre, (2.0, 0.9), 0.015, rng)
+        ang = np.arctan2(pts[:, 1], pts[:, 0])
+        for noise in errors:
+            outline = Outline(pts, np.zeros(2), float(ang.max()) + 0.004, float(ang.min()) - 0.004,
+                              float(ang.mean()), ends_seen=True, noise_m=noise)
+            _, centres = rect_hypotheses(outline, 2.0, 0.9, size_tolerance=0.3, length_penalty_m=0.1)
+            errors[noise].append(centres[0] - centre)  # the true direction (length axis along x)
+    view = np.asarray(centre) / np.hypot(*centre)
+    nearest, inside = np.mean(errors[0.0], axis=0) @ view, np.mean(errors[0.02], axis=0) @ view
+    assert nearest < -0.015
+    assert abs(inside) < 0.006
+    assert np.all(np.abs(np.mean(errors[0.02], axis=0)) < 0.008)
+
+
 @pytest.mark.parametrize("view", ["occluded", "border", "camera"])
 def test_each_length_is_placed_as_if_it_were_the_only_one(view: str):
     """The sizes share each direction's geometry (the outline in the rectangle's axes, its spans, where it

@@ -79,6 +79,9 @@ DIRECTIONS = 72  # hypotheses for the direction of a rectangle's length axis ove
 FACE_BAND_SIGMAS = 4.0
 FACE_CORE = 0.5
 FACE_MIN_POINTS = 5
+# ... seen from in front, or obliquely where its returns spread across the other axis this many sigmas (twice
+# the band: a line's noise does not; an end seen past has only the long face's line across it)
+FACE_SEEN_SIGMAS = 2 * FACE_BAND_SIGMAS
 # a side measured longer or shorter than a hypothesis costs this many times the length penalty per unit
 # |log ratio|: at the same weight as the prior's preference every length between the prior's and the measured
 # one cost the same (a 1.4 m TV with the 1.0 m prior published at 1.05 m), now the measured one wins
@@ -572,11 +575,13 @@ def near_faces(local: np.ndarray, lo: np.ndarray, hi: np.ndarray, cam: np.ndarra
                ) -> tuple[np.ndarray, np.ndarray]:
     """Per direction (U) and rectangle axis: where the faces across that axis at the low and the high end of
     the outline's span lie (U, 2) each. Seen from in front (the camera `cam` (U, 2) within the span along the
-    other axis), the extreme point (`lo` / `hi`, (U, 2)) is the nearest of the face's noisy returns, about two
-    sigmas (`noise_m`) before it (a couch's front 3 cm before it at 1.5 cm): the face is the median of the
-    points within FACE_BAND_SIGMAS sigmas of the extreme over the middle FACE_CORE of that span (a round
-    object's front curves away beside its apex: a person's), where there are FACE_MIN_POINTS of them. Else
-    (an end seen past, whose extreme is where the beams reach it) the extreme point."""
+    other axis) or obliquely (the outline spans FACE_SEEN_SIGMAS along the other axis: a face across the
+    view), the extreme point (`lo` / `hi`, (U, 2)) is the nearest of the face's noisy returns, about two
+    sigmas (`noise_m`) before it (a couch's front 3 cm before it at 1.5 cm, 2.3 cm across its corner): the
+    face is the median of the points within FACE_BAND_SIGMAS sigmas of the extreme over the middle FACE_CORE
+    of that span (a round object's front curves away beside its apex: a person's), where there are
+    FACE_MIN_POINTS of them. Else (an end seen past, only the long face's line across it, whose extreme is
+    where the beams reach it) the extreme point."""
     if noise_m <= 0:
         return lo, hi
     band = FACE_BAND_SIGMAS * noise_m
@@ -585,11 +590,12 @@ def near_faces(local: np.ndarray, lo: np.ndarray, hi: np.ndarray, cam: np.ndarra
         b = 1 - a
         mid, half = 0.5 * (lo[:, b] + hi[:, b]), 0.5 * (hi[:, b] - lo[:, b])
         core = np.abs(local[..., b] - mid[:, None]) <= FACE_CORE * half[:, None]  # (U, n)
-        in_front = (lo[:, b] <= cam[:, b]) & (cam[:, b] <= hi[:, b])
+        seen = (lo[:, b] <= cam[:, b]) & (cam[:, b] <= hi[:, b])  # from in front ...
+        seen |= hi[:, b] - lo[:, b] >= FACE_SEEN_SIGMAS * noise_m  # ... or obliquely, as a surface
         for face, end, sign in ((faces[0], lo, 1.0), (faces[1], hi, -1.0)):
             depth = sign * (local[..., a] - end[:, a, None])  # (U, n) behind the extreme point
             on = core & (depth <= band)
-            enough = in_front & (on.sum(axis=1) >= FACE_MIN_POINTS)
+            enough = seen & (on.sum(axis=1) >= FACE_MIN_POINTS)
             if enough.any():
                 med = np.nanmedian(np.where(on[enough], depth[enough], np.nan), axis=1)
                 face[enough, a] = end[enough, a] + sign * med
