@@ -17,8 +17,9 @@ from graphmap.semantic.centre import (DIRECTIONS, STRETCH_WEIGHT, FreeRays, Outl
                                       surface_outline)
 from graphmap.semantic.projection import project_detections
 from graphmap.sim.camera import CameraModel
+from graphmap.sim.sensors import LidarModel, laser_ranges_clean
 from graphmap.sim.views import FAR_ROOM, level_view
-from graphmap.sim.world import WorldObject
+from graphmap.sim.world import World, WorldObject
 
 CAM = CameraModel()
 BASE_Z = 0.30
@@ -328,34 +329,28 @@ def test_a_noisy_face_seen_head_on_is_placed_at_its_returns_not_at_the_nearest(s
     assert np.std(np.array(errors[sigma])[:, 0]) < np.std(np.array(errors[0.0])[:, 0])
 
 
-def _box_returns(centre: tuple[float, float], size: tuple[float, float], sigma: float,
-                 rng: np.random.Generator, step_deg: float = 0.5) -> np.ndarray:
-    """A LiDAR at the origin: its returns (range noise `sigma`) on an axis-aligned box (length along x)."""
-    (cx, cy), (half_x, half_y) = centre, (0.5 * size[0], 0.5 * size[1])
-    ang = np.radians(np.arange(-180.0, 180.0, step_deg))
-    d = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    ranges = np.full(len(ang), np.inf)
-    for axis, value, other, c, half in ((0, cx - half_x, 1, cy, half_y), (0, cx + half_x, 1, cy, half_y),
-                                        (1, cy - half_y, 0, cx, half_x), (1, cy + half_y, 0, cx, half_x)):
-        with np.errstate(divide="ignore"):
-            t = value / d[:, axis]
-        hit = (t > 0) & (np.abs(t * d[:, other] - c) <= half)
-        ranges = np.where(hit, np.minimum(ranges, t), ranges)
+def _lidar_returns(objects: list[WorldObject], sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """The simulator's 0.5 deg LiDAR at the origin: its returns on `objects` (no walls), range noise
+    `sigma`."""
+    lidar = LidarModel(n_beams=720)
+    world = World("t", np.zeros((0, 2, 2)), tuple(objects), np.zeros((2, 2)))
+    ranges = laser_ranges_clean(world, np.zeros(3), 0.45, 0.0, lidar)
     seen = np.isfinite(ranges)
     r = ranges[seen] + rng.normal(0.0, sigma, int(seen.sum()))
-    return np.stack([r * d[seen, 0], r * d[seen, 1]], axis=1)
+    ang = lidar.angles()[seen]
+    return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
 
 
 @pytest.mark.parametrize("centre", [(3.5, 1.8), (3.0, 2.5)])
 def test_a_noisy_face_seen_obliquely_is_placed_at_its_returns(centre: tuple[float, float]):
     """A 2 m couch seen from beyond its end, across its corner (the camera outside both faces' spans): each
     face is a spread of noisy returns, and a rectangle placed at the nearest of them sat 2.3 cm short of the
-    centre along the view (the floors' couches 2.7 cm, beds 2.8, TVs 2.2). The face is the median of its
+    centre along the view (the floors' couches 2.5 cm, beds 2.4, TVs 2.1). The face is the median of its
     returns here too: within 6 mm of the centre on average."""
     rng = np.random.default_rng(1)
     errors: dict[float, list[np.ndarray]] = {0.0: [], 0.02: []}
     for _ in range(60):
-        pts = _box_returns(centre, (2.0, 0.9), 0.015, rng)
+        pts = _lidar_returns([prism("couch", *centre, 0.0, "box", 2.0, 0.9, 0.9)], 0.015, rng)
         ang = np.arctan2(pts[:, 1], pts[:, 0])
         for noise in errors:
             outline = Outline(pts, np.zeros(2), float(ang.max()) + 0.004, float(ang.min()) - 0.004,
