@@ -25,8 +25,8 @@ Per detection:
    direction of its length axis (`rect_hypotheses`, 2.5 deg steps) it is placed against the outline --
    along each axis, if the outline spans >= 75 % of the extent and the camera is in front of the span the
    centre is its middle,
-   otherwise the near face (a LiDAR silhouette's seen from in front amid its noisy returns: `near_faces`) or,
-   seen obliquely, the near end plus half the extent (or of the span, if longer;
+   otherwise the near face (a LiDAR silhouette's seen from in front or across its corner amid its noisy
+   returns: `near_faces`) or, seen obliquely, the near end plus half the extent (or of the span, if longer;
    the far end where the image border cuts the near one: the object goes on hidden towards the camera) -- and
    costs the RMS distance of the outline points to its boundary plus the mismatch of its angular extent with
    the box's (on a border-cut side it only has to reach beyond the border). The cheapest placement wins. Cut
