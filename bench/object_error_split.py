@@ -24,17 +24,16 @@ from graphmap.io.tum import read_tum
 from graphmap.trajectory import interpolate_poses
 
 
-def _rms(values: list[float]) -> float:
-    return float(np.sqrt(np.mean(np.square(values)))) if values else float("nan")
+def _rms(distances: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(distances)))) if len(distances) else float("nan")
 
 
 def split(sim: Path, graphmap_run: Path, frozen_run: Path) -> dict[str, float]:
     """One floor: RMSE per mode, anchors' map error, RMSE with true anchors."""
     truth = load_ground_truth(sim / "ground_truth.json")
-    rmse = {}
-    for mode, run in (("graphmap", graphmap_run), ("frozen", frozen_run)):
-        rmse[mode] = evaluate_objects(load_estimates(run), truth)["static"]["overall"]["rmse_m"]
-    matches = evaluate_objects(load_estimates(graphmap_run), truth)["static"]["matches"]
+    graphmap, frozen = (evaluate_objects(load_estimates(run), truth)["static"]
+                        for run in (graphmap_run, frozen_run))
+    matches = graphmap["matches"]
     objects = {o["id"]: o for o in json.loads((graphmap_run / "objects.json").read_text())["objects"]}
     true_xy = {t.id: (t.x, t.y) for t in truth}
     kf_stamps, kf_poses = read_tum(graphmap_run / "keyframes.tum")
@@ -45,9 +44,9 @@ def split(sim: Path, graphmap_run: Path, frozen_run: Path) -> dict[str, float]:
     own = at_true_anchors(rel, kf_stamps[kf], gt_stamps, gt_poses)
     target = np.array([true_xy[m["true_id"]] for m in anchored], float).reshape(-1, 2)
     kf_err = kf_poses[kf, :2] - interpolate_poses(gt_stamps, gt_poses, kf_stamps[kf])[:, :2]
-    return {"graphmap_rmse_m": rmse["graphmap"], "frozen_rmse_m": rmse["frozen"],
-            "anchor_map_rmse_m": _rms(list(np.hypot(kf_err[:, 0], kf_err[:, 1]))),
-            "own_rmse_m": _rms(list(np.hypot(*(own - target).T))), "n": len(anchored)}
+    return {"graphmap_rmse_m": graphmap["overall"]["rmse_m"], "frozen_rmse_m": frozen["overall"]["rmse_m"],
+            "anchor_map_rmse_m": _rms(np.hypot(kf_err[:, 0], kf_err[:, 1])),
+            "own_rmse_m": _rms(np.hypot(*(own - target).T)), "n": len(anchored)}
 
 
 def main(argv: list[str] | None = None) -> int:
