@@ -19,13 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from graphmap.evaluation.anchors import at_true_anchors
+from graphmap.evaluation.metrics import error_stats
 from graphmap.evaluation.objects import evaluate_objects, load_estimates, load_ground_truth
 from graphmap.io.tum import read_tum
 from graphmap.trajectory import interpolate_poses
 
 
 def _rms(distances: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(distances)))) if len(distances) else float("nan")
+    return float(error_stats(distances).get("rmse", float("nan")))
 
 
 def split(sim: Path, graphmap_run: Path, frozen_run: Path) -> dict[str, float]:
