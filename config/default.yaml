@@ -55,6 +55,7 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
     partial_weight: 0.01      # an elongated object cut by the image border (no LiDAR silhouette) is placed
                               # with the prior's length beyond the border: a hit, at this position weight
                               # (alone it places an object only where its far end is seen, a depth edge)
+    partial_direction_weight: 0.1  # ... and votes on the direction its face runs with this weight
     size_tolerance: 0.3       # a side its LiDAR silhouette spans is as long as seen, within 30 % of the prior
     joint_orientation: true   # an elongated object takes the orientation its sightings agree on
     # ... and the length among these multiples of the prior's: a far end's bearing shows a table or TV longer

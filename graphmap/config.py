@@ -110,6 +110,8 @@ class Centre(_Section):
     # length on its hidden side: it counts as a sighting (hits) but pulls positions with this weight
     # (0: such sightings are skipped)
     partial_weight: float = Field(ge=0, le=1)
+    # ... and votes on an elongated object's direction with this weight (the face it shows runs one way)
+    partial_direction_weight: float = Field(ge=0, le=1)
     # a LiDAR silhouette that reaches both ends of a side measures it: the rectangle takes its length,
     # within this fraction of the prior's (0: always the prior's size)
     size_tolerance: float = Field(ge=0, lt=1)

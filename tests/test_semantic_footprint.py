@@ -340,3 +340,34 @@ def test_the_direction_and_length_are_agreed_at_the_priors_width_as_without_othe
         assert agreed % DIRECTIONS == alone % DIRECTIONS
         if agreed // n == 1:  # the prior's width: the same length too
             assert agreed - n == alone
+
+
+def _two_lengths(k_costs: dict[int, tuple[float, float]], elsewhere: float) -> FootprintHypotheses:
+    """Placements at lengths 1.2 and 1.5 m (width 0.45): (cost at 1.2, cost at 1.5) per listed direction."""
+    cost = np.full((2, DIRECTIONS), elsewhere)
+    for k, (short, prior) in k_costs.items():
+        cost[:, k] = short, prior
+    return FootprintHypotheses(cost.ravel(), np.tile(TRUE, (2 * DIRECTIONS, 1)))
+
+
+@pytest.mark.parametrize("direction_weight", [None, 0.1])
+def test_partial_views_vote_on_the_direction_their_face_runs_not_on_the_length(direction_weight):
+    """Office seed 7's 1.6 m bench, below the LiDAR: 33 views cut by the image border (position weight 0.01)
+    all fit its direction (k = 36) and rule out one 22.5 deg off (k = 27); its one whole view, its outline
+    not the bench's alone, fits k = 27 best. Counted at their position weight the partial views lose the
+    direction to the whole view (0.13 m off); voting on the direction with 0.1 they keep it, and the
+    length stays the whole view's (a partial view placed with the prior's length beyond the border does
+    not see where the bench ends)."""
+    fp = JointFootprint(DIRECTIONS, 0.1, (1.2, 1.5), 0.45)
+    for _ in range(33):
+        fp.add(_two_lengths({36: (0.07, 0.02), 27: (0.25, 0.25)}, 0.5), 0.01, direction_weight)
+    fp.add(_two_lengths({27: (0.10, 0.15), 36: (0.30, 0.35)}, 0.6))
+    axis, length, _ = fp.rectangle()
+    k = int(round((axis % np.pi) / (np.pi / DIRECTIONS)))
+    assert k == (27 if direction_weight is None else 36)
+    assert length == pytest.approx(1.2)
+    counted_in_full = JointFootprint(DIRECTIONS, 0.1, (1.2, 1.5), 0.45)
+    for _ in range(33):
+        counted_in_full.add(_two_lengths({36: (0.07, 0.02), 27: (0.25, 0.25)}, 0.5), 0.1)
+    counted_in_full.add(_two_lengths({27: (0.10, 0.15), 36: (0.30, 0.35)}, 0.6))
+    assert counted_in_full.rectangle()[1] == pytest.approx(1.5)  # at 0.1 in full: the prior's length

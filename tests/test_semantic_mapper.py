@@ -184,10 +184,17 @@ def test_border_cut_couch_counts_as_a_partial_view():
     end against the background, it is placed from that end."""
     couch = prism("couch", 3.0, 0.0, np.pi / 2, "box", 2.0, 0.9, 0.9)
     poses = [np.array([0.0, 0.0, 0.0])] * 5 + [np.array([0.0, 0.0, -0.55])] * 7
-    mapper = SemanticMapper(load_config().semantic)
+    cfg = load_config().semantic
+    mapper = SemanticMapper(cfg)
+    seen = []
+    update = mapper.memory.update
+    mapper.memory.update = lambda obs, **kw: seen.extend(obs) or update(obs, **kw)  # what the memory is given
     run_frames(mapper, poses, objects=[couch])
     (obj,) = mapper.objects()
     assert mapper.stats.partial_views == 7 and obj.hits == 12
+    # the cut views pull the position a little, and vote on which way the couch's face runs
+    assert [(o.weight, o.direction_weight) for o in seen] == \
+        [(1.0, None)] * 5 + [(cfg.centre.partial_weight, cfg.centre.partial_direction_weight)] * 7
     assert np.hypot(obj.x - couch.x, obj.y - couch.y) < 0.08
     skipping = SemanticMapper(load_config(overrides=["semantic.centre.partial_weight=0"]).semantic)
     run_frames(skipping, poses, objects=[couch])

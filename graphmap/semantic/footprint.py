@@ -31,7 +31,11 @@ taken for its front, fits turned and narrower, which its views from behind rule 
 view that no rectangle fits within a full vote (`VOTE_CAP_M`) does not tell a width either: its outline is
 not the object's (office seed 9's bed, lower than the LiDAR plane, 6 cm from a wall: three views from the
 corridor outline the wall, which a narrower rectangle fits 0.10-0.14 m less badly each); it votes on the
-direction and length within each width. The agreed hypothesis is the object's published footprint
+direction and length within each width. A view cut by the image border (no LiDAR silhouette) places the
+object with a small weight, as it does not see where the object ends, but the face it shows runs one way:
+it votes on the direction alone with `centre.partial_direction_weight` (office seed 7's 1.6 m bench, lower
+than the LiDAR plane: 33 cut views agreeing on its direction had lost it to one whole view whose outline
+was not the bench's alone, 0.13 m off). The agreed hypothesis is the object's published footprint
 (`rectangle`: the direction of its length axis, its length and width).
 """
 
@@ -98,8 +102,11 @@ class JointFootprint:
         # per hypothesis: the sightings' (capped) distances from the mean of those before them (free sizes)
         self.spread = np.zeros(n)
 
-    def add(self, h: FootprintHypotheses, weight: float = 1.0) -> None:
-        """Fold in one sighting (its weight: how much of the object it saw)."""
+    def add(self, h: FootprintHypotheses, weight: float = 1.0, direction_weight: float | None = None) -> None:
+        """Fold in one sighting (its weight: how much of the object it saw). With a `direction_weight`
+        above `weight` (a partial view: the face it shows has a direction, its extent none) it votes on
+        the direction alone with the difference: its best fit over sizes per direction, the same for
+        every size."""
         if weight <= 0:
             return
         per_width = h.cost.reshape(len(self.widths), -1)
@@ -108,6 +115,12 @@ class JointFootprint:
         best = h.cost.min()
         # a view no rectangle fits within a full vote does not tell a width: it votes within each width alone
         self.cost += weight * np.minimum(h.cost - best if best <= VOTE_CAP_M else excess, VOTE_CAP_M)
+        extra = 0.0 if direction_weight is None else direction_weight - weight
+        if extra > 0:
+            per_direction = h.cost.reshape(-1, self.directions).min(axis=0) - best
+            vote = np.tile(extra * np.minimum(per_direction, VOTE_CAP_M), len(self.sizes))
+            self.block_cost += vote
+            self.cost += vote
         d = h.centre - self.xy
         r = np.hypot(d[:, 0], d[:, 1])
         fit = 1.0 / (1.0 + (excess / FIT_M) ** 2)  # a rectangle that fits the view badly places it badly

@@ -318,7 +318,7 @@ class SemanticMapper:
                     self.depth_scale.add(raw * global_factor)
                     self.stats.lidar_fused += 1
             elongated = prior.length >= ROUND_RATIO * prior.width
-            weight, places = 1.0, True
+            weight, places, direction_weight = 1.0, True, None
             if elongated and (outline.truncated_left or outline.truncated_right):
                 # the camera sees part of it: take its silhouette in the LiDAR plane, which the border
                 # does not cut; without one, a side hidden behind an occluder is bounded by the
@@ -337,6 +337,7 @@ class SemanticMapper:
                 elif outline.border_cut and cfg.centre.partial_weight > 0:
                     # placed from the end it shows; alone it places an object only if that is seen to end
                     weight, places = cfg.centre.partial_weight, outline.far_end_seen
+                    direction_weight = max(weight, cfg.centre.partial_direction_weight)
                     self.stats.partial_views += 1
                 elif outline.border_cut:
                     self.stats.skip("elongated object cut by the image border, no LiDAR silhouette")
@@ -367,7 +368,7 @@ class SemanticMapper:
                 x=float(centre_m[0]), y=float(centre_m[1]), yaw=yaw, range_m=float(surface_range(outline)),
                 bearing_rad=float(np.arctan2(centre_b[1], centre_b[0])), box=(d.cx, d.cy, d.w, d.h),
                 camera_pose=cam, base_pose=base, weight=weight, places_object=places,
-                hypotheses=hypotheses))
+                direction_weight=direction_weight, hypotheses=hypotheses))
         self.stats.depth_scale = self.depth_scale.factor
         if cfg.confusion_ratio > 0 and len(names):
             out = self._not_nearer_another_class(out, near_classes, near_in_map)

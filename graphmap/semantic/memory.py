@@ -322,7 +322,7 @@ class LongTermMemory:
             return
         fp = self.footprints.get(s)
         if fp is not None and o is not None and o.hypotheses is not None:
-            fp.add(o.hypotheses, weight)
+            fp.add(o.hypotheses, weight, o.direction_weight)
             self.weight[s] += weight
             self.move_slot(s, *fp.position())
             return
@@ -735,9 +735,9 @@ class SemanticMemory:
 
     def _placements(self, sightings: Sequence[ObjectObservation]) -> JointFootprint | None:
         """The sightings' placements fused (in stamp order), in any mode; None when none carries any."""
-        placed = [(o.hypotheses, o.weight) for o in sorted(sightings, key=lambda o: o.stamp_ns)
-                  if o.hypotheses is not None]
-        if not placed or sum(w for _, w in placed) <= 0:
+        placed = [(o.hypotheses, o.weight, o.direction_weight)
+                  for o in sorted(sightings, key=lambda o: o.stamp_ns) if o.hypotheses is not None]
+        if not placed or sum(w for _, w, _ in placed) <= 0:
             return None
         prior = self.cfg.prior(sightings[0].class_id)
         lengths = [prior.length * v for v in self.cfg.placement_scales()]
@@ -745,8 +745,8 @@ class SemanticMemory:
         assert len(placed[0][0].cost) == DIRECTIONS * len(lengths) * len(widths), \
             "placements: one per direction and size"
         fp = JointFootprint(DIRECTIONS, self.cfg.refine_huber_m, lengths, prior.width, widths)
-        for h, w in placed:
-            fp.add(h, w)
+        for h, w, dw in placed:
+            fp.add(h, w, dw)
         return fp
 
     def candidate_footprint(self, c: Candidate) -> tuple[float, float, Footprint] | None:

@@ -42,6 +42,9 @@ class ObjectObservation:
     # whether it may place the object, i.e. let its candidate be promoted (a partial view only where it sees
     # the object's far end)
     places_object: bool = True
+    # an elongated object's vote on its direction, where more than `weight` (a partial view shows which way
+    # its face runs, not where the object ends); None: `weight`
+    direction_weight: float | None = None
     # an elongated object's placements for every direction of its length axis (`footprint`), when fitted
     hypotheses: FootprintHypotheses | None = None
 
