@@ -9,7 +9,7 @@ import pytest
 from graphmap.errors import InputError
 from graphmap.evaluation.objects import (
     EstimatedObject, TrueObject, evaluate_objects, format_eval, load_estimates, load_ground_truth,
-    match_within,
+    match_within, pool_static,
 )
 
 T0 = 1_700_000_000 * 10**9
@@ -299,3 +299,22 @@ def test_footprints_of_elongated_objects_are_scored(tmp_path):
     assert fp["length_abs_error_max_m"] == pytest.approx(0.2)
     report = format_eval(evaluate_objects(load_estimates(est), load_ground_truth(gt)))
     assert "direction off by 3.0 deg" in report
+
+
+def test_runs_pool_their_counts_and_matches():
+    """A perfect run and one with a miss and an estimate 0.3 m off (F1 0.67, failing the bar). Pooled, F1
+    comes from the summed counts (not the mean of the runs' F1) and the RMSE from every match: with one
+    perfect run 0.857, with four 0.947 (still failing), with five 0.957 (passing)."""
+    truths = [truth(0, "chair", 0.0, 0.0), truth(1, "chair", 4.0, 0.0)]
+    perfect = evaluate_objects([est(0, "chair", 0.0, 0.0), est(1, "chair", 4.0, 0.0)], truths)
+    off = evaluate_objects([est(0, "chair", 0.3, 0.0)], truths)
+    assert not off["bar"]["pass"] and off["static"]["overall"]["f1"] == pytest.approx(2 / 3)
+    two = pool_static([perfect, off])
+    assert (two["tp"], two["fp"], two["fn"], two["duplicates"], two["matches"]) == (3, 0, 1, 0, 3)
+    assert two["f1"] == pytest.approx(6 / 7) and two["rmse_m"] == pytest.approx(math.sqrt(0.09 / 3))
+    assert not two["pass"]
+    five = pool_static([perfect] * 4 + [off])
+    assert five["f1"] == pytest.approx(18 / 19) and not five["pass"]  # 0.947 < 0.95
+    six = pool_static([perfect] * 5 + [off])
+    assert six["f1"] == pytest.approx(22 / 23) and six["pass"] and six["runs"] == 6
+    assert pool_static([])["f1"] is None and not pool_static([])["pass"]

@@ -580,6 +580,20 @@ def _table(section: dict[str, Any]) -> list[str]:
     return lines
 
 
+def pool_static(results: Sequence[dict]) -> dict:
+    """Static objects' scores pooled over several runs (`evaluate_objects` results): F1 of the summed
+    TP/FP/FN, RMSE over every run's matches, summed duplicates, and whether the pooled scores hold `BAR`."""
+    tp, fp, fn, dup = (sum(int(r["static"]["overall"][k]) for r in results)
+                       for k in ("tp", "fp", "fn", "duplicates"))
+    errors = np.array([m["error_m"] for r in results for m in r["static"]["matches"]], float)
+    f1 = 2 * tp / (2 * tp + fp + fn) if tp + fp + fn else None
+    rmse = float(np.sqrt(np.mean(errors**2))) if len(errors) else None
+    ok = (f1 is not None and f1 >= BAR["f1_min"] and rmse is not None and rmse <= BAR["rmse_max_m"]
+          and dup <= BAR["duplicates_max"])
+    return {"runs": len(results), "tp": tp, "fp": fp, "fn": fn, "duplicates": dup, "f1": f1, "rmse_m": rmse,
+            "matches": len(errors), "pass": ok}
+
+
 def format_eval(result: dict[str, Any]) -> str:
     """A terminal report of `evaluate_objects`: static table per class + overall, bar, dynamic objects."""
     p = result["params"]
