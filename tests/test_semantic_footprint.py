@@ -371,3 +371,22 @@ def test_partial_views_vote_on_the_direction_their_face_runs_not_on_the_length(d
         counted_in_full.add(_two_lengths({36: (0.07, 0.02), 27: (0.25, 0.25)}, 0.5), 0.1)
     counted_in_full.add(_two_lengths({27: (0.10, 0.15), 36: (0.30, 0.35)}, 0.6))
     assert counted_in_full.rectangle()[1] == pytest.approx(1.5)  # at 0.1 in full: the prior's length
+
+
+def test_partial_views_that_no_rectangle_fits_well_barely_turn_the_object():
+    """Office seed 6's 2.0 x 1.6 m bed, 0.59 m high: 67 views cut by the image border, each fitting its
+    best rectangle 0.1-0.15 m badly (a low, deep top seen from above, cut), prefer directions 2.5-15 deg
+    off; its 9 whole views agree on its direction (k = 0) by 0.15 m summed. Their direction votes count as
+    their fit allows: the whole views keep it."""
+    fp = JointFootprint(DIRECTIONS, 0.1, (1.2, 1.5), 0.45)
+    for _ in range(67):
+        fp.add(_two_lengths({1: (0.13, 0.12), 0: (0.15, 0.15)}, 0.5), 0.01, 0.1)
+    for _ in range(9):
+        fp.add(_two_lengths({0: (0.06, 0.05), 1: (0.077, 0.067)}, 0.5))
+    assert fp.rectangle()[0] == pytest.approx(0.0)
+    fitting = JointFootprint(DIRECTIONS, 0.1, (1.2, 1.5), 0.45)
+    for _ in range(67):  # the same preference from views that fit well: 67 x 0.09 x 0.03 m outvote 0.15 m
+        fitting.add(_two_lengths({1: (0.03, 0.02), 0: (0.05, 0.05)}, 0.5), 0.01, 0.1)
+    for _ in range(9):
+        fitting.add(_two_lengths({0: (0.06, 0.05), 1: (0.077, 0.067)}, 0.5))
+    assert fitting.rectangle()[0] == pytest.approx(np.pi / DIRECTIONS)

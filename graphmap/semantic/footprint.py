@@ -35,8 +35,10 @@ direction and length within each width. A view cut by the image border (no LiDAR
 object with a small weight, as it does not see where the object ends, but the face it shows runs one way:
 it votes on the direction alone with `centre.partial_direction_weight` (office seed 7's 1.6 m bench, lower
 than the LiDAR plane: 33 cut views agreeing on its direction had lost it to one whole view whose outline
-was not the bench's alone, 0.13 m off). The agreed hypothesis is the object's published footprint
-(`rectangle`: the direction of its length axis, its length and width).
+was not the bench's alone, 0.13 m off), the less the worse even its best rectangle fits it (by `FIT_M`, as its
+centres count: office seed 6's bed, 0.59 m high and nearly square, fits its 67 cut views 0.10-0.15 m badly,
+and their directions scatter 5-15 deg off its whole views' one). The agreed hypothesis is the object's
+published footprint (`rectangle`: the direction of its length axis, its length and width).
 """
 
 from __future__ import annotations
@@ -105,8 +107,8 @@ class JointFootprint:
     def add(self, h: FootprintHypotheses, weight: float = 1.0, direction_weight: float | None = None) -> None:
         """Fold in one sighting (its weight: how much of the object it saw). With a `direction_weight`
         above `weight` (a partial view: the face it shows has a direction, its extent none) it votes on
-        the direction alone with the difference: its best fit over sizes per direction, the same for
-        every size."""
+        the direction alone with the difference, less where even its best rectangle fits it badly (as
+        its centres count, `FIT_M`): its best fit over sizes per direction, the same for every size."""
         if weight <= 0:
             return
         per_width = h.cost.reshape(len(self.widths), -1)
@@ -116,6 +118,7 @@ class JointFootprint:
         # a view no rectangle fits within a full vote does not tell a width: it votes within each width alone
         self.cost += weight * np.minimum(h.cost - best if best <= VOTE_CAP_M else excess, VOTE_CAP_M)
         extra = 0.0 if direction_weight is None else direction_weight - weight
+        extra /= 1.0 + (best / FIT_M) ** 2  # an outline the rectangle fits badly runs no clear way
         if extra > 0:
             per_direction = h.cost.reshape(-1, self.directions).min(axis=0) - best
             vote = np.tile(extra * np.minimum(per_direction, VOTE_CAP_M), len(self.sizes))
