@@ -586,7 +586,7 @@ def pool_static(results: Sequence[dict]) -> dict:
     tp, fp, fn, dup = (sum(int(r["static"]["overall"][k]) for r in results)
                        for k in ("tp", "fp", "fn", "duplicates"))
     errors = np.array([m["error_m"] for r in results for m in r["static"]["matches"]], float)
-    f1 = 2 * tp / (2 * tp + fp + fn) if tp + fp + fn else None
+    f1 = _ratio(2 * tp, 2 * tp + fp + fn)
     rmse = float(np.sqrt(np.mean(errors**2))) if len(errors) else None
     ok = (f1 is not None and f1 >= BAR["f1_min"] and rmse is not None and rmse <= BAR["rmse_max_m"]
           and dup <= BAR["duplicates_max"])
