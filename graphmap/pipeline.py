@@ -419,6 +419,7 @@ def slam_summary(slam: Slam) -> dict[str, Any]:
                 "loop_searches": st.loop_searches,
                 "loop_candidates": st.loop_candidates,
                 "loops_accepted": st.loops_accepted,
+                "loops_along_line": st.loops_along_line,
                 "loops_rejected": st.loops_rejected,
                 "loop_closures": [{"stamp_ns": t, "keyframe": k, "moved_m": m} for t, k, m in st.loop_closures],
                 "odometry_scale": slam.odometry_scale.summary(),

@@ -66,6 +66,7 @@ class SlamStats:
     loop_searches: int = 0
     loop_candidates: int = 0
     loops_accepted: int = 0
+    loops_along_line: int = 0  # of those, ambiguous along one line (a corridor): measuring across it only
     loops_rejected: dict[str, int] = field(default_factory=dict)
     timings_s: dict[str, float] = field(default_factory=dict)
     keyframe_latency_s: list[float] = field(default_factory=list)
@@ -295,12 +296,17 @@ class Slam:
         if match is None:
             self.stats.count(self.stats.loops_rejected, "no match above min_score")
             return False
-        ok, reason, _ = verify_loop(points, submap, match.pose, match, min_inlier_fraction=cfg.min_inlier_fraction,
-                                    min_score=cfg.min_score, max_ambiguity=cfg.max_ambiguity)
+        ok, reason, checks = verify_loop(points, submap, match.pose, match,
+                                         min_inlier_fraction=cfg.min_inlier_fraction, min_score=cfg.min_score,
+                                         max_ambiguity=cfg.max_ambiguity)
         if not ok:
             self.stats.count(self.stats.loops_rejected, reason)
             return False
-        measurement, cov_map = constrained_closure(match.pose, center, match.covariance, cfg.max_std_m)
+        along = checks["free_direction"]  # ambiguous along one line: measures only across it (and the yaw)
+        if along is not None:
+            self.stats.loops_along_line += 1
+        measurement, cov_map = constrained_closure(match.pose, center, match.covariance, cfg.max_std_m,
+                                                   along=along)
         cov = covariance_to_local(cov_map, float(measurement[2]))
         self.graph.add_constraint(Constraint(j, current, measurement, cov, "loop", cfg.kernel, cfg.kernel_width))
         return True

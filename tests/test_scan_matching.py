@@ -33,15 +33,15 @@ def box(x0: float, y0: float, x1: float, y1: float) -> list[tuple[float, float, 
     return [(x0, y0, x1, y0), (x1, y0, x1, y1), (x1, y1, x0, y1), (x0, y1, x0, y0)]
 
 
-def room(dx: float = 0.0) -> list[tuple[float, float, float, float]]:
-    """An 8 x 6 m room with an asymmetric set of obstacles, shifted by dx."""
+def room(dx: float = 0.0, dy: float = 0.0) -> list[tuple[float, float, float, float]]:
+    """An 8 x 6 m room with an asymmetric set of obstacles, shifted by (dx, dy)."""
     segs = (
         box(0, 0, 8, 6)
         + box(1.0, 1.0, 1.6, 1.4)
         + box(5.5, 3.8, 6.5, 4.2)
         + [(3.0, 6.0, 3.0, 4.5), (8.0, 2.0, 6.8, 2.0)]
     )
-    return [(a + dx, b, c + dx, d) for a, b, c, d in segs]
+    return [(a + dx, b + dy, c + dx, d + dy) for a, b, c, d in segs]
 
 
 CORRIDOR = [(-30.0, -1.0, 30.0, -1.0), (-30.0, 1.0, 30.0, 1.0)]
@@ -275,21 +275,58 @@ def test_few_points_is_invalid():
     assert not res.valid and "few points" in res.reason
 
 
-def test_identical_rooms_ambiguous_rejected_single_room_accepted():
-    rooms = room() + room(dx=10.0)  # two identical closed rooms 10 m apart
+def test_identical_rooms_in_a_row_measure_across_the_row_and_the_yaw_alone():
+    """Two identical rooms 10 m apart along x, the guess between them: the scan fits either, so the match
+    is ambiguous along x -- but both fits share y and the yaw, which the closure keeps (x: the guess)."""
+    rooms = room() + room(dx=10.0)
     truth = np.array([2.0, 3.0, 0.4])
     pts = scan_points(raycast(rooms, truth, n=360))
     both = LocalMap.from_points(dense_map(rooms))
     center = np.array([6.0, 3.0, 0.4])  # between the rooms: the guess cannot decide
     m = global_match(pts, both, center, 6.0, np.radians(20.0), 0.5)
     assert m is not None and m.second_best_score > 0.95 * m.stats["coarse_score"]
-    ok, reason, _ = verify_loop(pts, both, m.pose, m)
-    assert not ok and "ambiguous" in reason
+    ok, reason, stats = verify_loop(pts, both, m.pose, m)
+    assert ok, reason
+    along = stats["free_direction"]
+    assert along is not None and abs(along[0]) > 0.99  # the rooms' offset
+    measurement, cov = constrained_closure(m.pose, center, m.covariance, 0.08, along=along)
+    assert abs(measurement[0] - center[0]) < 1e-9 and np.sqrt(cov[0, 0]) >= 9.9
+    assert abs(measurement[1] - truth[1]) < 0.01 and abs(wrap_angle(measurement[2] - truth[2])) < np.radians(0.5)
+    assert np.sqrt(cov[1, 1]) < 0.05
     one = LocalMap.from_points(dense_map(room()))
     m1 = global_match(pts, one, center, 6.0, np.radians(20.0), 0.5)
-    ok1, reason1, _ = verify_loop(pts, one, m1.pose, m1)
+    ok1, reason1, stats1 = verify_loop(pts, one, m1.pose, m1)
     assert ok1, reason1
-    assert pose_error(truth, m1.pose)[0] < 0.01
+    assert stats1["free_direction"] is None and pose_error(truth, m1.pose)[0] < 0.01
+
+
+def test_identical_rooms_off_one_line_are_rejected_as_ambiguous():
+    """Three identical rooms in an L (10 m along x, 8 m along y): the fits disagree on x and on y, so
+    nothing but the yaw is shared and the closure is rejected."""
+    rooms = room() + room(dx=10.0) + room(dy=8.0)
+    truth = np.array([2.0, 3.0, 0.4])
+    pts = scan_points(raycast(rooms, truth, n=360))
+    center = np.array([7.0, 7.0, 0.4])
+    m = global_match(pts, LocalMap.from_points(dense_map(rooms)), center, 6.0, np.radians(20.0), 0.5)
+    assert m is not None and m.stats["off_line_score"] > 0.95 * m.stats["coarse_score"]
+    ok, reason, stats = verify_loop(pts, LocalMap.from_points(dense_map(rooms)), m.pose, m)
+    assert not ok and "ambiguous" in reason and stats["free_direction"] is None
+
+
+def test_a_plain_corridor_match_measures_across_it():
+    """In a straight corridor every pose along it fits: the closure measures the offset across it and
+    the yaw, and leaves the axis to the graph."""
+    truth = np.array([0.3, 0.2, 0.05])
+    pts = scan_points(raycast(CORRIDOR, truth, n=360, max_range=10.0))
+    sub = LocalMap.from_points(dense_map(CORRIDOR))
+    center = np.array([1.5, 0.0, 0.0])
+    m = global_match(pts, sub, center, 3.0, np.radians(20.0), 0.5)
+    assert m is not None
+    ok, reason, stats = verify_loop(pts, sub, m.pose, m)
+    assert ok, reason
+    measurement, cov = constrained_closure(m.pose, center, m.covariance, 0.08, along=stats["free_direction"])
+    assert abs(measurement[1] - truth[1]) < 0.01 and abs(wrap_angle(measurement[2] - truth[2])) < np.radians(0.5)
+    assert abs(measurement[0] - center[0]) < 1e-9 and np.sqrt(cov[0, 0]) >= 9.9
 
 
 # ----------------------------------------------------------------------------- Intel
@@ -446,6 +483,29 @@ def test_local_map_from_keyframe_clouds():
     np.testing.assert_array_equal(sub.all_points, fast.all_points)
 
 
+def test_constrained_closure_frees_the_ambiguity_line_once():
+    """A closure ambiguous along a line: a well-constrained match takes the graph's relative pose along the
+    line only; a corridor match whose flat axis is that line (the line's direction 5 deg off it, as two
+    peaks on the search grid give it) frees the axis alone, across it the match is kept; a line across the
+    corridor's axis leaves nothing but the yaw."""
+    z, prior = np.array([1.25, 0.1, 0.02]), np.array([1.0, 0.3, 0.05])
+    room = np.diag([0.03**2, 0.02**2, 1e-4])
+    diag = np.array([1.0, 1.0]) / np.sqrt(2.0)
+    m, cov = constrained_closure(z, prior, room, 0.08, along=diag)
+    np.testing.assert_allclose(m[:2], z[:2] + diag * (diag @ (prior[:2] - z[:2])))  # moved along the line only
+    assert np.sqrt(diag @ cov[:2, :2] @ diag) >= 9.9
+    across = np.array([-diag[1], diag[0]])
+    assert np.sqrt(across @ cov[:2, :2] @ across) < 0.05
+    corridor = np.diag([0.3**2, 0.02**2, 1e-4])
+    off = np.array([np.cos(np.radians(5.0)), np.sin(np.radians(5.0))])
+    m2, cov2 = constrained_closure(z, prior, corridor, 0.08, along=off)
+    np.testing.assert_allclose(m2, [1.0, 0.1, 0.02])
+    assert np.sqrt(cov2[1, 1]) < 0.05
+    m3, cov3 = constrained_closure(z, prior, corridor, 0.08, along=np.array([0.0, 1.0]))
+    np.testing.assert_allclose(m3, [1.0, 0.3, 0.02])
+    assert np.sqrt(cov3[0, 0]) >= 9.9 and np.sqrt(cov3[1, 1]) >= 9.9
+
+
 def test_constrained_closure_keeps_the_graph_along_a_corridor_only():
     """A closure whose match leaves its x free (a corridor) takes the graph's relative x and no information
     along it; y, yaw and their covariance are untouched. A well-constrained closure is unchanged."""
@@ -453,7 +513,7 @@ def test_constrained_closure_keeps_the_graph_along_a_corridor_only():
     corridor[1, 2] = corridor[2, 1] = 1e-5
     m, cov = constrained_closure(np.array([1.25, 0.1, 0.02]), np.array([1.0, 0.3, 0.05]), corridor, 0.08)
     np.testing.assert_allclose(m, [1.0, 0.1, 0.02])
-    assert np.sqrt(cov[0, 0]) >= 10.0 and cov[0, 1] == 0.0 and cov[0, 2] == 0.0
+    assert np.sqrt(cov[0, 0]) >= 9.9 and cov[0, 1] == 0.0 and cov[0, 2] == 0.0
     np.testing.assert_allclose(cov[1:, 1:], corridor[1:, 1:])
     room = np.diag([0.03**2, 0.02**2, 1e-4])
     m2, cov2 = constrained_closure(np.array([1.25, 0.1, 0.02]), np.array([1.0, 0.3, 0.05]), room, 0.08)

@@ -2,8 +2,11 @@
 
 `global_match` searches a large window exactly (branch-and-bound on a max-pooled pyramid, Hess et al.
 2016), so a wrong initial guess inside the window cannot fool it; it also searches for the best
-*distinct* peak so `verify_loop` can reject ambiguous matches (identical rooms, repetitive corridors).
-The caller gates candidates by pose-graph uncertainty; these functions supply the geometric evidence.
+*distinct* peak so `verify_loop` can reject ambiguous matches (identical rooms, repetitive corridors) --
+except where every distinct peak lies on one line through the best, without a turn (a corridor's axis,
+rooms in a row): those fits share the offset across the line and the yaw, which the closure keeps
+(`constrained_closure`), leaving the position along it to the graph. The caller gates candidates by
+pose-graph uncertainty; these functions supply the geometric evidence.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from graphmap.factors.scan_matching import (
+    Exclusion,
     KeyframeCloud,
     LocalMap,
     MatchResult,
@@ -27,6 +31,7 @@ from graphmap.factors.scan_matching import (
     search_pyramid,
     transform_points,
 )
+from graphmap.geometry import wrap_angle
 
 
 def build_submap(
@@ -69,6 +74,8 @@ def global_match(
     distinct_radius_rad: float = np.radians(15.0),
     second_peak_floor: float = 0.7,
     effective_points: float = 20.0,
+    line_yaw_tol_rad: float = np.radians(2.0),
+    line_band_m: float = 0.3,
 ) -> MatchResult | None:
     """Best pose of the scan in the submap within +-linear/angular window of `center`, or None if no
     pose scores above `min_score` on the search grid.
@@ -76,8 +83,12 @@ def global_match(
     Search: exact B&B on a `search_resolution` likelihood grid (sigma = resolution) over rotations x
     cell offsets; then point-to-line ICP on the submap points. `second_best_score` is the best score
     of a pose farther than distinct_radius_m / distinct_radius_rad from the best (searched only above
-    second_peak_floor x best; 0 when none). Score of the result: mean likelihood on the search grid at
-    the refined pose.
+    second_peak_floor x best; 0 when none). Where that pose differs from the best by a translation
+    alone (yaw within `line_yaw_tol_rad`), stats["line_direction"] is its unit direction and
+    stats["off_line_score"] the best score of a distinct pose farther than `line_band_m` from the line
+    through the best along it (a corridor's axis, two identical rooms' offset: what the poses on the line
+    share, the offset across it and the yaw, is measured even where the scan cannot tell them apart).
+    Score of the result: mean likelihood on the search grid at the refined pose.
     """
     center = np.asarray(center, float)
     n = len(points_base)
@@ -100,6 +111,14 @@ def global_match(
         search, second_peak_floor * coarse_score, exclude=(coarse, distinct_radius_m, distinct_radius_rad)
     )
     second_score, second_pose = (0.0, None) if second is None else (second[0], search.pose(*second[1]))
+    line: dict = {}
+    if second_pose is not None and abs(wrap_angle(second_pose[2] - coarse[2])) <= line_yaw_tol_rad:
+        offset = second_pose[:2] - coarse[:2]
+        along = offset / np.hypot(*offset)
+        off_line = branch_and_bound(search, second_peak_floor * coarse_score,
+                                    exclude=[Exclusion(coarse, distinct_radius_m, distinct_radius_rad),
+                                             Exclusion(coarse, line_band_m, distinct_radius_rad, along)])
+        line = {"line_direction": along, "off_line_score": 0.0 if off_line is None else off_line[0]}
     pose, icp_cov, inl, rmse = coarse, np.zeros((3, 3)), float("nan"), float("nan")
     if refine and len(submap.points) >= 3:
         icp = icp_refine(points_base, submap, coarse, max_correspondence_dist=max(0.3, 2 * search_resolution))
@@ -134,6 +153,7 @@ def global_match(
             "evaluated": evaluated,
             "n_rotations": len(search.angles),
             "second_evaluated": 0 if second is None else second[2],
+            **line,
         },
     )
 
@@ -156,9 +176,13 @@ def verify_loop(
 
     Rejects when the inlier fraction (scan points within `inlier_dist` of a map point) is low, the
     likelihood score (search grid) is low, the point-to-line RMS of the inliers is high, or the match
-    is ambiguous: a distinct pose (see `global_match`) scores >= max_ambiguity x the best. The
-    ambiguity comes from `match` if given, else from a B&B search over the ambiguity window.
-    stats: inlier_fraction, score, rmse, ambiguity (second-best / best), second_best_pose.
+    is ambiguous: a distinct pose (see `global_match`) scores >= max_ambiguity x the best -- unless
+    every such pose lies on one line through the best, offset without a turn (no pose off it scores as
+    much): then the match is accepted with stats["free_direction"], that line's unit direction, along
+    which it measures nothing (`constrained_closure`). The ambiguity comes from `match` if given, else
+    from a B&B search over the ambiguity window.
+    stats: inlier_fraction, score, rmse, ambiguity (second-best / best), second_best_pose,
+    free_direction (None unless ambiguous along a line).
 
     Defaults from Intel (79 true revisits vs 130 scans > 6 m away, 11-scan submaps, +-3 m / +-30 deg):
     true: median score 0.85, inliers 0.88, rmse 0.017 m; false: median 0.43 / 0.44 / 0.033 m, 95th
@@ -184,6 +208,7 @@ def verify_loop(
             match.second_best_score,
             match.second_best_pose,
         )
+        line_stats = match.stats
     else:
         m = global_match(
             points_base,
@@ -200,7 +225,10 @@ def verify_loop(
             if m is None
             else (m.stats["coarse_score"], m.second_best_score, m.second_best_pose)
         )
+        line_stats = {} if m is None else m.stats
     ambiguity = float(second / best) if best > 0 else 1.0
+    along = line_stats.get("line_direction")
+    on_line = along is not None and best > 0 and line_stats["off_line_score"] / best < max_ambiguity
     stats = {
         "inlier_fraction": float(inl.mean()),
         "score": score,
@@ -208,6 +236,7 @@ def verify_loop(
         "ambiguity": ambiguity,
         "second_best_pose": second_pose,
         "n_points": n,
+        "free_direction": along if on_line and ambiguity >= max_ambiguity else None,
     }
     if stats["inlier_fraction"] < min_inlier_fraction:
         return False, f"inlier fraction {stats['inlier_fraction']:.2f} < {min_inlier_fraction:.2f}", stats
@@ -215,18 +244,31 @@ def verify_loop(
         return False, f"score {score:.2f} < {min_score:.2f}", stats
     if rmse > max_rmse:
         return False, f"rmse {rmse:.3f} m > {max_rmse:.3f} m", stats
-    if ambiguity >= max_ambiguity:
+    if ambiguity >= max_ambiguity and not on_line:
         return False, f"ambiguous: a distinct pose scores {ambiguity:.2f} of the best", stats
     return True, "ok", stats
 
 
+# a match's flat direction this close to its ambiguity line is that line (`constrained_closure`)
+LINE_MERGE_RAD = np.radians(30.0)
+
+
 def constrained_closure(measurement: np.ndarray, prior: np.ndarray, cov: np.ndarray, max_std_m: float,
-                        free_std_m: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+                        free_std_m: float = 10.0, along: np.ndarray | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """A loop closure that keeps only what the scan constrains: along each translational direction where
-    the match's std exceeds `max_std_m` (a corridor's axis) the measurement takes the graph's current
+    the match's std exceeds `max_std_m` (a corridor's axis), and along the unit vector `along` if given
+    (the line of a match ambiguous along it, `verify_loop`), the measurement takes the graph's current
     relative pose `prior` and its std becomes `free_std_m` (no information), so a closure slid along a
     corridor cannot drag the map; elsewhere it is unchanged. Returns (measurement, covariance)."""
     free = degenerate_directions(cov, max_std_m)
+    if along is not None:
+        a = np.asarray(along, float) / np.hypot(*along)
+        # a flat direction of the match's response within LINE_MERGE_RAD of the line is the line, measured
+        # finer than the two peaks' offset on the search grid; otherwise the line is freed as well
+        if not (np.abs(a @ free) >= np.cos(LINE_MERGE_RAD)).any():
+            basis, sv, _ = np.linalg.svd(np.column_stack([free, a]), full_matrices=False)
+            free = basis[:, sv > 1e-6]  # the span of both, orthonormal
     out = np.asarray(measurement, float).copy()
     cov = np.asarray(cov, float).copy()
     if free.shape[1]:

@@ -12,7 +12,9 @@ Hess et al. 2016), so one code path serves both the small sequential window and 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -402,10 +404,25 @@ def search_pyramid(grid: LikelihoodGrid, window_cells: int, depth: int, max_marg
     return grid.pyramid(depth, margin if margin <= max_margin else 0)
 
 
+class Exclusion(NamedTuple):
+    """Poses a peak search skips: within `radius_m` of `pose` (of the line through it along the unit vector
+    `along`, if given) and within `radius_rad` of its yaw."""
+
+    pose: np.ndarray
+    radius_m: float
+    radius_rad: float
+    along: np.ndarray | None = None
+
+    def contains(self, x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        dx, dy = x - self.pose[0], y - self.pose[1]
+        dist = np.hypot(dx, dy) if self.along is None else np.abs(dx * self.along[1] - dy * self.along[0])
+        return (dist <= self.radius_m) & (np.abs(wrap_angle(yaw - self.pose[2])) <= self.radius_rad)
+
+
 def branch_and_bound(
     search: _Search,
     lower_bound: float,
-    exclude: tuple[np.ndarray, float, float] | None = None,
+    exclude: tuple[np.ndarray, float, float] | Sequence[Exclusion] | None = None,
     n_probes: int = 6,
 ) -> tuple[float, np.ndarray, int] | None:
     """Best (score, (r, ox, oy), nodes evaluated) with score > lower_bound, or None.
@@ -413,8 +430,11 @@ def branch_and_bound(
     Level-synchronous B&B: every surviving node of a level is scored at once (vectorised); nodes whose
     max-pooled bound is <= the best exact score found so far are pruned; the incumbent is improved at
     each level by a greedy descent from the best few nodes to a leaf. Exact on the grid.
-    `exclude = (pose, radius_m, radius_rad)` drops solutions near a pose (second-best-peak search).
+    `exclude = (pose, radius_m, radius_rad)` drops solutions near a pose (second-best-peak search); a
+    sequence of `Exclusion`s drops those in any of them.
     """
+    if exclude is not None and len(exclude) and not isinstance(exclude[0], Exclusion):
+        exclude = [Exclusion(*exclude)]
     depth = search.pyr.depth
     step = 2**depth
     wx, wy = search.wx, search.wy
@@ -425,14 +445,12 @@ def branch_and_bound(
     best, best_node, evaluated = lower_bound, None, 0
 
     def allowed(rr: np.ndarray, xx: np.ndarray, yy: np.ndarray) -> np.ndarray:
-        if exclude is None:
-            return np.ones(len(rr), bool)
-        pose, rad_m, rad_a = exclude
+        ok = np.ones(len(rr), bool)
         res = search.pyr.resolution
-        dx = search.center[0] + xx * res - pose[0]
-        dy = search.center[1] + yy * res - pose[1]
-        da = np.abs(wrap_angle(search.angles[rr] - pose[2]))
-        return (np.hypot(dx, dy) > rad_m) | (da > rad_a)
+        x, y, yaw = search.center[0] + xx * res, search.center[1] + yy * res, search.angles[rr]
+        for region in exclude or ():
+            ok &= ~region.contains(x, y, yaw)
+        return ok
 
     def mask(vals: np.ndarray, rr: np.ndarray, xx: np.ndarray, yy: np.ndarray) -> None:
         if exclude is not None:
@@ -1026,6 +1044,7 @@ __all__ = [
     "GridPyramid",
     "IcpResult",
     "degenerate_directions",
+    "Exclusion",
     "keep_prediction_along_degenerate",
     "KeyframeCloud",
     "LikelihoodGrid",
