@@ -26,12 +26,26 @@ from graphmap.sim.simulate import SimParams, simulate
 from graphmap.trajectory import interpolate_poses
 
 
+# a closure's direction with a larger std [m] carries no measurement (a corridor's axis: the graph's own)
+FREE_STD_M = 1.0
+
+
 def loop_errors(sim: Path, run: Path) -> np.ndarray:
+    """Per loop-closure edge: the translation error [m] of its measurement against the true relative pose
+    of its keyframes, along the directions it constrains (its own frame; a freed corridor axis, std >
+    FREE_STD_M, is left out: the measurement there is the graph's estimate at the time, with no weight)."""
     gt_stamps, gt_poses = read_tum(sim / "ground_truth.tum")
     kf_stamps, _ = read_tum(run / "keyframes.tum")
     truth = interpolate_poses(gt_stamps, gt_poses, kf_stamps)
-    edges = [e for e in read_g2o(run / "graph.g2o").edges if e.j != e.i + 1]
-    return np.array([np.hypot(*(e.measurement - se2_between(truth[e.i], truth[e.j]))[:2]) for e in edges])
+    errors = []
+    for e in read_g2o(run / "graph.g2o").edges:
+        if e.j == e.i + 1:
+            continue
+        residual = se2_between(e.measurement, se2_between(truth[e.i], truth[e.j]))[:2]
+        values, vectors = np.linalg.eigh(np.linalg.inv(e.information)[:2, :2])
+        free = vectors[:, values > FREE_STD_M**2]
+        errors.append(float(np.hypot(*(residual - free @ (free.T @ residual)))))
+    return np.array(errors)
 
 
 def main() -> None:
