@@ -1,6 +1,6 @@
 """Issue 5's simulated-run bars per run and pooled over each world's seeds (reads `semantic_sim.py` output).
 
-    .venv/bin/python bench/bars_by_world.py --out /tmp/semantic_sim
+    .venv/bin/python bench/bars_by_world.py --out /tmp/semantic_sim [--suffix=-truesizes]
 
 For every world variant in OUT (the run name without its seed and duration: world, LiDAR, box kind) with
 `graphmap` and `frozen` runs: the graphmap runs' static objects pooled over the seeds -- F1 from the summed
@@ -29,11 +29,13 @@ def _f(value: float | None, digits: int = 3) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, required=True, help="a bench/semantic_sim.py --out directory")
+    ap.add_argument("--suffix", default="", help="the runs' name suffix: =-truesizes for semantic_sim.py "
+                    "--true-sizes runs")
     args = ap.parse_args(argv)
     worlds: dict[str, list[tuple[str, dict, dict]]] = defaultdict(list)
-    for run in sorted(args.out.glob("run-*-graphmap")):
-        name = run.name[len("run-"):-len("-graphmap")]
-        sim, frozen = args.out / f"sim-{name}", args.out / f"run-{name}-frozen"
+    for run in sorted(args.out.glob(f"run-*-graphmap{args.suffix}")):
+        name = run.name[len("run-"):-len(f"-graphmap{args.suffix}")]
+        sim, frozen = args.out / f"sim-{name}", args.out / f"run-{name}-frozen{args.suffix}"
         if not ((sim / "ground_truth.json").exists() and (frozen / "objects.json").exists()
                 and (run / "objects.json").exists()):
             continue

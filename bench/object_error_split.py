@@ -1,6 +1,6 @@
 """Object error on simulated runs split into the map's and the objects' own (reads `semantic_sim.py` output).
 
-    .venv/bin/python bench/object_error_split.py --out /tmp/semantic_sim
+    .venv/bin/python bench/object_error_split.py --out /tmp/semantic_sim [--suffix=-truesizes]
 
 For every floor in OUT with both a `graphmap` and a `frozen` run (`bench/semantic_sim.py --out OUT`): the
 static RMSE of each mode and their ratio (the anchoring bar: <= 0.5), the position error of the matched
@@ -53,14 +53,16 @@ def split(sim: Path, graphmap_run: Path, frozen_run: Path) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, required=True, help="a bench/semantic_sim.py --out directory")
+    ap.add_argument("--suffix", default="", help="the runs' name suffix: =-truesizes for semantic_sim.py "
+                    "--true-sizes runs")
     args = ap.parse_args(argv)
     print("| floor | frozen RMSE [m] | graphmap RMSE [m] | ratio | anchors' map error RMSE [m] "
           "| graphmap RMSE, true anchors [m] | frozen / 2 [m] |")
     print("|---|---|---|---|---|---|---|")
     rows = []
-    for run in sorted(args.out.glob("run-*-graphmap")):
-        name = run.name[len("run-"):-len("-graphmap")]
-        sim, frozen = args.out / f"sim-{name}", args.out / f"run-{name}-frozen"
+    for run in sorted(args.out.glob(f"run-*-graphmap{args.suffix}")):
+        name = run.name[len("run-"):-len(f"-graphmap{args.suffix}")]
+        sim, frozen = args.out / f"sim-{name}", args.out / f"run-{name}-frozen{args.suffix}"
         if not (sim.is_dir() and (frozen / "objects.json").exists() and (run / "objects.json").exists()):
             continue
         r = split(sim, run, frozen)

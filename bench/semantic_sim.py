@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/semantic_sim.py [--seeds 1 2 3] [--duration 240] [--world default]
                                            [--lidar 360] [--boxes amodal] [--out /tmp/semantic_sim] [--jobs 2]
-                                           [--reuse]
+                                           [--reuse] [--true-sizes]
 
 Per seed: `graphmap sim` (reused with --reuse when OUT/sim-WORLD-LIDAR[-modal]-SEED-DURATION exists), then
 `graphmap run` in each mode (paper; frozen = graphmap mode with the paper's frozen objects; graphmap) and
@@ -11,6 +11,10 @@ against the simulator's ground truth. Prints a markdown table: seed, mode, stati
 person linger (mean / max over the estimates attributed to the walking person; ">=" when some are still in
 the final map, i.e. lower bounds), and whether the static bar (F1 >= 0.95, RMSE <= 0.10 m, 0 duplicates)
 passes; then the final-map RMSE of the objects confirmed before the first loop closure, anchored vs frozen.
+
+With --true-sizes (a diagnosis, not a mode: an oracle the sensors do not have), every class's size prior
+is the median true footprint of the world's objects of that class: what of the objects' error is their
+sizes' (the run directories and results file end in -truesizes).
 
 The run is in-process (the Pipeline of `graphmap run`); objects.json's "removed" list gives the linger times.
 """
@@ -62,15 +66,37 @@ def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool, li
     return sim_dir
 
 
-def _run(sim_dir: Path, run_dir: Path, mode: str) -> dict[str, Any]:
-    """`graphmap run` in one mode, in-process (the CLI's Pipeline); objects.json has the removed list."""
+def true_size_priors(ground_truth: Path) -> list[str]:
+    """Config overrides setting each class's footprint prior to the median true size (length >= width) of
+    the world's static objects of that class (`ground_truth.json`: "size" [length, width, height], "shape"),
+    a box near square as a box (else it would be placed as round: `centre.ROUND_RATIO`)."""
+    from graphmap.semantic.centre import ROUND_RATIO
+
+    sizes: dict[str, list[list[float]]] = {}
+    boxes: dict[str, bool] = {}
+    for obj in json.loads(ground_truth.read_text())["objects"]:
+        if obj.get("static", True) and "size" in obj:
+            sizes.setdefault(obj["class"], []).append(sorted(obj["size"][:2], reverse=True))
+            boxes[obj["class"]] = boxes.get(obj["class"], True) and obj.get("shape") == "box"
+    out = []
+    for cls, dims in sorted(sizes.items()):
+        length, width = statistics.median(d[0] for d in dims), statistics.median(d[1] for d in dims)
+        box = ", box: true" if boxes[cls] and length < ROUND_RATIO * width else ""
+        out.append(f"semantic.centre.priors.{cls}={{length: {length:.4f}, width: {width:.4f}{box}}}")
+    return out
+
+
+def _run(sim_dir: Path, run_dir: Path, mode: str, true_sizes: bool = False) -> dict[str, Any]:
+    """`graphmap run` in one mode, in-process (the CLI's Pipeline); objects.json has the removed list.
+    `true_sizes`: with `true_size_priors` (a diagnosis)."""
     import shutil
 
     from graphmap.config import load_config
     from graphmap.io.source import open_source
     from graphmap.pipeline import Pipeline
 
-    cfg = load_config(overrides=MODE_SETTINGS[mode])
+    oracle = true_size_priors(sim_dir / "ground_truth.json") if true_sizes else []
+    cfg = load_config(overrides=MODE_SETTINGS[mode] + oracle)
     if run_dir.exists():
         shutil.rmtree(run_dir)
     source = open_source(sim_dir / "sample.mcap", cfg.topics, cfg.run.reorder_window_s)
@@ -109,12 +135,13 @@ def _median(values: list[float]) -> float | None:
 
 def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool,
              lidar: str = "360", modes: tuple[str, ...] = DEFAULT_MODES,
-             boxes: str = "amodal") -> list[dict[str, Any]]:
+             boxes: str = "amodal", true_sizes: bool = False) -> list[dict[str, Any]]:
     sim_dir = _simulate(out, seed, duration, world, reuse, lidar, boxes)
     rows = []
     for mode in modes:
-        run_dir = out / f"run-{world}-{_variant(lidar, boxes)}-{seed}-{duration:g}-{mode}"
-        info = _run(sim_dir, run_dir, mode)
+        suffix = "-truesizes" if true_sizes else ""
+        run_dir = out / f"run-{world}-{_variant(lidar, boxes)}-{seed}-{duration:g}-{mode}{suffix}"
+        info = _run(sim_dir, run_dir, mode, true_sizes)
         res = _evaluate(sim_dir, run_dir)
         early = before_closure(run_dir, res)
         o, dyn = res["static"]["overall"], res["dynamic"]
@@ -172,16 +199,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reuse", action="store_true", help="reuse simulated bags already in --out")
     ap.add_argument("--modes", nargs="+", choices=MODES, default=list(DEFAULT_MODES),
                     help="refined = frozen objects that are still refined (anchoring alone)")
+    ap.add_argument("--true-sizes", action="store_true",
+                    help="diagnosis: each class's size prior is its true median size in the world")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
         futures = [pool.submit(one_seed, args.out, s, args.duration, args.world, args.reuse, args.lidar,
-                               tuple(args.modes), args.boxes) for s in args.seeds]
+                               tuple(args.modes), args.boxes, args.true_sizes) for s in args.seeds]
         for f in futures:
             rows += f.result()
     rows.sort(key=lambda r: (r["world"], r["seed"], MODES.index(r["mode"])))
-    results = args.out / f"results-{args.world}-{_variant(args.lidar, args.boxes)}.json"
+    suffix = "-truesizes" if args.true_sizes else ""
+    results = args.out / f"results-{args.world}-{_variant(args.lidar, args.boxes)}{suffix}.json"
     results.write_text(json.dumps(rows, indent=2))
     print(table(rows))
     print("\npublished footprints of elongated objects: direction error median / max [deg], length error "
