@@ -32,6 +32,7 @@ from typing import Any
 
 MODES = ("paper", "frozen", "refined", "graphmap")
 DEFAULT_MODES = ("paper", "frozen", "graphmap")
+TRUE_SIZES_SUFFIX = "-truesizes"  # run directories and results of --true-sizes runs end in this
 # each mode's settings: "frozen" is graphmap mode (same detections, centres, LiDAR, memory) with the paper's
 # frozen objects: the map-frame pose never changes after promotion (no anchoring, no refinement), so the
 # pair frozen / graphmap measures what objects gain from living in the pose graph; "refined" (on request)
@@ -139,7 +140,7 @@ def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool,
     sim_dir = _simulate(out, seed, duration, world, reuse, lidar, boxes)
     rows = []
     for mode in modes:
-        suffix = "-truesizes" if true_sizes else ""
+        suffix = TRUE_SIZES_SUFFIX if true_sizes else ""
         run_dir = out / f"run-{world}-{_variant(lidar, boxes)}-{seed}-{duration:g}-{mode}{suffix}"
         info = _run(sim_dir, run_dir, mode, true_sizes)
         res = _evaluate(sim_dir, run_dir)
@@ -210,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         for f in futures:
             rows += f.result()
     rows.sort(key=lambda r: (r["world"], r["seed"], MODES.index(r["mode"])))
-    suffix = "-truesizes" if args.true_sizes else ""
+    suffix = TRUE_SIZES_SUFFIX if args.true_sizes else ""
     results = args.out / f"results-{args.world}-{_variant(args.lidar, args.boxes)}{suffix}.json"
     results.write_text(json.dumps(rows, indent=2))
     print(table(rows))

@@ -16,6 +16,7 @@ import numpy as np
 from graphmap.config import load_config
 from graphmap.evaluation.load import load_series
 from graphmap.evaluation.metrics import associate_and_align, ate
+from graphmap.factors.scan_matching import degenerate_directions
 from graphmap.geometry import se2_between
 from graphmap.io.g2o import read_g2o
 from graphmap.io.source import open_source
@@ -42,8 +43,7 @@ def loop_errors(sim: Path, run: Path) -> np.ndarray:
         if e.j == e.i + 1:
             continue
         residual = se2_between(e.measurement, se2_between(truth[e.i], truth[e.j]))[:2]
-        values, vectors = np.linalg.eigh(np.linalg.inv(e.information)[:2, :2])
-        free = vectors[:, values > FREE_STD_M**2]
+        free = degenerate_directions(np.linalg.inv(e.information), FREE_STD_M)
         errors.append(float(np.hypot(*(residual - free @ (free.T @ residual)))))
     return np.array(errors)
 
