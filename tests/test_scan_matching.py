@@ -307,9 +307,10 @@ def test_identical_rooms_off_one_line_are_rejected_as_ambiguous():
     truth = np.array([2.0, 3.0, 0.4])
     pts = scan_points(raycast(rooms, truth, n=360))
     center = np.array([7.0, 7.0, 0.4])
-    m = global_match(pts, LocalMap.from_points(dense_map(rooms)), center, 6.0, np.radians(20.0), 0.5)
+    three = LocalMap.from_points(dense_map(rooms))
+    m = global_match(pts, three, center, 6.0, np.radians(20.0), 0.5)
     assert m is not None and m.stats["off_line_score"] > 0.95 * m.stats["coarse_score"]
-    ok, reason, stats = verify_loop(pts, LocalMap.from_points(dense_map(rooms)), m.pose, m)
+    ok, reason, stats = verify_loop(pts, three, m.pose, m)
     assert not ok and "ambiguous" in reason and stats["free_direction"] is None
 
 
@@ -513,7 +514,7 @@ def test_constrained_closure_keeps_the_graph_along_a_corridor_only():
     corridor[1, 2] = corridor[2, 1] = 1e-5
     m, cov = constrained_closure(np.array([1.25, 0.1, 0.02]), np.array([1.0, 0.3, 0.05]), corridor, 0.08)
     np.testing.assert_allclose(m, [1.0, 0.1, 0.02])
-    assert np.sqrt(cov[0, 0]) >= 9.9 and cov[0, 1] == 0.0 and cov[0, 2] == 0.0
+    assert np.sqrt(cov[0, 0]) >= 10.0 and cov[0, 1] == 0.0 and cov[0, 2] == 0.0
     np.testing.assert_allclose(cov[1:, 1:], corridor[1:, 1:])
     room = np.diag([0.03**2, 0.02**2, 1e-4])
     m2, cov2 = constrained_closure(np.array([1.25, 0.1, 0.02]), np.array([1.0, 0.3, 0.05]), room, 0.08)
