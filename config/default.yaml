@@ -174,6 +174,8 @@ slam:                         # SLAM Toolbox-like defaults
     local_map_keyframes: 10
     linear_window_m: 0.3
     angular_window_rad: 0.26
+    min_std_m: 0.015          # noise floor of every scan match, sequential and loop closures alike (one
+    min_std_rad: 0.003        # matcher, one sensor: a closure is weighed against the chain by geometry)
   loop_closure:
     enabled: true
     search_radius_m: 3.0      # candidates within this distance of the current estimate (plus drift)

@@ -325,6 +325,8 @@ class ScanMatching(_Section):
     local_map_keyframes: int = Field(ge=1)
     linear_window_m: float = Field(gt=0)
     angular_window_rad: float = Field(gt=0)
+    min_std_m: float = Field(gt=0)
+    min_std_rad: float = Field(gt=0)
 
 
 class LoopClosure(_Section):

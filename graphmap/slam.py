@@ -86,7 +86,8 @@ def match_params(cfg: SlamConfig) -> MatchParams:
     """Sequential matcher settings from the config (the rest keep the matcher's defaults)."""
     sm = cfg.scan_matching
     return MatchParams(resolution=sm.resolution_m, sigma=sm.resolution_m, linear_window_m=sm.linear_window_m,
-                       angular_window_rad=sm.angular_window_rad, max_range=cfg.max_laser_range_m)
+                       angular_window_rad=sm.angular_window_rad, max_range=cfg.max_laser_range_m,
+                       min_std=(sm.min_std_m, sm.min_std_m, sm.min_std_rad))
 
 
 class Slam:
@@ -292,7 +293,8 @@ class Slam:
         points = self.keyframes[current].points
         submap = self._submap(j, current, poses)
         center = se2_between(poses[j], poses[current])
-        match = global_match(points, submap, center, window_m, cfg.angular_window_rad, cfg.min_score)
+        match = global_match(points, submap, center, window_m, cfg.angular_window_rad, cfg.min_score,
+                             min_std=self._params.min_std)
         if match is None:
             self.stats.count(self.stats.loops_rejected, "no match above min_score")
             return False

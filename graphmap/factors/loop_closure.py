@@ -16,6 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from graphmap.factors.scan_matching import (
+    MATCH_MIN_STD,
     Exclusion,
     KeyframeCloud,
     LocalMap,
@@ -76,6 +77,7 @@ def global_match(
     effective_points: float = 20.0,
     line_yaw_tol_rad: float = np.radians(2.0),
     line_band_m: float = 0.3,
+    min_std: tuple[float, float, float] = MATCH_MIN_STD,
 ) -> MatchResult | None:
     """Best pose of the scan in the submap within +-linear/angular window of `center`, or None if no
     pose scores above `min_score` on the search grid.
@@ -133,6 +135,7 @@ def global_match(
         np.radians(4.0),
         np.radians(2.0),
         effective_points,
+        min_std,
     )
     score = grid.score(points_base, pose)
     return MatchResult(

@@ -870,6 +870,14 @@ def icp_refine(
 # ----------------------------------------------------------------------------- sequential matcher
 
 
+# Noise floor (std x, y [m], yaw [rad]) added to every scan match's covariance, sequential and loop closure
+# alike: the same scans, matcher and grid, so the pose graph weighs a closure against the chain it closes by
+# their geometry, not by which matcher made them. (A 0.5 deg yaw floor for sequential matches only, 3x the
+# closures', let a closure bend the chain where no closure held it: a late closure rotated a floor's whole
+# middle about its first keyframes. Intel's relation error is the same with either: 0.0185 / 0.0186 m.)
+MATCH_MIN_STD: tuple[float, float, float] = (0.015, 0.015, 0.003)
+
+
 @dataclass(frozen=True)
 class MatchParams:
     """Sequential matcher settings. Windows cover the Intel log's odometry error between keyframes
@@ -897,9 +905,7 @@ class MatchParams:
     effective_points: float = 20.0
     degenerate_std_m: float = 0.1  # largest translational std above this flags the match as degenerate
     reject_degenerate: bool = False
-    # covariance floor: on the 73 consecutive-keyframe ground-truth relations of Intel the mean NEES of
-    # the local covariance is 2.98 (3 = calibrated; median 0.57, heavy tail: use a robust noise model)
-    min_std: tuple[float, float, float] = (0.015, 0.015, float(np.radians(0.5)))
+    min_std: tuple[float, float, float] = MATCH_MIN_STD
 
 
 def keep_prediction_along_degenerate(pose: np.ndarray, predicted: np.ndarray, cov: np.ndarray,
