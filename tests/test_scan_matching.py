@@ -9,6 +9,7 @@ from graphmap.factors.loop_closure import build_submap, constrained_closure, glo
 from graphmap.factors.scan_matching import (
     KeyframeCloud,
     LikelihoodGrid,
+    MATCH_MIN_STD,
     LocalMap,
     MatchParams,
     _make_search,
@@ -24,7 +25,9 @@ from graphmap.factors.scan_matching import (
     voxel_sample,
 )
 from graphmap.geometry import se2_between, se2_compose, wrap_angle
+from graphmap.config import load_config
 from graphmap.records import Scan
+from graphmap.slam import match_params
 
 # ----------------------------------------------------------------------------- synthetic worlds
 
@@ -150,6 +153,32 @@ def test_synthetic_room_recovers_perturbation(perturb):
     assert dt < 0.01 and dr < 0.3
     assert res.score > 0.8 and not res.degenerate
 
+
+
+def test_sequential_and_loop_matches_share_one_noise_floor():
+    """The same scan in the same map, matched sequentially and as a loop closure: both covariances carry the
+    one floor (so the graph weighs a closure against the chain by geometry); each matcher takes it as given,
+    and the config's value is what the SLAM hands them."""
+    w = room()
+    truth = np.array([2.0, 3.0, 0.4])
+    pts = scan_points(raycast(w, truth, n=360))
+    local = LocalMap.from_points(dense_map(w))
+    guess = truth + [0.1, -0.05, 0.03]
+    floor = np.square(MATCH_MIN_STD)
+    sequential = match_scan(pts, local, guess)
+    loop = global_match(pts, local, guess, 1.0, np.radians(10.0), 0.5)
+    assert sequential.valid and loop is not None
+    for cov in (sequential.covariance, loop.covariance):
+        assert np.all(np.diag(cov) >= floor - 1e-12)
+    assert np.sqrt(sequential.covariance[2, 2]) < 1.2 * MATCH_MIN_STD[2]  # a clean room: the floor sets the yaw
+    wide = (0.05, 0.05, 0.02)
+    loose = global_match(pts, local, guess, 1.0, np.radians(10.0), 0.5, min_std=wide)
+    looser = match_scan(pts, local, guess, MatchParams(min_std=wide))
+    for cov in (loose.covariance, looser.covariance):
+        assert np.all(np.diag(cov) >= np.square(wide) - 1e-12)
+    params = match_params(load_config(overrides=["slam.scan_matching.min_std_m=0.04",
+                                                 "slam.scan_matching.min_std_rad=0.01"]).slam)
+    assert params.min_std == (0.04, 0.04, 0.01)
 
 def test_corridor_covariance_larger_along_than_across():
     truth = np.array([0.0, 0.2, 0.0])
