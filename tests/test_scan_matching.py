@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from graphmap.config import load_config
 from graphmap.factors.loop_closure import build_submap, constrained_closure, global_match, verify_loop
 from graphmap.factors.scan_matching import (
+    MATCH_MIN_STD,
     KeyframeCloud,
     LikelihoodGrid,
-    MATCH_MIN_STD,
     LocalMap,
     MatchParams,
     _make_search,
@@ -25,7 +26,6 @@ from graphmap.factors.scan_matching import (
     voxel_sample,
 )
 from graphmap.geometry import se2_between, se2_compose, wrap_angle
-from graphmap.config import load_config
 from graphmap.records import Scan
 from graphmap.slam import match_params
 
@@ -154,7 +154,6 @@ def test_synthetic_room_recovers_perturbation(perturb):
     assert res.score > 0.8 and not res.degenerate
 
 
-
 def test_sequential_and_loop_matches_share_one_noise_floor():
     """The same scan in the same map, matched sequentially and as a loop closure: both covariances carry the
     one floor (so the graph weighs a closure against the chain by geometry); each matcher takes it as given,
@@ -179,6 +178,7 @@ def test_sequential_and_loop_matches_share_one_noise_floor():
     params = match_params(load_config(overrides=["slam.scan_matching.min_std_m=0.04",
                                                  "slam.scan_matching.min_std_rad=0.01"]).slam)
     assert params.min_std == (0.04, 0.04, 0.01)
+
 
 def test_corridor_covariance_larger_along_than_across():
     truth = np.array([0.0, 0.2, 0.0])
