@@ -29,6 +29,21 @@ extrinsics:
 semantic:                     # paper, Table I (+ graphmap-mode extensions below)
   mode: graphmap              # graphmap: centre estimation, LiDAR range fusion, refinement, negative evidence
                               # paper: Table I behaviour only (box-centre depth, pose frozen at promotion, frozen anchoring)
+  # Detections' class labels are mapped onto the COCO names the per-class settings use (semantic/classes.py):
+  # lower case, '_' and '-' as spaces, then numeric ids and other vocabularies' names as below.
+  class_names: null           # numeric class ids (ROS 1 vision_msgs 1.x, index strings): null = kept as
+                              # given, coco80 = COCO's 80 classes in ultralytics order, or a list of names
+  class_aliases:              # other names of COCO classes (VOC's, and common synonyms)
+    aeroplane: airplane
+    diningtable: dining table
+    motorbike: motorcycle
+    pottedplant: potted plant
+    sofa: couch
+    tvmonitor: tv
+    tv monitor: tv
+    television: tv
+    fridge: refrigerator
+    cellphone: cell phone
   confidence_cutoff: 0.65     # per-class confidence cutoff (all classes)
   class_cutoffs: {}           # per-class overrides, e.g. {person: 0.5}
   classes: []                 # classes to map; empty = every class

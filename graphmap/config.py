@@ -16,6 +16,7 @@ from pydantic import (BaseModel, ConfigDict, Field, ValidationError, ValidationI
                       model_validator)
 
 from graphmap.errors import ConfigError
+from graphmap.semantic.classes import canonical_class, index_names, normalise_class
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "config" / "default.yaml"
 
@@ -197,6 +198,10 @@ class Semantic(_Section):
     be set individually."""
 
     mode: Literal["graphmap", "paper"]
+    # detections' class labels onto the names below (`semantic/classes.py`): numeric ids through
+    # `class_names` (None: kept; "coco80"; or a list, index -> name), then other vocabularies' names
+    class_names: str | list[str] | None = None
+    class_aliases: dict[str, str] = {}
     confidence_cutoff: float = Field(ge=0, le=1)
     class_cutoffs: dict[str, float]
     classes: list[str]
@@ -254,6 +259,43 @@ class Semantic(_Section):
             if isinstance(section, dict) and section.get("enabled") is None:
                 out[key] = {**section, "enabled": defaults[key]}
         return out
+
+    @model_validator(mode="before")
+    @classmethod
+    def _class_keys(cls, data: Any) -> Any:
+        """Class names in the per-class settings are labels like the detections': mapped the same way
+        (`classes.canonical_class`), a later key winning over an earlier one of the same class."""
+        if not isinstance(data, dict):
+            return data
+
+        def norm(v: Any) -> Any:  # what is not a string is left for validation to name
+            return normalise_class(v) if isinstance(v, str) else v
+
+        out = dict(data)
+        if isinstance(out.get("class_aliases"), dict):
+            out["class_aliases"] = {norm(k): norm(v) for k, v in out["class_aliases"].items()}
+        given = out.get("class_aliases")
+        aliases = ({k: v for k, v in given.items() if isinstance(k, str) and isinstance(v, str)}
+                   if isinstance(given, dict) else {})
+
+        def name(label: Any) -> Any:
+            return canonical_class(label, aliases) if isinstance(label, str) else label
+
+        if isinstance(out.get("class_cutoffs"), dict):
+            out["class_cutoffs"] = {name(k): v for k, v in out["class_cutoffs"].items()}
+        for key in ("classes", "dynamic_classes"):
+            if isinstance(out.get(key), list):
+                out[key] = list(dict.fromkeys(name(c) for c in out[key]))
+        centre = out.get("centre")
+        if isinstance(centre, dict) and isinstance(centre.get("priors"), dict):
+            out["centre"] = {**centre, "priors": {name(k): v for k, v in centre["priors"].items()}}
+        return out
+
+    @field_validator("class_names")
+    @classmethod
+    def _known_class_list(cls, v: str | list[str] | None) -> str | list[str] | None:
+        index_names(v)  # a named list must exist
+        return v
 
     @model_validator(mode="after")
     def _cutoffs_in_range(self) -> Semantic:

@@ -359,7 +359,8 @@ class Pipeline:
         wall = time.perf_counter() - wall_start
 
         report = self._report(source, monitor, odom_traj, out.trajectory, slam, dict(timings), wall)
-        report["semantic"] = {**asdict(mapper.stats), "objects": len(mapper.objects()),
+        report["semantic"] = {**asdict(mapper.stats), "class_labels": mapper.vocabulary.summary(),
+                              "objects": len(mapper.objects()),
                               "anchoring": cfg.semantic.anchoring, "mode": cfg.semantic.mode,
                               "detections_from": "detector" if detector is not None else topics.detections}
         report["outputs"] = ["odometry.tum", *out.files, "config.yaml", "report.json"]

@@ -26,21 +26,27 @@ Definitions (all positions in the map frame, planar x, y):
   camera's view within the depth gate for 10 frames) is matched like any other, but neither it nor an
   estimate paired with it counts (no FN, no TP, no FP); their numbers are reported. Truths without the
   key count.
+- Classes: estimates and truths are compared by class name as the semantic layer names them
+  (`semantic.classes.canonical_class` with the default `semantic.class_aliases`: 'Sofa', 'sofa' and
+  'couch' are one class).
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from graphmap.config import load_config
 from graphmap.errors import InputError
+from graphmap.semantic.classes import canonical_class
 
 NS = 1_000_000_000
 SAMPLE_STEP_NS = 20_000_000  # trajectory sampling for dynamic objects
@@ -114,9 +120,15 @@ class EstimatedObject:
 # ---------------------------------------------------------------------------------------------- loading
 
 
+@cache
+def _default_aliases() -> Mapping[str, str]:
+    return load_config().semantic.class_aliases
+
+
 def normalise_class(name: str) -> str:
-    """COCO-style class name: lower case, single spaces ('Dining_Table' -> 'dining table')."""
-    return " ".join(name.replace("_", " ").lower().split())
+    """The semantic layer's class name: lower case, single spaces, other vocabularies' names mapped
+    ('Dining_Table' and 'diningtable' -> 'dining table'; see the module doc)."""
+    return canonical_class(name, _default_aliases())
 
 
 def _read_json(path: Path) -> Any:

@@ -45,6 +45,7 @@ from graphmap.semantic.anchors import KeyframeSightings
 from graphmap.semantic.centre import (DIRECTIONS, ROUND_RATIO, FreeRays, Outline, footprint_centre,
                                       rect_hypotheses, scale_outline, surface_above_box, surface_outline,
                                       surface_range)
+from graphmap.semantic.classes import ClassVocabulary
 from graphmap.semantic.evidence import NegativeEvidence, expected_visible
 from graphmap.semantic.filters import filter_by_confidence, suppress_near_duplicates
 from graphmap.semantic.footprint import FootprintHypotheses
@@ -120,6 +121,7 @@ class SemanticMapper:
 
     def __init__(self, cfg: Semantic) -> None:
         self.cfg = cfg
+        self.vocabulary = ClassVocabulary(cfg.class_aliases, cfg.class_names)
         self.memory = SemanticMemory(cfg)
         self.stats = SemanticStats()
         self.depth_scale = DepthScale()
@@ -142,6 +144,7 @@ class SemanticMapper:
         pose at the image stamp; `keyframe` is the keyframe the base pose is tracked from; `scan` the LiDAR
         scan nearest in time with the laser's pose in base_link (for range correction), when there is one."""
         cfg = self.cfg
+        detections = self.vocabulary.relabel(detections)
         base_pose = np.asarray(base_pose, float)
         t_base_optical = np.asarray(t_base_optical, float)
         self._poses.append((int(detections.stamp_ns), base_pose.copy()))

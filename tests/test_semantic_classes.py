@@ -1,0 +1,116 @@
+"""Class labels onto the settings' vocabulary: names, numeric ids, aliases; in the config, the report, eval."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from graphmap.cli import main
+from graphmap.config import load_config
+from graphmap.errors import ConfigError
+from graphmap.evaluation.objects import normalise_class
+from graphmap.io.bag_writer import BagWriter
+from graphmap.io.source import open_source
+from graphmap.records import Detection, Detections
+from graphmap.semantic.classes import COCO80, ClassVocabulary, canonical_class
+from graphmap.semantic.objects import objects_from_json
+
+ALIASES = load_config().semantic.class_aliases
+
+
+def test_labels_are_normalised_and_mapped_onto_coco_names():
+    assert canonical_class("Dining_Table") == "dining table"
+    assert canonical_class("  TV-Monitor ", ALIASES) == "tv"
+    assert canonical_class("diningtable", ALIASES) == "dining table"
+    assert canonical_class("sofa", ALIASES) == "couch"
+    assert canonical_class("sofa") == "sofa"  # no alias table, no renaming
+    assert canonical_class("56", ALIASES, COCO80) == "chair"
+    assert canonical_class("56", ALIASES) == "56"  # an id without a name list stays the id
+    assert canonical_class("80", ALIASES, COCO80) == "80"  # outside the list
+    assert canonical_class("1", ALIASES, ["shelf", "Sofa"]) == "couch"  # a user's list, then the aliases
+
+
+def test_vocabulary_relabels_a_frame_and_counts_what_it_did():
+    vocab = ClassVocabulary(ALIASES, "coco80")
+    frame = Detections("/detections", 5, "cam", (Detection("sofa", 0.9, 1, 2, 3, 4),
+                                                  Detection("62", 0.8, 1, 2, 3, 4),
+                                                  Detection("chair", 0.7, 1, 2, 3, 4),
+                                                  Detection("123", 0.7, 1, 2, 3, 4)))
+    out = vocab.relabel(frame)
+    assert [d.class_id for d in out.detections] == ["couch", "tv", "chair", "123"]
+    assert out.detections[0].score == 0.9 and out.stamp_ns == 5 and out.frame_id == "cam"
+    assert vocab.summary() == {"renamed": {"sofa -> couch": 1, "62 -> tv": 1}, "unnamed_ids": {"123": 1}}
+    same = Detections("/detections", 6, "cam", (Detection("chair", 0.7, 1, 2, 3, 4),))
+    assert vocab.relabel(same) is same
+
+
+def test_config_class_keys_take_the_same_names():
+    cfg = load_config(overrides=["semantic.class_cutoffs={Sofa: 0.8, TV_Monitor: 0.7}",
+                                 "semantic.dynamic_classes=[Person, dog, person]",
+                                 "semantic.classes=[Dining-Table]",
+                                 "semantic.centre.priors={Sofa: {length: 2.4, width: 1.0}}",
+                                 "semantic.class_aliases={Big_Table: dining table}"]).semantic
+    assert cfg.cutoff("couch") == 0.8 and cfg.cutoff("tv") == 0.7 and cfg.cutoff("chair") == 0.65
+    assert cfg.dynamic_classes == ["person", "dog"] and cfg.classes == ["dining table"]
+    assert cfg.prior("couch").length == 2.4  # the user's key, given as an alias, wins over the default's
+    assert cfg.class_aliases["big table"] == "dining table" and cfg.class_aliases["sofa"] == "couch"
+    for bad, field in (("semantic.class_names=voc", "class_names"), ("semantic.class_aliases=[1]", "class_aliases"),
+                       ("semantic.class_aliases={sofa: 3}", "class_aliases.sofa")):
+        with pytest.raises(ConfigError, match=f"semantic.{field}"):
+            load_config(overrides=[bad])
+
+
+def test_evaluation_compares_classes_by_the_same_names():
+    assert normalise_class("Sofa") == normalise_class("couch") == "couch"
+    assert normalise_class("pottedplant") == "potted plant"
+
+
+COCO_INDEX = {name: str(i) for i, name in enumerate(COCO80)}
+VOC_NAMES = {"couch": "sofa", "dining table": "diningtable", "tv": "tvmonitor", "potted plant": "pottedplant"}
+
+
+def _relabelled_bag(src: Path, out: Path, label) -> Path:
+    """A ROS 1 copy of the sim's bag with every detection's class given as `label(class)`."""
+    cfg = load_config()
+    with BagWriter(out, "ros1", cfg.topics) as w:
+        for rec in open_source(src, cfg.topics).records():
+            if isinstance(rec, Detections):
+                rec = Detections(rec.topic, rec.stamp_ns, rec.frame_id,
+                                 tuple(Detection(label(d.class_id), d.score, d.cx, d.cy, d.w, d.h)
+                                       for d in rec.detections))
+            w.write(rec)
+    return out
+
+
+@pytest.fixture(scope="module")
+def sim_bag(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("sim") / "sim"
+    assert main(["sim", "--out", str(out), "--duration", "20", "--seed", "6"]) == 0
+    return out / "sample.mcap"
+
+
+def _objects(run: Path) -> list[tuple[str, float, float]]:
+    return sorted((o.class_id, round(o.x, 9), round(o.y, 9))
+                  for o in objects_from_json(json.loads((run / "objects.json").read_text())))
+
+
+def test_a_bag_labelled_with_voc_names_and_coco_indices_maps_the_same_objects(sim_bag: Path, tmp_path: Path):
+    """VOC names and COCO index strings on /detections, with `class_names: coco80`, give the objects of the
+    COCO-named bag, bit for bit (the priors, cutoffs and dynamic class apply); without the name list the
+    ids stay ids and the report counts them."""
+    relabel = _relabelled_bag(sim_bag, tmp_path / "voc.bag",
+                              lambda c: VOC_NAMES.get(c, COCO_INDEX.get(c, c)))
+    runs = {}
+    for name, bag, extra in (("coco", sim_bag, []), ("voc", relabel, ["--set", "semantic.class_names=coco80"]),
+                             ("ids", relabel, [])):
+        runs[name] = tmp_path / name
+        assert main(["run", str(bag), "--out", str(runs[name]), "--no-progress", *extra]) == 0
+    coco = _objects(runs["coco"])
+    assert len(coco) >= 3 and {"couch", "dining table"} & {c for c, _, _ in coco}
+    assert _objects(runs["voc"]) == coco
+    labels = json.loads((runs["voc"] / "report.json").read_text())["semantic"]["class_labels"]
+    assert labels["unnamed_ids"] == {} and labels["renamed"].get("sofa -> couch", 0) > 0
+    assert any(k.startswith(COCO_INDEX["chair"] + " -> chair") for k in labels["renamed"])
+    ids = json.loads((runs["ids"] / "report.json").read_text())["semantic"]["class_labels"]
+    assert ids["unnamed_ids"].get(COCO_INDEX["chair"], 0) > 0
+    assert {c for c, _, _ in _objects(runs["ids"])} & {COCO_INDEX["chair"], COCO_INDEX["potted plant"]}
