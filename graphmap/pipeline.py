@@ -11,7 +11,7 @@ import bisect
 import time
 from collections import defaultdict, deque
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -85,6 +85,41 @@ class OdometryIntegrator:
 
     def trajectory(self) -> Trajectory:
         return Trajectory(np.array(self.stamps, dtype=np.int64), np.array(self.poses, dtype=float).reshape(-1, 3))
+
+
+class BaseOdometry:
+    """The odometry of base_link from the source's: a stream whose child frame is another body frame (a
+    T265's `camera_pose_frame`) is moved onto base_link through the transform between them, P_base =
+    P_child * T_child_base, so its motions are the base's (a turn swings a sensor mounted ahead of the base
+    on an arc). Decided per child frame at its first message: without a transform then (a bag's
+    `base_footprint`, or a frame no TF names), the child is taken for base_link; `summary` says which. The
+    message covariance is kept as given (the sensor's, about a point a lever arm away)."""
+
+    def __init__(self, tf: TfBuffer, base_link: str) -> None:
+        self.tf, self.base_link = tf, base_link
+        self._offsets: dict[str, np.ndarray | None] = {}  # child -> pose of base_link in the child frame
+
+    def convert(self, odom: Odometry) -> Odometry:
+        child = odom.child_frame_id
+        if not child or child == self.base_link:
+            return odom
+        if child not in self._offsets:
+            try:
+                base_child = planar_pose(self.tf.lookup(self.base_link, child, odom.stamp_ns))
+                self._offsets[child] = se2_inverse(base_child)
+            except TfLookupError:
+                self._offsets[child] = None
+        offset = self._offsets[child]
+        if offset is None:
+            return odom
+        x, y, yaw = se2_compose(np.array([odom.x, odom.y, odom.yaw]), offset)
+        return replace(odom, child_frame_id=self.base_link, x=float(x), y=float(y), yaw=float(yaw))
+
+    def summary(self) -> dict[str, Any]:
+        """For report.json: each child frame other than base_link and the base's pose in it (None: taken
+        for base_link, no transform)."""
+        return {child: None if off is None else [float(v) for v in off]
+                for child, off in self._offsets.items()}
 
 
 def planar_pose(matrix: np.ndarray) -> np.ndarray:
@@ -310,6 +345,7 @@ class Pipeline:
         tf = TfBuffer(cache_duration_ns=None)
         for ext in cfg.extrinsics:  # fallback; the source's /tf_static overrides
             tf.add_static(ext.parent, ext.child, ext.xyz, ext.rpy)
+        base_odometry = BaseOdometry(tf, cfg.frames.base_link)
         slam = Slam(cfg.slam)
         scans = ScanStage(cfg, slam, odometry, tf, source.skips.add)
         mapper = SemanticMapper(cfg.semantic)
@@ -326,7 +362,7 @@ class Pipeline:
             t0 = time.perf_counter()
             monitor.add(record)
             if isinstance(record, Odometry) and record.topic == topics.odom:
-                odometry.add(record)
+                odometry.add(base_odometry.convert(record))
                 scans.flush()
                 camera.flush()
             elif isinstance(record, Scan) and record.topic == topics.scan:
@@ -359,6 +395,7 @@ class Pipeline:
         wall = time.perf_counter() - wall_start
 
         report = self._report(source, monitor, odom_traj, out.trajectory, slam, dict(timings), wall)
+        report["odometry"]["child_frames"] = base_odometry.summary()
         report["semantic"] = {**asdict(mapper.stats), "class_labels": mapper.vocabulary.summary(),
                               "objects": len(mapper.objects()),
                               "anchoring": cfg.semantic.anchoring, "mode": cfg.semantic.mode,
