@@ -1,4 +1,4 @@
-"""Class labels onto the settings' vocabulary: names, numeric ids, aliases; in the config, the report, eval."""
+"""Class labels onto the settings' vocabulary: names, numeric ids, aliases; config, report and eval alike."""
 
 import json
 from pathlib import Path
@@ -54,7 +54,8 @@ def test_config_class_keys_take_the_same_names():
     assert cfg.dynamic_classes == ["person", "dog"] and cfg.classes == ["dining table"]
     assert cfg.prior("couch").length == 2.4  # the user's key, given as an alias, wins over the default's
     assert cfg.class_aliases["big table"] == "dining table" and cfg.class_aliases["sofa"] == "couch"
-    for bad, field in (("semantic.class_names=voc", "class_names"), ("semantic.class_aliases=[1]", "class_aliases"),
+    for bad, field in (("semantic.class_names=voc", "class_names"),
+                       ("semantic.class_aliases=[1]", "class_aliases"),
                        ("semantic.class_aliases={sofa: 3}", "class_aliases.sofa")):
         with pytest.raises(ConfigError, match=f"semantic.{field}"):
             load_config(overrides=[bad])
@@ -101,8 +102,8 @@ def test_a_bag_labelled_with_voc_names_and_coco_indices_maps_the_same_objects(si
     relabel = _relabelled_bag(sim_bag, tmp_path / "voc.bag",
                               lambda c: VOC_NAMES.get(c, COCO_INDEX.get(c, c)))
     runs = {}
-    for name, bag, extra in (("coco", sim_bag, []), ("voc", relabel, ["--set", "semantic.class_names=coco80"]),
-                             ("ids", relabel, [])):
+    coco80 = ["--set", "semantic.class_names=coco80"]
+    for name, bag, extra in (("coco", sim_bag, []), ("voc", relabel, coco80), ("ids", relabel, [])):
         runs[name] = tmp_path / name
         assert main(["run", str(bag), "--out", str(runs[name]), "--no-progress", *extra]) == 0
     coco = _objects(runs["coco"])
