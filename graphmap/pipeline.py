@@ -33,6 +33,7 @@ from graphmap.occupancy import OccupancyParams, render_occupancy, scan_rays
 from graphmap.records import RECORD_KINDS, CameraInfo, Depth, Detections, Image, Odometry, Record, Scan, Transform
 from graphmap.semantic.mapper import SemanticMapper
 from graphmap.semantic.objects import objects_to_json
+from graphmap.semantic.rectify import SUPPORTED, Rectifier, is_distorted
 from graphmap.semantic.restored import RestoredObjects
 from graphmap.slam import Slam
 from graphmap.stats import rate_stats
@@ -174,6 +175,8 @@ class CameraStage:
         self.waiting: deque[Detections] = deque()
         self._graph_version = 0
         self.detector_s = 0.0
+        self._rectifier: tuple[tuple, Rectifier | None] | None = None  # (intrinsics key, rectifier)
+        self.rectified_frames = 0
 
     def add_image(self, image: Image) -> None:
         if self.detector is None:
@@ -227,8 +230,31 @@ class CameraStage:
         except TfLookupError:
             return self.skip(topic, f"no transform {self.config.frames.base_link} <- {frame}")
         base_pose, keyframe, keyframe_pose = located
-        self.mapper.add_frame(dets, depth, self.info, t_base_optical, base_pose, keyframe, keyframe_pose,
+        info, rectifier = self.info, self.rectifier()
+        if rectifier is not None:  # a distorted camera, seen as its pinhole from here on
+            dets, depth, info = rectifier.detections(dets), rectifier.depth(depth), rectifier.pinhole
+            self.rectified_frames += 1
+        self.mapper.add_frame(dets, depth, info, t_base_optical, base_pose, keyframe, keyframe_pose,
                               self.slam.latest_scan)
+
+    def rectifier(self) -> Rectifier | None:
+        """The current intrinsics' rectifier (built once per set of intrinsics); None for a pinhole camera or
+        a distortion model OpenCV does not model (then taken as pinhole: `camera_summary` says so)."""
+        info = self.info
+        if info is None or not is_distorted(info):
+            return None
+        key = (info.distortion_model, info.width, info.height, *np.ravel(info.k), *np.ravel(info.d))
+        if self._rectifier is None or self._rectifier[0] != key:
+            self._rectifier = (key, Rectifier(info) if info.distortion_model in SUPPORTED else None)
+        return self._rectifier[1]
+
+    def camera_summary(self) -> dict[str, Any]:
+        """For report.json: the distortion model, whether frames were rectified, and how many."""
+        info = self.info
+        distorted = info is not None and is_distorted(info)
+        return {"distortion_model": None if info is None else info.distortion_model,
+                "distorted": distorted, "rectified_frames": self.rectified_frames,
+                "unsupported_model": distorted and info.distortion_model not in SUPPORTED}
 
     def reanchor_if_moved(self) -> None:
         """Objects ride on their keyframes: re-express them whenever the graph was re-optimised."""
@@ -397,7 +423,7 @@ class Pipeline:
         report = self._report(source, monitor, odom_traj, out.trajectory, slam, dict(timings), wall)
         report["odometry"]["child_frames"] = base_odometry.summary()
         report["semantic"] = {**asdict(mapper.stats), "class_labels": mapper.vocabulary.summary(),
-                              "objects": len(mapper.objects()),
+                              "camera": camera.camera_summary(), "objects": len(mapper.objects()),
                               "anchoring": cfg.semantic.anchoring, "mode": cfg.semantic.mode,
                               "detections_from": "detector" if detector is not None else topics.detections}
         report["outputs"] = ["odometry.tum", *out.files, "config.yaml", "report.json"]

@@ -5,8 +5,7 @@ Per frame, vectorised over its detections: `robust_depth` (median of a small cen
 4x4, then the planar base pose at the image stamp: `graphmap.trajectory.interpolate_poses`)
 -> `flatten` (z = 0, roll = pitch = 0, yaw = optical-axis heading).
 
-Lens distortion is ignored: the D435 colour stream reports (near-)zero coefficients, and a box centre is
-too coarse for it to matter; undistort the box centres first for a camera where it does.
+The camera is a pinhole here: a distorted one's boxes and depth were rectified before (`rectify`).
 """
 
 from __future__ import annotations

@@ -1,0 +1,96 @@
+"""A distorted camera seen as its pinhole: detection boxes and aligned depth undistorted once, at the edge.
+
+Every step after this one (projection, outlines, negative evidence) uses the pinhole K of CameraInfo. A camera
+whose CameraInfo carries lens distortion (`plumb_bob` / `rational_polynomial`, OpenCV's Brown-Conrady with 5
+or 8 coefficients; `equidistant`, OpenCV's fisheye with 4) is turned into that pinhole camera here, as
+image_proc's `image_rect` does: the aligned depth image is resampled on the rectified pixel grid (nearest
+neighbour: depths from either side of an edge are never blended into one between them) and each box becomes
+the pinhole box inscribed in its undistorted outline, within the image, an edge cut by the border still at the
+border. The D435's colour stream reports zero coefficients, for which nothing is done.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from graphmap.records import CameraInfo, Depth, Detections
+
+BROWN_CONRADY = ("plumb_bob", "rational_polynomial")
+FISHEYE = ("equidistant", "fisheye")
+SUPPORTED = BROWN_CONRADY + FISHEYE
+BORDER_PX = 1.5  # a box edge this close to the image border is cut by it (the mapper's EDGE_PX)
+EDGE_SAMPLES = 9  # points undistorted along each edge of a box
+
+
+def is_distorted(info: CameraInfo) -> bool:
+    """True when the intrinsics carry non-zero distortion coefficients."""
+    return bool(np.any(np.abs(np.asarray(info.d, float)) > 0.0))
+
+
+def undistort_pixels(uv: np.ndarray, info: CameraInfo) -> np.ndarray:
+    """Pixels (N, 2) of the distorted image -> where the pinhole camera with the same K sees them (N, 2)."""
+    k = np.asarray(info.k, float)
+    pts = np.asarray(uv, np.float64).reshape(-1, 1, 2)
+    if info.distortion_model in FISHEYE:
+        out = cv2.fisheye.undistortPoints(pts, k, np.asarray(info.d, float)[:4].reshape(4, 1), P=k)
+    else:
+        out = cv2.undistortPoints(pts, k, np.asarray(info.d, float), P=k)
+    return out.reshape(-1, 2)
+
+
+class Rectifier:
+    """Undistorts one camera's boxes and depth images (maps built once per CameraInfo)."""
+
+    def __init__(self, info: CameraInfo) -> None:
+        if info.distortion_model not in SUPPORTED:
+            raise ValueError(f"distortion model {info.distortion_model!r} not supported "
+                             f"(supported: {', '.join(SUPPORTED)})")
+        self.info = info
+        k, d = np.asarray(info.k, float), np.asarray(info.d, float)
+        size = (int(info.width), int(info.height))
+        if info.distortion_model in FISHEYE:
+            self._maps = cv2.fisheye.initUndistortRectifyMap(k, d[:4].reshape(4, 1), np.eye(3), k, size,
+                                                             cv2.CV_32FC1)
+        else:
+            self._maps = cv2.initUndistortRectifyMap(k, d, np.eye(3), k, size, cv2.CV_32FC1)
+        self.pinhole = replace(info, d=np.zeros_like(d))
+
+    def depth(self, depth: Depth) -> Depth:
+        """The depth image on the pinhole camera's pixel grid (0 where no distorted pixel maps)."""
+        if depth.depth_m.shape != (self.info.height, self.info.width):
+            return depth  # not aligned to this camera: the projection reports the mismatch
+        rect = cv2.remap(depth.depth_m.astype(np.float32), *self._maps, interpolation=cv2.INTER_NEAREST,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        return replace(depth, depth_m=rect)
+
+    def detections(self, detections: Detections) -> Detections:
+        """Each box as the pinhole box inscribed in its undistorted outline: the detector's box touches the
+        object's distorted outline once on each edge and holds the object, so its top edge, undistorted (a
+        curve), runs above the pinhole box's top edge but where it touches it: the top is the curve's
+        largest v, the bottom its smallest, and so on (a box-shaped outline to 0.1 px at k1 = -0.25)."""
+        dets = detections.detections
+        if not dets:
+            return detections
+        box = np.array([(d.cx, d.cy, d.w, d.h) for d in dets], float)
+        t = np.linspace(-0.5, 0.5, EDGE_SAMPLES)
+        n, m = len(dets), EDGE_SAMPLES
+        along_u = box[:, :1] + t * box[:, 2:3]  # (n, m): u along the top and bottom edges
+        along_v = box[:, 1:2] + t * box[:, 3:4]
+        top, bottom = box[:, 1:2] - box[:, 3:4] / 2, box[:, 1:2] + box[:, 3:4] / 2
+        left, right = box[:, :1] - box[:, 2:3] / 2, box[:, :1] + box[:, 2:3] / 2
+        edges = [(along_u, np.broadcast_to(top, (n, m))), (along_u, np.broadcast_to(bottom, (n, m))),
+                 (np.broadcast_to(left, (n, m)), along_v), (np.broadcast_to(right, (n, m)), along_v)]
+        points = np.concatenate([np.stack([u, v], -1).reshape(-1, 2) for u, v in edges])
+        uv = undistort_pixels(points, self.info).reshape(4, n, m, 2)
+        lo = np.column_stack([uv[2, :, :, 0].max(axis=1), uv[0, :, :, 1].max(axis=1)])
+        hi = np.column_stack([uv[3, :, :, 0].min(axis=1), uv[1, :, :, 1].min(axis=1)])
+        # an edge cut by the distorted image's border stays cut by the pinhole image's (the object goes on)
+        size = np.array([self.info.width - 1.0, self.info.height - 1.0])
+        lo = np.where(box[:, :2] - box[:, 2:] / 2 <= BORDER_PX, 0.0, np.clip(lo, 0.0, size))
+        hi = np.where(box[:, :2] + box[:, 2:] / 2 >= size - BORDER_PX, size, np.clip(hi, 0.0, size))
+        out = tuple(replace(d, cx=float((a[0] + b[0]) / 2), cy=float((a[1] + b[1]) / 2), w=float(b[0] - a[0]),
+                            h=float(b[1] - a[1])) for d, a, b in zip(dets, lo, hi))
+        return replace(detections, detections=out)
