@@ -3,19 +3,10 @@
 import json
 from pathlib import Path
 
-import pytest
-
 from graphmap.cli import main
 from graphmap.semantic.objects import objects_from_json
 
 from conftest import SHARED
-
-
-@pytest.fixture(scope="module")
-def sim_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("sim") / "sim"
-    assert main(["sim", "--out", str(out), "--duration", "20", "--seed", "6"]) == 0
-    return out
 
 
 def test_run_confirms_objects_from_the_detections_topic(sim_dir: Path, tmp_path: Path):

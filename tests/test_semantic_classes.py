@@ -1,6 +1,7 @@
 """Class labels onto the settings' vocabulary: names, numeric ids, aliases; config, report and eval alike."""
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -9,11 +10,11 @@ from graphmap.cli import main
 from graphmap.config import load_config
 from graphmap.errors import ConfigError
 from graphmap.evaluation.objects import normalise_class
-from graphmap.io.bag_writer import BagWriter
-from graphmap.io.source import open_source
 from graphmap.records import Detection, Detections
 from graphmap.semantic.classes import COCO80, ClassVocabulary, canonical_class
 from graphmap.semantic.objects import objects_from_json
+
+from conftest import rewrite_bag
 
 ALIASES = load_config().semantic.class_aliases
 
@@ -70,24 +71,14 @@ COCO_INDEX = {name: str(i) for i, name in enumerate(COCO80)}
 VOC_NAMES = {"couch": "sofa", "dining table": "diningtable", "tv": "tvmonitor", "potted plant": "pottedplant"}
 
 
-def _relabelled_bag(src: Path, out: Path, label) -> Path:
-    """A ROS 1 copy of the sim's bag with every detection's class given as `label(class)`."""
-    cfg = load_config()
-    with BagWriter(out, "ros1", cfg.topics) as w:
-        for rec in open_source(src, cfg.topics).records():
-            if isinstance(rec, Detections):
-                rec = Detections(rec.topic, rec.stamp_ns, rec.frame_id,
-                                 tuple(Detection(label(d.class_id), d.score, d.cx, d.cy, d.w, d.h)
-                                       for d in rec.detections))
-            w.write(rec)
-    return out
-
-
-@pytest.fixture(scope="module")
-def sim_bag(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("sim") / "sim"
-    assert main(["sim", "--out", str(out), "--duration", "20", "--seed", "6"]) == 0
-    return out / "sample.mcap"
+def _relabelled(label):
+    """A record's change for `rewrite_bag`: every detection's class given as `label(class)`."""
+    def change(rec):
+        if isinstance(rec, Detections):
+            dets = tuple(replace(d, class_id=label(d.class_id)) for d in rec.detections)
+            rec = replace(rec, detections=dets)
+        return [rec]
+    return change
 
 
 def _objects(run: Path) -> list[tuple[str, float, float]]:
@@ -95,12 +86,13 @@ def _objects(run: Path) -> list[tuple[str, float, float]]:
                   for o in objects_from_json(json.loads((run / "objects.json").read_text())))
 
 
-def test_a_bag_labelled_with_voc_names_and_coco_indices_maps_the_same_objects(sim_bag: Path, tmp_path: Path):
+def test_a_bag_labelled_with_voc_names_and_coco_indices_maps_the_same_objects(sim_dir: Path, tmp_path: Path):
     """VOC names and COCO index strings on /detections, with `class_names: coco80`, give the objects of the
     COCO-named bag, bit for bit (the priors, cutoffs and dynamic class apply); without the name list the
     ids stay ids and the report counts them."""
-    relabel = _relabelled_bag(sim_bag, tmp_path / "voc.bag",
-                              lambda c: VOC_NAMES.get(c, COCO_INDEX.get(c, c)))
+    sim_bag = sim_dir / "sample.mcap"
+    voc_or_index = _relabelled(lambda c: VOC_NAMES.get(c, COCO_INDEX.get(c, c)))
+    relabel = rewrite_bag(sim_bag, tmp_path / "voc.bag", voc_or_index, "ros1")
     runs = {}
     coco80 = ["--set", "semantic.class_names=coco80"]
     for name, bag, extra in (("coco", sim_bag, []), ("voc", relabel, coco80), ("ids", relabel, [])):
