@@ -204,6 +204,22 @@ def test_bad_messages_are_counted(tmp_path: Path, fmt: str, name: str) -> None:
     assert summary["/chatter"].count == 1 and summary["/chatter"].msgtype == "std_msgs/msg/String"
 
 
+def test_uncalibrated_camera_info_is_skipped_and_counted(tmp_path: Path) -> None:
+    """An uncalibrated camera's CameraInfo (K all zeros, as a driver without calibration publishes it) would
+    project every box to infinity: skipped and counted, the calibrated one kept."""
+    k = np.array([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]])
+    good = CameraInfo(T.camera_info, 2 * MS, "cam", 640, 480, k, np.zeros(5))
+    bad = [dataclasses.replace(good, stamp_ns=1 * MS, k=np.zeros((3, 3))),
+           dataclasses.replace(good, stamp_ns=3 * MS, d=np.array([np.nan, 0, 0, 0, 0])),
+           dataclasses.replace(good, stamp_ns=4 * MS, width=0)]
+    path = write_bag(tmp_path / "c.mcap", "mcap", [bad[0], good, *bad[1:]])
+    src = open_source(path, T)
+    assert [r.stamp_ns for r in src.records()] == [2 * MS]
+    assert src.skips.as_dict()[T.camera_info] == {
+        "uncalibrated camera matrix (fx and fy must be positive)": 1, "non-finite distortion coefficients": 1,
+        "image size 0x480": 1}
+
+
 def test_ros1_vision_msgs_1x_layout(tmp_path: Path) -> None:
     """A ROS 1 bag with vision_msgs 1.x definitions (int64 id, geometry_msgs/Pose2D centre) reads too."""
     ts = get_typestore(Stores.ROS1_NOETIC)

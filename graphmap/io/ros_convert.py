@@ -159,6 +159,13 @@ def camera_info_from_msg(msg: Any, topic: str) -> CameraInfo:
     k = np.asarray(_field(msg, "k", "K"), dtype=float)
     if k.size != 9:
         raise ConvertError(f"camera matrix has {k.size} values, expected 9")
+    if not np.all(np.isfinite(k)) or k[0] <= 0 or k[4] <= 0:
+        raise ConvertError("uncalibrated camera matrix (fx and fy must be positive)")
+    d = np.array(_field(msg, "d", "D"), dtype=float)
+    if not np.all(np.isfinite(d)):
+        raise ConvertError("non-finite distortion coefficients")
+    if int(msg.width) <= 0 or int(msg.height) <= 0:
+        raise ConvertError(f"image size {msg.width}x{msg.height}")
     return CameraInfo(
         topic=topic,
         stamp_ns=stamp_ns(msg.header),
@@ -166,7 +173,7 @@ def camera_info_from_msg(msg: Any, topic: str) -> CameraInfo:
         width=int(msg.width),
         height=int(msg.height),
         k=k.reshape(3, 3).copy(),
-        d=np.array(_field(msg, "d", "D"), dtype=float),
+        d=d,
         distortion_model=str(msg.distortion_model),
     )
 
