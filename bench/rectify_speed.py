@@ -1,0 +1,58 @@
+"""Cost of seeing a distorted camera as its pinhole: one frame's depth image and boxes rectified.
+
+    .venv/bin/python bench/rectify_speed.py [--frames 200] [--boxes 20] [--width 640 --height 480]
+
+A plumb_bob camera (k1 = -0.25, the simulator's intrinsics' focal length and size by default): the
+`semantic.rectify.Rectifier`'s one-off map build, then per frame the nearest-neighbour resampling of a
+float32 depth image and the undistortion of `--boxes` detection boxes. Prints the medians [ms].
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from graphmap.records import CameraInfo, Depth, Detection, Detections
+from graphmap.semantic.rectify import Rectifier
+from graphmap.sim.camera import CameraModel
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--boxes", type=int, default=20)
+    ap.add_argument("--width", type=int, default=CameraModel().width)
+    ap.add_argument("--height", type=int, default=CameraModel().height)
+    args = ap.parse_args()
+    w, h = args.width, args.height
+    f = CameraModel().fx * w / CameraModel().width
+    k = np.array([[f, 0.0, (w - 1) / 2], [0.0, f, (h - 1) / 2], [0.0, 0.0, 1.0]])
+    info = CameraInfo("/camera_info", 0, "cam", w, h, k, np.array([-0.25, 0.08, 0.0005, -0.0005, 0.0]))
+    t0 = time.perf_counter()
+    rect = Rectifier(info)
+    build_ms = 1e3 * (time.perf_counter() - t0)
+    rng = np.random.default_rng(0)
+    depth_ms, boxes_ms = [], []
+    for i in range(args.frames):
+        depth = Depth("/depth", i, "cam", rng.uniform(0.3, 5.0, (h, w)).astype(np.float32))
+        size = rng.uniform(20, 200, (args.boxes, 2))
+        centre = rng.uniform(size / 2, [w, h] - size / 2)
+        boxes = tuple(Detection("chair", 0.9, *c, *s) for c, s in zip(centre, size))
+        dets = Detections("/detections", i, "cam", boxes)
+        t0 = time.perf_counter()
+        rect.depth(depth)
+        t1 = time.perf_counter()
+        rect.detections(dets)
+        t2 = time.perf_counter()
+        depth_ms.append(1e3 * (t1 - t0))
+        boxes_ms.append(1e3 * (t2 - t1))
+    print(f"{w}x{h}, {args.boxes} boxes, {args.frames} frames: maps built once in {build_ms:.1f} ms; "
+          f"per frame depth {statistics.median(depth_ms):.2f} ms, boxes {statistics.median(boxes_ms):.2f} ms "
+          "(medians)")
+
+
+if __name__ == "__main__":
+    main()
