@@ -34,6 +34,16 @@ def sim_dir(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="session")
+def sim_run(sim_dir: Path, tmp_path_factory) -> Path:
+    """`graphmap run` of `sim_dir`'s bag with the defaults (read it, do not change it)."""
+    from graphmap.cli import main
+
+    out = tmp_path_factory.mktemp("run") / "run"
+    assert main(["run", str(sim_dir / "sample.mcap"), "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
 def rewrite_bag(src: Path, out: Path, change: Callable[[Record], list[Record]], fmt: str = "mcap") -> Path:
     """A copy of the bag `src` as `out` (`fmt`: mcap, sqlite3, ros1) with every record replaced by the
     records `change` returns for it."""

@@ -38,14 +38,17 @@ def _as_t265(child: str, with_tf: bool):
     return change
 
 
-def _run(bag: Path, out: Path) -> tuple[np.ndarray, dict]:
-    assert main(["run", str(bag), "--out", str(out), "--no-progress"]) == 0
+def _run(bag: Path | None, out: Path) -> tuple[np.ndarray, dict]:
+    """Keyframe poses and the report's odometry section of a run of `bag` into `out` (None: `out` exists)."""
+    if bag is not None:
+        assert main(["run", str(bag), "--out", str(out), "--no-progress"]) == 0
     return read_tum(out / "keyframes.tum")[1], json.loads((out / "report.json").read_text())["odometry"]
 
 
-def test_odometry_of_a_sensor_frame_is_the_base_s_through_the_static_transform(sim_dir: Path, tmp_path: Path):
+def test_odometry_of_a_sensor_frame_is_the_base_s_through_the_static_transform(sim_dir: Path, sim_run: Path,
+                                                                              tmp_path: Path):
     sim_bag = sim_dir / "sample.mcap"
-    base, report = _run(sim_bag, tmp_path / "base")
+    base, report = _run(None, sim_run)
     assert report["child_frames"] == {}
     t265 = rewrite_bag(sim_bag, tmp_path / "t265", _as_t265("camera_pose_frame", True))
     moved, report = _run(t265, tmp_path / "t265_run")

@@ -9,9 +9,8 @@ from graphmap.semantic.objects import objects_from_json
 from conftest import SHARED
 
 
-def test_run_confirms_objects_from_the_detections_topic(sim_dir: Path, tmp_path: Path):
-    run = tmp_path / "run"
-    assert main(["run", str(sim_dir / "sample.mcap"), "--out", str(run), "--no-progress"]) == 0
+def test_run_confirms_objects_from_the_detections_topic(sim_run: Path):
+    run = sim_run
     data = json.loads((run / "objects.json").read_text())
     assert data["frame_id"] == "map" and data["objects"]
     objects = objects_from_json(data)
@@ -43,16 +42,15 @@ def test_bad_model_is_a_one_line_error(sim_dir: Path, tmp_path: Path, capsys):
     assert "junk.onnx" in err and len(err.strip().splitlines()) == 1
 
 
-def test_end_to_end_objects_against_ground_truth(sim_dir: Path, tmp_path: Path):
+def test_end_to_end_objects_against_ground_truth(sim_dir: Path, sim_run: Path, tmp_path: Path):
     """Graphmap mode places the objects it confirms on their true footprint centres; paper mode does not."""
     from graphmap.evaluation.objects import evaluate_objects, load_estimates, load_ground_truth
 
-    scores = {}
-    for mode in ("graphmap", "paper"):
-        run = tmp_path / mode
-        assert main(["run", str(sim_dir / "sample.mcap"), "--out", str(run), "--no-progress",
-                     "--set", f"semantic.mode={mode}"]) == 0
-        scores[mode] = evaluate_objects(load_estimates(run), load_ground_truth(sim_dir))["static"]["overall"]
+    paper = tmp_path / "paper"  # graphmap mode is the default: sim_run
+    assert main(["run", str(sim_dir / "sample.mcap"), "--out", str(paper), "--no-progress",
+                 "--set", "semantic.mode=paper"]) == 0
+    scores = {mode: evaluate_objects(load_estimates(run), load_ground_truth(sim_dir))["static"]["overall"]
+              for mode, run in (("graphmap", sim_run), ("paper", paper))}
     ours, paper = scores["graphmap"], scores["paper"]
     assert ours["tp"] >= 3 and ours["precision"] >= 0.9 and ours["duplicates"] == 0
     assert ours["rmse_m"] <= 0.12

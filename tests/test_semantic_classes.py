@@ -86,16 +86,17 @@ def _objects(run: Path) -> list[tuple[str, float, float]]:
                   for o in objects_from_json(json.loads((run / "objects.json").read_text())))
 
 
-def test_a_bag_labelled_with_voc_names_and_coco_indices_maps_the_same_objects(sim_dir: Path, tmp_path: Path):
+def test_a_bag_labelled_with_voc_names_and_coco_indices_maps_the_same_objects(sim_dir: Path, sim_run: Path,
+                                                                             tmp_path: Path):
     """VOC names and COCO index strings on /detections, with `class_names: coco80`, give the objects of the
     COCO-named bag, bit for bit (the priors, cutoffs and dynamic class apply); without the name list the
     ids stay ids and the report counts them."""
     sim_bag = sim_dir / "sample.mcap"
     voc_or_index = _relabelled(lambda c: VOC_NAMES.get(c, COCO_INDEX.get(c, c)))
     relabel = rewrite_bag(sim_bag, tmp_path / "voc.bag", voc_or_index, "ros1")
-    runs = {}
+    runs = {"coco": sim_run}
     coco80 = ["--set", "semantic.class_names=coco80"]
-    for name, bag, extra in (("coco", sim_bag, []), ("voc", relabel, coco80), ("ids", relabel, [])):
+    for name, bag, extra in (("voc", relabel, coco80), ("ids", relabel, [])):
         runs[name] = tmp_path / name
         assert main(["run", str(bag), "--out", str(runs[name]), "--no-progress", *extra]) == 0
     coco = _objects(runs["coco"])
