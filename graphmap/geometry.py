@@ -67,6 +67,12 @@ def se2_compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+def se2_compose_jacobian(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """d(a ⊕ b) / da (3x3) for one pose a and a fixed b: how a ⊕ b moves with a (to first order)."""
+    c, s = np.cos(float(a[2])), np.sin(float(a[2]))
+    return np.array([[1.0, 0.0, -s * b[0] - c * b[1]], [0.0, 1.0, c * b[0] - s * b[1]], [0.0, 0.0, 1.0]])
+
+
 def se2_inverse(a: np.ndarray) -> np.ndarray:
     """⊖a for poses (x, y, yaw)."""
     a = np.asarray(a, float)

@@ -21,7 +21,7 @@ import yaml
 from graphmap import __version__
 from graphmap.config import Config
 from graphmap.errors import InputError
-from graphmap.geometry import se2_compose, se2_inverse
+from graphmap.geometry import se2_compose, se2_compose_jacobian, se2_inverse
 from graphmap.graph import PoseGraph
 from graphmap.io.atomic import atomic_write_json, atomic_write_text
 from graphmap.io.g2o import Edge as G2oEdge
@@ -94,7 +94,8 @@ class BaseOdometry:
     P_child * T_child_base, so its motions are the base's (a turn swings a sensor mounted ahead of the base
     on an arc). Decided per child frame at its first message: without a transform then (a bag's
     `base_footprint`, or a frame no TF names), the child is taken for base_link; `summary` says which. The
-    message covariance is kept as given (the sensor's, about a point a lever arm away)."""
+    message's pose covariance moves with it (first order: a yaw uncertainty swings the base about the
+    sensor)."""
 
     def __init__(self, tf: TfBuffer, base_link: str) -> None:
         self.tf, self.base_link = tf, base_link
@@ -113,8 +114,14 @@ class BaseOdometry:
         offset = self._offsets[child]
         if offset is None:
             return odom
-        x, y, yaw = se2_compose(np.array([odom.x, odom.y, odom.yaw]), offset)
-        return replace(odom, child_frame_id=self.base_link, x=float(x), y=float(y), yaw=float(yaw))
+        pose = np.array([odom.x, odom.y, odom.yaw])
+        x, y, yaw = se2_compose(pose, offset)
+        cov = odom.covariance
+        if cov is not None:
+            jac = se2_compose_jacobian(pose, offset)
+            cov = jac @ np.asarray(cov, float) @ jac.T
+        return replace(odom, child_frame_id=self.base_link, x=float(x), y=float(y), yaw=float(yaw),
+                       covariance=cov)
 
     def summary(self) -> dict[str, Any]:
         """For report.json: each child frame other than base_link and the base's pose in it (None: taken

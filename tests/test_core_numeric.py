@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from graphmap.errors import InputError
-from graphmap.geometry import quat_from_rpy, quat_to_matrix, se2_between, se2_compose, yaw_from_quat
+from graphmap.geometry import (quat_from_rpy, quat_to_matrix, se2_between, se2_compose, se2_compose_jacobian,
+                               yaw_from_quat)
 from graphmap.io.tum import format_stamp, parse_stamp, read_tum, write_tum
 from graphmap.stats import rate_stats
 from graphmap.trajectory import interpolate_poses
@@ -18,6 +19,17 @@ def test_se2_between_inverts_compose():
     b = rng.uniform(-3, 3, (50, 3))
     np.testing.assert_allclose(se2_between(a, se2_compose(a, b)), np.c_[b[:, :2], (b[:, 2] + np.pi) % (2 * np.pi) - np.pi],
                                atol=1e-12)
+
+
+def test_se2_compose_jacobian_moves_a_covariance_as_sampling_does():
+    """A pose's covariance carried through a ⊕ b to first order: the samples' covariance of a ⊕ b."""
+    a, b = np.array([1.0, -2.0, 0.7]), np.array([0.3, -0.05, 0.2])
+    cov = np.array([[4e-4, 1e-4, 2e-5], [1e-4, 9e-4, -3e-5], [2e-5, -3e-5, 2.5e-4]])
+    samples = np.random.default_rng(0).multivariate_normal(a, cov, 200_000)
+    moved = np.cov(se2_compose(samples, b).T)
+    jac = se2_compose_jacobian(a, b)
+    np.testing.assert_allclose(jac @ cov @ jac.T, moved, rtol=0.02, atol=2e-7)
+    assert not np.allclose(moved, cov, rtol=0.1)  # the lever arm matters: yaw swings the composed point
 
 
 def test_quaternion_rpy_matches_rotation_matrices():
