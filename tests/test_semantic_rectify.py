@@ -76,6 +76,19 @@ def test_depth_is_resampled_without_blending_edges():
     assert np.mean(rect.depth_m[inner] == pinhole[inner]) > 0.99  # differences only along edges (1 px)
 
 
+def test_a_depth_image_of_half_the_colour_resolution_is_rectified_on_its_own_grid():
+    """Aligned depth at half the colour resolution (same field of view): the colour intrinsics scaled."""
+    info = _info(BARREL)
+    half = replace(info, width=W // 2, height=H // 2,
+                   k=np.array([[0.5, 0, -0.25], [0, 0.5, -0.25], [0, 0, 1]]) @ K)  # u' = (u + 0.5) / 2 - 0.5
+    pinhole = np.full((H // 2, W // 2), 3.0, np.float32)
+    pinhole[75:165, 100:210] = 1.25
+    rect = Rectifier(info).depth(Depth("/d", 0, "cam", _distorted_depth(pinhole, half)))
+    assert rect.depth_m.shape == pinhole.shape
+    inner = (slice(30, H // 2 - 30), slice(30, W // 2 - 30))
+    assert np.mean(rect.depth_m[inner] == pinhole[inner]) > 0.98
+
+
 def test_boxes_come_back_to_the_pinhole_box_and_border_cuts_stay_cut():
     info = _info(BARREL)
     boxes = [(200.0, 150.0, 120.0, 90.0), (500.0, 380.0, 160.0, 120.0), (320.0, 240.0, 60.0, 200.0)]

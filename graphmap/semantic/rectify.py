@@ -42,27 +42,36 @@ def undistort_pixels(uv: np.ndarray, info: CameraInfo) -> np.ndarray:
 
 
 class Rectifier:
-    """Undistorts one camera's boxes and depth images (maps built once per CameraInfo)."""
+    """Undistorts one camera's boxes and depth images (maps built once per depth image size)."""
 
     def __init__(self, info: CameraInfo) -> None:
         if info.distortion_model not in SUPPORTED:
             raise ValueError(f"distortion model {info.distortion_model!r} not supported "
                              f"(supported: {', '.join(SUPPORTED)})")
         self.info = info
-        k, d = np.asarray(info.k, float), np.asarray(info.d, float)
-        size = (int(info.width), int(info.height))
-        if info.distortion_model in FISHEYE:
-            self._maps = cv2.fisheye.initUndistortRectifyMap(k, d[:4].reshape(4, 1), np.eye(3), k, size,
-                                                             cv2.CV_32FC1)
-        else:
-            self._maps = cv2.initUndistortRectifyMap(k, d, np.eye(3), k, size, cv2.CV_32FC1)
-        self.pinhole = replace(info, d=np.zeros_like(d))
+        self.pinhole = replace(info, d=np.zeros_like(np.asarray(info.d, float)))
+        self._maps: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    def _maps_for(self, height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+        """Rectification maps for an aligned depth image of this size: the colour intrinsics scaled to it
+        (pixel centres as the mapper's `scale_uv`: u_depth = (u + 0.5) s - 0.5)."""
+        if (height, width) not in self._maps:
+            su, sv = width / self.info.width, height / self.info.height
+            scale = np.array([[su, 0.0, 0.5 * su - 0.5], [0.0, sv, 0.5 * sv - 0.5], [0.0, 0.0, 1.0]])
+            k, d = scale @ np.asarray(self.info.k, float), np.asarray(self.info.d, float)
+            if self.info.distortion_model in FISHEYE:
+                maps = cv2.fisheye.initUndistortRectifyMap(k, d[:4].reshape(4, 1), np.eye(3), k,
+                                                           (width, height), cv2.CV_32FC1)
+            else:
+                maps = cv2.initUndistortRectifyMap(k, d, np.eye(3), k, (width, height), cv2.CV_32FC1)
+            self._maps[(height, width)] = maps
+        return self._maps[(height, width)]
 
     def depth(self, depth: Depth) -> Depth:
-        """The depth image on the pinhole camera's pixel grid (0 where no distorted pixel maps)."""
-        if depth.depth_m.shape != (self.info.height, self.info.width):
-            return depth  # not aligned to this camera: the projection reports the mismatch
-        rect = cv2.remap(depth.depth_m.astype(np.float32), *self._maps, interpolation=cv2.INTER_NEAREST,
+        """The depth image on the pinhole camera's pixel grid (0 where no distorted pixel maps); an aligned
+        depth image of another resolution than the colour's (same field of view) on its own grid."""
+        maps = self._maps_for(*depth.depth_m.shape)
+        rect = cv2.remap(depth.depth_m.astype(np.float32), *maps, interpolation=cv2.INTER_NEAREST,
                          borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
         return replace(depth, depth_m=rect)
 
