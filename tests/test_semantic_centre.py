@@ -586,3 +586,38 @@ def test_hidden_chord_is_half_the_ray_inside_the_rectangle_shrunk_by_its_margin(
     assert chords([1.0, -1.0], [[1.0, 5.0], [1.0, 2.0]], 0.1) == pytest.approx([0.9, 0.45])
     assert chords([1.45, -1.0], [[1.45, 5.0]], 0.0) == pytest.approx([1.0])
     assert chords([1.45, -1.0], [[1.45, 5.0]], 0.1) == pytest.approx([0.0])
+
+
+def _pitched(t_level: np.ndarray, pitch: float) -> np.ndarray:
+    """The camera of `t_level` (optical frame in base_link) turned down by `pitch` about base_link's y."""
+    c, s = np.cos(pitch), np.sin(pitch)
+    out = t_level.copy()
+    out[:3, :3] = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]) @ t_level[:3, :3]
+    return out
+
+
+@pytest.mark.parametrize("pitch_deg", [0.0, 10.0, 20.0])
+def test_a_pitched_camera_places_a_face_where_it_is(pitch_deg: float):
+    """A camera turned down (a quadruped's, looking at the floor ahead): the face of a box 3 m ahead, seen
+    over the upper rows of its box, is placed at 3 m, not where the box centre's row would put it."""
+    t_bo = _pitched(t_base_optical(), np.radians(pitch_deg))
+    floor_z, face_x, wall_x = -BASE_Z, 3.0, 7.0  # base_link frame; the box: y in [-0.5, 0.5], z to 0.5
+    k = CAM.k
+    uu, vv = np.meshgrid(np.arange(CAM.width, dtype=float), np.arange(CAM.height, dtype=float))
+    rays = np.stack([(uu - k[0, 2]) / k[0, 0], (vv - k[1, 2]) / k[1, 1], np.ones_like(uu)], -1)
+    rays = rays @ t_bo[:3, :3].T  # base_link directions of the pixels' rays
+    o = t_bo[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_face = (face_x - o[0]) / rays[..., 0]
+        hit = o + t_face[..., None] * rays
+        on_face = (t_face > 0) & (np.abs(hit[..., 1]) <= 0.5) & (hit[..., 2] >= floor_z)
+        on_face &= hit[..., 2] <= 0.5
+        t_floor = np.where(rays[..., 2] < 0, (floor_z - o[2]) / rays[..., 2], np.inf)
+        t_wall = np.where(rays[..., 0] > 0, (wall_x - o[0]) / rays[..., 0], np.inf)
+    depth = np.minimum(np.where(on_face, t_face, np.inf), np.minimum(t_floor, t_wall)).astype(np.float32)
+    rows, cols = np.nonzero(on_face)
+    box = ((cols.min() + cols.max()) / 2, (rows.min() + rows.max()) / 2, cols.max() - cols.min() + 1.0,
+           rows.max() - rows.min() + 1.0)
+    outline = surface_outline(depth, box, k, (1.0, 1.0), t_bo, 0.8, 0.2, 1.0, CAM.width)
+    assert outline is not None and len(outline.points) >= 10
+    np.testing.assert_allclose(np.median(outline.points[:, 0]), face_x, atol=0.01)

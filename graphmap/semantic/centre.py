@@ -315,14 +315,20 @@ def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float],
     end_r = border if trunc_r else side_end(depth_m, rows, near_quantile, int(cols[-1]), float(z[-1]), 1,
                                             edge_r, margin, jump_m)
     rot, trans = t_base_optical[:3, :3], t_base_optical[:3, 3]
-    yn = (cy - k[1, 2]) / k[1, 1]
+    # each column's point at the row its depth came from: a camera turned down sees a face's rows at other
+    # ranges (a level camera's rows all project to the same horizontal point)
+    r0, r1 = max(int(np.floor(rows[0])), 0), min(int(np.ceil(rows[1])), depth_m.shape[0])
+    block = depth_m[r0:r1, cols].astype(float)
+    row = r0 + np.argmin(np.abs(np.where(np.isfinite(block) & (block > 0), block, np.inf) - z), axis=0)
+    yn = ((row + 0.5) / sv - 0.5 - k[1, 2]) / k[1, 1]
     xn = (u - k[0, 2] - k[0, 1] * yn) / k[0, 0]
-    p_opt = np.stack([xn * z, np.full_like(z, yn) * z, z], axis=1)
+    p_opt = np.stack([xn * z, yn * z, z], axis=1)
     pts = (p_opt @ rot.T + trans)[:, :2]
+    yn_band = (v_top + 0.5 * (ROWS_TOP + ROWS_BOTTOM) * bh - k[1, 2]) / k[1, 1]  # the box edges' bearings
 
     def bearing(uu: float) -> float:
-        xq = (uu - k[0, 2] - k[0, 1] * yn) / k[0, 0]
-        d = rot @ np.array([xq, yn, 1.0])
+        xq = (uu - k[0, 2] - k[0, 1] * yn_band) / k[0, 0]
+        d = rot @ np.array([xq, yn_band, 1.0])
         return float(np.arctan2(d[1], d[0]))
 
     left, right = bearing(cx - 0.5 * bw), bearing(cx + 0.5 * bw)
