@@ -596,13 +596,13 @@ def _pitched(t_level: np.ndarray, pitch: float) -> np.ndarray:
     return out
 
 
-@pytest.mark.parametrize("pitch_deg", [0.0, 10.0, 20.0])
-def test_a_pitched_camera_places_a_face_where_it_is(pitch_deg: float):
-    """A camera turned down (a quadruped's, looking at the floor ahead): the face of a box 3 m ahead, seen
-    over the upper rows of its box, is placed at 3 m, not where the box centre's row would put it."""
+def _pitched_view(pitch_deg: float, face_x: float, top_z: float, wall_x: float
+                  ) -> tuple[np.ndarray, tuple[float, float, float, float], np.ndarray]:
+    """Depth image, exact box and camera (optical frame in base_link) of a camera turned down by `pitch_deg`
+    facing a box whose face is at x = `face_x` (base_link), y in [-0.5, 0.5], from the floor to `top_z`,
+    before a wall at x = `wall_x`."""
     t_bo = _pitched(t_base_optical(), np.radians(pitch_deg))
-    floor_z, face_x, wall_x = -BASE_Z, 3.0, 7.0  # base_link frame; the box: y in [-0.5, 0.5], z to 0.5
-    k = CAM.k
+    floor_z, k = -BASE_Z, CAM.k
     uu, vv = np.meshgrid(np.arange(CAM.width, dtype=float), np.arange(CAM.height, dtype=float))
     rays = np.stack([(uu - k[0, 2]) / k[0, 0], (vv - k[1, 2]) / k[1, 1], np.ones_like(uu)], -1)
     rays = rays @ t_bo[:3, :3].T  # base_link directions of the pixels' rays
@@ -611,13 +611,32 @@ def test_a_pitched_camera_places_a_face_where_it_is(pitch_deg: float):
         t_face = (face_x - o[0]) / rays[..., 0]
         hit = o + t_face[..., None] * rays
         on_face = (t_face > 0) & (np.abs(hit[..., 1]) <= 0.5) & (hit[..., 2] >= floor_z)
-        on_face &= hit[..., 2] <= 0.5
+        on_face &= hit[..., 2] <= top_z
         t_floor = np.where(rays[..., 2] < 0, (floor_z - o[2]) / rays[..., 2], np.inf)
         t_wall = np.where(rays[..., 0] > 0, (wall_x - o[0]) / rays[..., 0], np.inf)
     depth = np.minimum(np.where(on_face, t_face, np.inf), np.minimum(t_floor, t_wall)).astype(np.float32)
     rows, cols = np.nonzero(on_face)
     box = ((cols.min() + cols.max()) / 2, (rows.min() + rows.max()) / 2, cols.max() - cols.min() + 1.0,
            rows.max() - rows.min() + 1.0)
-    outline = surface_outline(depth, box, k, (1.0, 1.0), t_bo, 0.8, 0.2, 1.0, CAM.width)
+    return depth, box, t_bo
+
+
+@pytest.mark.parametrize("pitch_deg", [0.0, 10.0, 20.0])
+def test_a_pitched_camera_places_a_face_where_it_is(pitch_deg: float):
+    """A camera turned down (a quadruped's, looking at the floor ahead): the face of a box 3 m ahead, seen
+    over the upper rows of its box, is placed at 3 m, not where the box centre's row would put it."""
+    depth, box, t_bo = _pitched_view(pitch_deg, 3.0, 0.5, 7.0)
+    outline = surface_outline(depth, box, CAM.k, (1.0, 1.0), t_bo, 0.8, 0.2, 1.0, CAM.width)
     assert outline is not None and len(outline.points) >= 10
-    np.testing.assert_allclose(np.median(outline.points[:, 0]), face_x, atol=0.01)
+    np.testing.assert_allclose(np.median(outline.points[:, 0]), 3.0, atol=0.01)
+
+
+@pytest.mark.parametrize("pitch_deg", [0.0, 10.0, 15.0])  # (at 20 deg the box reaches the image's top)
+def test_a_pitched_camera_sees_the_wall_go_on_above_a_box(pitch_deg: float):
+    """The wall 0.3 m behind a box 1.0 m tall goes on above the box's top edge, the box's face does not, for
+    a camera turned down as for a level one (its rows above the box see the wall at other optical depths
+    than the wall's returns at the camera's height)."""
+    depth, box, t_bo = _pitched_view(pitch_deg, 3.0, 0.7, 3.3)
+    points = np.array([[3.0, 0.0], [3.0, 0.3], [3.3, 0.8], [3.3, -0.9]])  # face, face, wall, wall
+    above = surface_above_box(depth, box, CAM.k, (1.0, 1.0), t_bo, points)
+    assert above.tolist() == [False, False, True, True]

@@ -775,10 +775,10 @@ def surface_above_box(depth_m: np.ndarray, box: tuple[float, float, float, float
                       tol_m: float = ABOVE_TOL_M) -> np.ndarray:
     """Per point (n, 2) in base_link xy, at the camera's height (LiDAR returns): whether the depth image
     (times the depth `scale` correction) shows its surface going on above the top edge of the `box` (cx,
-    cy, w, h in colour pixels) -- the median depth of the rows `rows` (fractions of the box height) above
-    it, in the point's column, within `tol_m` + 1.2 x 0.002 z^2 of the point's optical depth z (3 sigma of
-    that median, whose noise is ~0.4 of a pixel's): a wall the box overlaps, not the object, which ends at
-    its box's top. False where that is not seen (the box's top at the image's, a column outside the image,
+    cy, w, h in colour pixels) -- the median distance ahead (along the optical axis' heading) of the rows
+    `rows` (fractions of the box height) above it, in the point's column, within `tol_m` + 1.2 x 0.002 z^2
+    of the point's (z its optical depth: 3 sigma of that median, whose noise is ~0.4 of a pixel's): a wall
+    the box overlaps, not the object, which ends at its box's top. False where that is not seen (the box's top at the image's, a column outside the image,
     no depth there)."""
     cx, cy, bw, bh = box
     su, sv = scale_uv
@@ -801,11 +801,18 @@ def surface_above_box(depth_m: np.ndarray, box: tuple[float, float, float, float
         return out
     block = depth_m[r0:r1, col[seen].astype(np.int64)].astype(float)
     block[~(np.isfinite(block) & (block > 0))] = np.nan
+    # compared as distances ahead along the optical axis' heading: a camera turned down sees the wall above
+    # the box at other optical depths than the point at its own height (a level camera's are the same)
+    heading = rot[:2, 2] / np.hypot(rot[0, 2], rot[1, 2])
+    yn = ((np.arange(r0, r1) + 0.5) / sv - 0.5 - k[1, 2]) / k[1, 1]
+    xn = (u[seen][None, :] - k[0, 2] - k[0, 1] * yn[:, None]) / k[0, 0]
+    ahead = heading @ rot[:2, :2] @ np.stack([xn, np.broadcast_to(yn[:, None], xn.shape)]).reshape(2, -1)
+    ahead = ahead.reshape(xn.shape) + heading @ rot[:2, 2]  # per unit optical depth, per row and point
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: no depth above the box there
-        above = scale * np.nanmedian(block, axis=0)
-    zs = z[seen]
-    out[seen] = np.abs(above - zs) <= tol_m + 1.2 * DEPTH_SIGMA_PER_M2 * zs ** 2
+        above = scale * np.nanmedian(block * ahead, axis=0)
+    zs, ahead_of_point = z[seen], (points[seen] - trans[:2]) @ heading
+    out[seen] = np.abs(above - ahead_of_point) <= tol_m + 1.2 * DEPTH_SIGMA_PER_M2 * zs ** 2
     return out
 
 
