@@ -33,7 +33,8 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
   # lower case, '_' and '-' as spaces, then numeric ids and other vocabularies' names as below.
   class_names: null           # numeric class ids (ROS 1 vision_msgs 1.x, index strings): null = kept as
                               # given, coco80 = COCO's 80 classes in ultralytics order, or a list of names
-  class_aliases:              # other names of COCO classes (VOC's, and common synonyms)
+  class_aliases:              # other names of COCO classes (VOC's, and common synonyms; a user file adds to
+                              # these, and keeps a name as it is by mapping it to itself: {sofa: sofa})
     aeroplane: airplane
     diningtable: dining table
     motorbike: motorcycle
