@@ -62,6 +62,12 @@ def test_config_class_keys_take_the_same_names():
             load_config(overrides=[bad])
 
 
+def test_a_user_file_adds_aliases_and_keeps_a_name_by_mapping_it_to_itself():
+    cfg = load_config(overrides=["semantic.class_aliases={sofa: sofa, Armchair: chair}"]).semantic
+    vocab = ClassVocabulary(cfg.class_aliases)
+    assert [vocab.canonical(c) for c in ("sofa", "armchair", "tvmonitor")] == ["sofa", "chair", "tv"]
+
+
 def test_evaluation_compares_classes_by_the_same_names():
     assert normalise_class("Sofa") == normalise_class("couch") == "couch"
     assert normalise_class("pottedplant") == "potted plant"
