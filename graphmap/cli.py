@@ -71,8 +71,36 @@ def cmd_run(args: argparse.Namespace) -> int:
         + (f" ({rtf:.0f}x real time)" if rtf else "")
     )
     print(f"odometry: {len(result.odometry)} poses, {rep['odometry']['path_length_m']:.1f} m")
+    for line in _input_notes(rep):
+        print(line)
     print(f"wrote {out_dir}/: " + ", ".join(rep["outputs"]))
     return 0
+
+
+def _input_notes(rep: dict) -> list[str]:
+    """What the run did to inputs off the contract (report.json has the counts): odometry of another
+    frame, a distorted camera, class labels renamed or left as numeric ids."""
+    notes = []
+    for child, offset in rep["odometry"].get("child_frames", {}).items():
+        notes.append(f"odometry: child frame {child} moved onto base_link" if offset is not None else
+                     f"odometry: child frame {child} taken for base_link (no transform between them)")
+    camera = rep.get("semantic", {}).get("camera", {})
+    if camera.get("unsupported_model"):
+        model = camera["distortion_model"]
+        notes.append(f"camera: distortion model {model!r} unknown, frames taken as pinhole")
+    elif camera.get("rectified_frames"):
+        notes.append(f"camera: {camera['distortion_model']} distortion, {camera['rectified_frames']} frames "
+                     "rectified")
+    labels = rep.get("semantic", {}).get("class_labels", {})
+    renamed = sorted(labels.get("renamed", {}).items(), key=lambda kv: -kv[1])
+    if renamed:
+        shown = ", ".join(f"{k} ({n})" for k, n in renamed[:5]) + (", ..." if len(renamed) > 5 else "")
+        notes.append(f"classes: {shown}")
+    if labels.get("unnamed_ids"):
+        ids = ", ".join(sorted(labels["unnamed_ids"], key=int)[:8])
+        notes.append(f"classes: numeric ids {ids} kept as they are: set semantic.class_names (e.g. coco80) "
+                     "for the size priors and cutoffs to apply")
+    return notes
 
 
 def cmd_info(args: argparse.Namespace) -> int:

@@ -45,13 +45,16 @@ def _run(bag: Path | None, out: Path) -> tuple[np.ndarray, dict]:
     return read_tum(out / "keyframes.tum")[1], json.loads((out / "report.json").read_text())["odometry"]
 
 
+
 def test_odometry_of_a_sensor_frame_is_the_base_s_through_the_static_transform(sim_dir: Path, sim_run: Path,
-                                                                              tmp_path: Path):
+                                                                              tmp_path: Path, capsys):
     sim_bag = sim_dir / "sample.mcap"
     base, report = _run(None, sim_run)
     assert report["child_frames"] == {}
     t265 = rewrite_bag(sim_bag, tmp_path / "t265", _as_t265("camera_pose_frame", True))
+    capsys.readouterr()
     moved, report = _run(t265, tmp_path / "t265_run")
+    assert "odometry: child frame camera_pose_frame moved onto base_link" in capsys.readouterr().out
     offset = report["child_frames"]["camera_pose_frame"]  # base_link's pose in the sensor frame
     np.testing.assert_allclose(se2_compose(T265_IN_BASE, np.array(offset)), 0.0, atol=1e-9)
     assert moved.shape == base.shape and len(base) > 10
@@ -59,5 +62,6 @@ def test_odometry_of_a_sensor_frame_is_the_base_s_through_the_static_transform(s
     # the same stream taken for base_link's (no transform to tell otherwise) is another trajectory
     no_tf = rewrite_bag(sim_bag, tmp_path / "notf", _as_t265("camera_pose_frame", False))
     taken, report = _run(no_tf, tmp_path / "notf_run")
+    assert "child frame camera_pose_frame taken for base_link" in capsys.readouterr().out
     assert report["child_frames"] == {"camera_pose_frame": None}
     assert np.abs(taken[:, :2] - base[:, :2]).max() > 0.2

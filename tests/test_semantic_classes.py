@@ -93,24 +93,30 @@ def _objects(run: Path) -> list[tuple[str, float, float]]:
 
 
 def test_a_bag_labelled_with_voc_names_and_coco_indices_maps_the_same_objects(sim_dir: Path, sim_run: Path,
-                                                                             tmp_path: Path):
+                                                                             tmp_path: Path, capsys):
     """VOC names and COCO index strings on /detections, with `class_names: coco80`, give the objects of the
     COCO-named bag, bit for bit (the priors, cutoffs and dynamic class apply); without the name list the
     ids stay ids and the report counts them."""
     sim_bag = sim_dir / "sample.mcap"
     voc_or_index = _relabelled(lambda c: VOC_NAMES.get(c, COCO_INDEX.get(c, c)))
     relabel = rewrite_bag(sim_bag, tmp_path / "voc.bag", voc_or_index, "ros1")
-    runs = {"coco": sim_run}
+    runs, printed = {"coco": sim_run}, {}
     coco80 = ["--set", "semantic.class_names=coco80"]
     for name, bag, extra in (("voc", relabel, coco80), ("ids", relabel, [])):
         runs[name] = tmp_path / name
+        capsys.readouterr()
         assert main(["run", str(bag), "--out", str(runs[name]), "--no-progress", *extra]) == 0
+        printed[name] = capsys.readouterr().out
+    assert "semantic.class_names" not in printed["voc"] and "numeric ids" in printed["ids"]
+    assert "set semantic.class_names" in printed["ids"]
     coco = _objects(runs["coco"])
     assert len(coco) >= 3 and {"couch", "dining table"} & {c for c, _, _ in coco}
     assert _objects(runs["voc"]) == coco
     labels = json.loads((runs["voc"] / "report.json").read_text())["semantic"]["class_labels"]
     assert labels["unnamed_ids"] == {} and labels["renamed"].get("sofa -> couch", 0) > 0
     assert any(k.startswith(COCO_INDEX["chair"] + " -> chair") for k in labels["renamed"])
+    most = max(labels["renamed"], key=labels["renamed"].get)  # the console shows the most frequent ones
+    assert f"classes: {most} ({labels['renamed'][most]})" in printed["voc"]
     ids = json.loads((runs["ids"] / "report.json").read_text())["semantic"]["class_labels"]
     assert ids["unnamed_ids"].get(COCO_INDEX["chair"], 0) > 0
     assert {c for c, _, _ in _objects(runs["ids"])} & {COCO_INDEX["chair"], COCO_INDEX["potted plant"]}

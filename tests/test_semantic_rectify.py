@@ -129,15 +129,21 @@ def _through_lens(model: str):
     return change
 
 
-def test_a_distorted_camera_maps_the_pinhole_camera_s_objects(sim_dir: Path, sim_run: Path, tmp_path: Path):
+def test_a_distorted_camera_maps_the_pinhole_camera_s_objects(sim_dir: Path, sim_run: Path, tmp_path: Path,
+                                                               capsys):
     """The same scene through a barrel-distorted lens (k1 = -0.25: 30-40 px at the image corners): rectified,
     the objects land within a centimetre of the pinhole run's; taken as pinhole, metres off or lost."""
     runs, src = {"pinhole": sim_run}, sim_dir / "sample.mcap"
     rectified = rewrite_bag(src, tmp_path / "d.mcap", _through_lens("plumb_bob"))
     ignored = rewrite_bag(src, tmp_path / "u.mcap", _through_lens("unknown"))
+    printed = {}
     for name, bag in (("rectified", rectified), ("ignored", ignored)):
         runs[name] = tmp_path / name
+        capsys.readouterr()
         assert main(["run", str(bag), "--out", str(runs[name]), "--no-progress"]) == 0
+        printed[name] = capsys.readouterr().out
+    assert "plumb_bob distortion" in printed["rectified"] and "rectified" in printed["rectified"]
+    assert "'unknown' unknown, frames taken as pinhole" in printed["ignored"]
     camera = json.loads((runs["rectified"] / "report.json").read_text())["semantic"]["camera"]
     assert camera["distorted"] and camera["rectified_frames"] > 200 and not camera["unsupported_model"]
     ignored = json.loads((runs["ignored"] / "report.json").read_text())["semantic"]["camera"]
