@@ -100,6 +100,7 @@ class Rectifier:
         size = np.array([self.info.width - 1.0, self.info.height - 1.0])
         lo = np.where(box[:, :2] - box[:, 2:] / 2 <= BORDER_PX, 0.0, np.clip(lo, 0.0, size))
         hi = np.where(box[:, :2] + box[:, 2:] / 2 >= size - BORDER_PX, size, np.clip(hi, 0.0, size))
+        hi = np.maximum(hi, lo)  # a sliver of a box never turns inside out
         out = tuple(replace(d, cx=float((a[0] + b[0]) / 2), cy=float((a[1] + b[1]) / 2), w=float(b[0] - a[0]),
                             h=float(b[1] - a[1])) for d, a, b in zip(dets, lo, hi))
         return replace(detections, detections=out)
