@@ -36,11 +36,17 @@ def _distort(uv: np.ndarray, info: CameraInfo) -> np.ndarray:
     return out.reshape(-1, 2)
 
 
-def _distorted_depth(pinhole: np.ndarray, info: CameraInfo) -> np.ndarray:
-    """The depth image the distorted camera takes of the scene whose pinhole image is `pinhole`."""
+def _lens_maps(info: CameraInfo) -> np.ndarray:
+    """(H, W, 2) float32: for each pixel of the distorted image, where the pinhole image has it."""
     uu, vv = np.meshgrid(np.arange(info.width, dtype=float), np.arange(info.height, dtype=float))
     src = undistort_pixels(np.stack([uu.ravel(), vv.ravel()], 1), info).reshape(info.height, info.width, 2)
-    src = src.astype(np.float32)
+    return src.astype(np.float32)
+
+
+def _distorted_depth(pinhole: np.ndarray, info: CameraInfo, src: np.ndarray | None = None) -> np.ndarray:
+    """The depth image the distorted camera takes of the scene whose pinhole image is `pinhole` (`src`: its
+    `_lens_maps`, computed here when not given)."""
+    src = _lens_maps(info) if src is None else src
     return cv2.remap(pinhole.astype(np.float32), src[..., 0], src[..., 1], cv2.INTER_NEAREST,
                      borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
 
@@ -112,15 +118,17 @@ def test_a_pinhole_camera_is_left_alone_and_unknown_models_are_named():
 def _through_lens(model: str):
     """A record's change for `rewrite_bag`: the sim's (pinhole) camera as a barrel-distorted one would record
     the scene (depth, boxes, CameraInfo.d); `model` names the distortion model in CameraInfo."""
-    info = None
+    info, maps = None, None
 
     def change(rec):
-        nonlocal info
+        nonlocal info, maps
         if isinstance(rec, CameraInfo):
             info = replace(rec, d=BARREL, distortion_model="plumb_bob")
             rec = replace(info, distortion_model=model)
         elif isinstance(rec, Depth) and info is not None:
-            rec = replace(rec, depth_m=_distorted_depth(rec.depth_m, info))
+            if maps is None:  # one camera: its lens maps once, not per frame
+                maps = _lens_maps(info)
+            rec = replace(rec, depth_m=_distorted_depth(rec.depth_m, info, maps))
         elif isinstance(rec, Detections) and info is not None:
             boxes = [_distorted_box(d.cx, d.cy, d.w, d.h, info) for d in rec.detections]
             rec = replace(rec, detections=tuple(replace(d, cx=cx, cy=cy, w=w, h=h)
