@@ -21,13 +21,13 @@ from graphmap.config import Centre, load_config
 from graphmap.semantic.centre import DIRECTIONS, Outline, rect_hypotheses, surface_outline
 from graphmap.sim.camera import CameraModel
 from graphmap.sim.sensors import mounting_from_config
-from graphmap.sim.views import level_view
+from graphmap.sim.views import camera_view
 from graphmap.sim.world import WorldObject
 
 def outline_from(obj: WorldObject, base_pose: np.ndarray, cam: CameraModel, t_bo: np.ndarray, cc: Centre,
                  rng: np.random.Generator) -> Outline | None:
     """The outline of `obj` seen by a level camera on a robot at `base_pose` (None: not in view)."""
-    view = level_view([obj], base_pose, t_bo, cam, rng)
+    view = camera_view([obj], base_pose, t_bo, cam, rng)
     if 0 not in view.boxes:
         return None
     return surface_outline(view.depth, view.boxes[0], cam.k, (1.0, 1.0), t_bo, cc.box_core, cc.near_quantile,

@@ -18,7 +18,7 @@ from graphmap.semantic.centre import (DIRECTIONS, STRETCH_WEIGHT, FreeRays, Outl
 from graphmap.semantic.projection import project_detections
 from graphmap.sim.camera import CameraModel
 from graphmap.sim.sensors import LidarModel, laser_ranges_clean
-from graphmap.sim.views import FAR_ROOM, level_view
+from graphmap.sim.views import FAR_ROOM, camera_view
 from graphmap.sim.world import World, WorldObject
 
 CAM = CameraModel()
@@ -43,7 +43,7 @@ def camera_frame(objects: list[WorldObject], base_pose: np.ndarray, stamp_ns: in
                  ) -> tuple[Detections, Depth, CameraInfo]:
     """Detections (exact projected boxes, clipped to the image; `modal`: boxes of the visible pixels, as a
     COCO-trained detector draws them) and the depth of a level camera."""
-    view = level_view(objects, base_pose, t_base_optical(), CAM, rng, walls, modal, BASE_Z)
+    view = camera_view(objects, base_pose, t_base_optical(), CAM, rng, walls, modal, BASE_Z)
     dets = [Detection(objects[i].class_id, score, *box) for i, box in view.boxes.items()]
     info = CameraInfo("/ci", stamp_ns, "camera_color_optical_frame", CAM.width, CAM.height, CAM.k,
                       np.zeros(5))

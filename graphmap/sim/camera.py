@@ -46,7 +46,8 @@ class CameraModel:
 @dataclass(frozen=True)
 class Render:
     """Noise-free render: optical depth [m] (H, W) (inf: nothing), surface labels (object index or
-    LABEL_*), the wall index per column, and per object its unoccluded and visible pixel counts."""
+    LABEL_*), the wall index per column (W,) or per pixel (H, W), and per object its unoccluded and
+    visible pixel counts."""
 
     depth: np.ndarray
     labels: np.ndarray
@@ -141,7 +142,7 @@ def colour_image(world: World, r: Render) -> np.ndarray:
     idx[r.labels == LABEL_FLOOR] = n
     idx[r.labels == LABEL_CEILING] = n + 1
     wall = r.labels == LABEL_WALL
-    idx[wall] = (n + 2 + r.wall_index % 4)[np.nonzero(wall)[1]]
+    idx[wall] = (n + 2 + np.broadcast_to(r.wall_index, wall.shape) % 4)[wall]
     shade = np.clip(1.05 - 0.06 * np.minimum(r.depth, 12.0), 0.35, 1.0) * np.where(r.floor_checker, 0.88, 1.0)
     level = np.round(shade * (SHADE_LEVELS - 1)).astype(np.intp)
     return _shaded_palette(world)[idx, level]

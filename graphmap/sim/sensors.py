@@ -13,6 +13,7 @@ from graphmap.sim.raycast import cast, unit_directions
 from graphmap.sim.world import World
 
 BASE_HEIGHT_M = 0.30  # base_link above the floor (standing quadruped)
+MAX_CAMERA_TILT_RAD = np.deg2rad(60.0)  # the simulated camera's optical axis from horizontal, at most
 NS = 1_000_000_000
 
 
@@ -27,7 +28,7 @@ class Mounting:
 
     @property
     def camera_in_base(self) -> np.ndarray:
-        """Planar pose (x, y, yaw) of the level camera in base_link; yaw = optical axis heading."""
+        """Planar pose (x, y, yaw) of the camera in base_link; yaw = optical axis heading."""
         t = self.base_to_optical
         return np.array([t[0, 3], t[1, 3], np.arctan2(t[1, 2], t[0, 2])])
 
@@ -48,7 +49,8 @@ def _matrix(ext: StaticTransform) -> np.ndarray:
 
 
 def mounting_from_config(config: Config) -> Mounting:
-    """Laser and camera mounting from `config.extrinsics`; the camera must be level (optical y down)."""
+    """Laser and camera mounting from `config.extrinsics`; the camera may be turned down (or up) and rolled,
+    within `MAX_CAMERA_TILT_RAD` of level."""
     f = config.frames
     laser = _find(config, f.base_link, f.laser)
     cam = _find(config, f.base_link, f.camera_link)
@@ -57,9 +59,10 @@ def mounting_from_config(config: Config) -> Mounting:
     if abs(t_laser[2, 2] - 1.0) > 1e-6:
         raise GraphmapError(f"config extrinsics: {f.base_link} -> {f.laser} must be level for a 2D LiDAR")
     t_opt = _matrix(cam) @ _matrix(opt)
-    if abs(t_opt[2, 2]) > 1e-6 or t_opt[2, 1] > -1.0 + 1e-6:
+    if abs(t_opt[2, 2]) > np.sin(MAX_CAMERA_TILT_RAD) or t_opt[2, 1] > 0.0:
         raise GraphmapError(
-            "config extrinsics: the simulated camera must be level (optical z horizontal, y down)"
+            f"config extrinsics: the simulated camera must look within {np.rad2deg(MAX_CAMERA_TILT_RAD):.0f} deg "
+            "of horizontal, image upright (optical z near horizontal, y downwards)"
         )
     laser_pose = np.array([t_laser[0, 3], t_laser[1, 3], np.arctan2(t_laser[1, 0], t_laser[0, 0])])
     return Mounting(laser_pose, BASE_HEIGHT_M + float(t_laser[2, 3]), t_opt, (laser, cam, opt))

@@ -26,13 +26,14 @@ from graphmap.geometry import quat_from_rpy, quat_from_yaw
 from graphmap.io.atomic import atomic_write_json, atomic_write_text
 from graphmap.io.tum import write_tum
 from graphmap.records import CameraInfo, Depth, Detections, Image, Odometry, Record, Scan, Transform
-from graphmap.sim.camera import CameraModel, colour_image, measured_depth, render
+from graphmap.sim.camera import CameraModel, colour_image, measured_depth
 from graphmap.sim.detector import DetectorModel, FrameTruth, detect
 from graphmap.sim.sensors import (
     BASE_HEIGHT_M, NS, LidarModel, OdometryModel, add_range_noise, draw_odometry_errors, integrate_odometry,
     laser_ranges_clean, mounting_from_config, sensor_pose, stream_stamps,
 )
 from graphmap.sim.trajectory import MotionLimits, build_trajectory
+from graphmap.sim.views import render_view
 from graphmap.sim.office import corridor_loop_world, office_world
 from graphmap.sim.world import World, default_world, twin_rooms_world
 
@@ -185,10 +186,10 @@ class Simulation:
         stamp = int(self.camera_stamps[i])
         cam, frame = self.params.camera, self.frames.camera_optical
         t_s = float(self.seconds(stamp))
-        cam_pose = sensor_pose(self.true_pose(stamp), self.mounting.camera_in_base)
-        r = render(self.world, cam_pose, self.mounting.camera_z, t_s, cam)
+        map_to_optical = self.map_to_optical(stamp)
+        r = render_view(self.world, map_to_optical, t_s, cam)
         depth = measured_depth(r, cam, np.random.default_rng([self.seed, 3, i]))
-        dets, truth = detect(self.world, r, self.map_to_optical(stamp), t_s, cam, self.params.detector,
+        dets, truth = detect(self.world, r, map_to_optical, t_s, cam, self.params.detector,
                              np.random.default_rng([self.seed, 4, i]))
         return CameraFrame(
             CameraInfo(self.topics.camera_info, stamp, frame, cam.width, cam.height, cam.k, np.zeros(5)),

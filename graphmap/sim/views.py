@@ -1,4 +1,4 @@
-"""One level camera view of a few objects, as tests and benches need it: the simulator's render, the D435's
+"""One camera view of a few objects, as tests and benches need it: the simulator's render, the D435's
 depth noise (optional), and each visible object's box (its projected outline, or its visible pixels)."""
 
 from __future__ import annotations
@@ -7,9 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from graphmap.sim.camera import CameraModel, render
+from graphmap.sim.camera import CameraModel, Render, render
 from graphmap.sim.detector import object_outline, project, visible_box
 from graphmap.sim.sensors import BASE_HEIGHT_M
+from graphmap.sim.tilted import render_tilted
 from graphmap.sim.world import World, WorldObject
 
 CentreBox = tuple[float, float, float, float]  # centre u, centre v, width, height [px]
@@ -35,18 +36,31 @@ def base_to_map(base_pose: np.ndarray, base_height_m: float = BASE_HEIGHT_M) -> 
     return t
 
 
-def level_view(objects: list[WorldObject], base_pose: np.ndarray, t_base_optical: np.ndarray,
+def is_level(t_map_optical: np.ndarray, tol: float = 1e-9) -> bool:
+    """Whether a camera's optical axis is horizontal and its image y axis points straight down."""
+    return abs(float(t_map_optical[2, 2])) <= tol and float(t_map_optical[2, 1]) <= -1.0 + tol
+
+
+def render_view(world: World, t_map_optical: np.ndarray, t_s: float, cam: CameraModel) -> Render:
+    """Render from the 4x4 optical-frame pose: per image column for a level camera, else per pixel."""
+    if is_level(t_map_optical):
+        heading = np.arctan2(t_map_optical[1, 2], t_map_optical[0, 2])
+        cam_pose = np.array([t_map_optical[0, 3], t_map_optical[1, 3], heading])
+        return render(world, cam_pose, float(t_map_optical[2, 3]), t_s, cam)
+    return render_tilted(world, t_map_optical, t_s, cam)
+
+
+def camera_view(objects: list[WorldObject], base_pose: np.ndarray, t_base_optical: np.ndarray,
                cam: CameraModel, rng: np.random.Generator | None = None, walls: np.ndarray = FAR_ROOM,
                modal: bool = False, base_height_m: float = BASE_HEIGHT_M) -> View:
-    """What a level camera mounted at `t_base_optical` on a robot at `base_pose` sees of `objects`: depth
+    """What a camera mounted at `t_base_optical` (level or tilted) on a robot at `base_pose` sees of `objects`: depth
     (with noise when `rng` is given) and the boxes of the objects with visible pixels and in front of the
     camera -- the whole projected object clipped to the image, or (`modal`) its visible pixels, as a
     COCO-trained detector draws them."""
     world = World("view", walls, tuple(objects), np.zeros((2, 2)))
     tb = base_to_map(np.asarray(base_pose, float), base_height_m)
     optical = tb @ t_base_optical
-    cam_pose = np.array([optical[0, 3], optical[1, 3], np.arctan2(optical[1, 2], optical[0, 2])])
-    r = render(world, cam_pose, float(optical[2, 3]), 0.0, cam)
+    r = render_view(world, optical, 0.0, cam)
     depth = np.where(np.isfinite(r.depth), r.depth, 0.0)
     if rng is not None:
         depth = depth + rng.normal(0.0, 1.0, depth.shape) * DEPTH_NOISE * depth ** 2
