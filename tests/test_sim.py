@@ -275,8 +275,8 @@ def test_true_boxes_contain_the_projected_centre(sim, frames):
             if truth.kind not in ("true", "confused"):
                 continue
             frac, z, u, v = f.truth.visible[truth.object_id]
-            if not (0 <= u < f.info.width and 0 <= v < f.info.height):
-                continue
+            if not (0 <= u <= f.info.width - 1 and 0 <= v <= f.info.height - 1):
+                continue  # outside the range boxes are clipped to
             assert abs(u - det.cx) <= det.w / 2 + 1 and abs(v - det.cy) <= det.h / 2 + 1
             assert det.class_id == sim.world.objects[truth.object_id].class_id or truth.kind == "confused"
             checked += 1

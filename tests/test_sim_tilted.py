@@ -17,6 +17,7 @@ from graphmap.sim.camera import LABEL_CEILING, LABEL_FLOOR, LABEL_WALL, CameraMo
 from graphmap.sim.office import office_world
 from graphmap.sim.sensors import BASE_HEIGHT_M, mounting_from_config
 from graphmap.sim.tilted import pixel_rays, render_tilted
+from graphmap.sim.views import FAR_ROOM as FAR_WALLS
 from graphmap.sim.views import base_to_map, is_level, render_view
 from graphmap.sim.world import World, WorldObject, point_segment_distance
 
@@ -183,3 +184,25 @@ def test_a_camera_turned_down_maps_the_objects_a_level_one_does(pitched_sim: Pat
     assert overall["rmse_m"] <= 0.10
     assert overall["rmse_m"] <= level["overall"]["rmse_m"] + 0.02
 
+
+def test_a_box_cut_by_the_image_border_is_that_of_the_part_inside():
+    """A plant close ahead of a camera turned down 30 deg leaves the image at the top; its box (amodal, no
+    occluder) is the bounding box of its pixels within 1 px -- the clipped box of the whole projection is
+    wider where the part above the image spreads out."""
+    from graphmap.sim.detector import object_outline, project, visible_box
+    from graphmap.sim.views import camera_view
+
+    plant = _prism(0, "potted plant", 1.4, 0.0, 0.0, "circle", 0.45, 0.45, 1.2)
+    t_bo = base_to_optical(np.deg2rad(30.0))
+    view = camera_view([plant], np.zeros(3), t_bo, CAM, base_height_m=BASE_HEIGHT_M)
+    world = World("one", FAR_WALLS, (plant,), np.zeros((2, 2)))
+    t = base_to_map(np.zeros(3)) @ t_bo
+    r = render_view(world, t, 0.0, CAM)
+    cx, cy, w, h = view.boxes[0]
+    x0, y0, x1, y1 = visible_box(r.labels, 0)
+    assert y0 == 0  # cut by the top border
+    # pixel-edge box of the labelled pixels vs the continuous box of the outline: within a pixel
+    assert abs((cx - w / 2) - x0) <= 1.0 and abs((cx + w / 2) - (x1 - 1)) <= 1.0
+    assert abs((cy + h / 2) - (y1 - 1)) <= 1.0
+    uv, _ = project(object_outline(plant, 0.0), t, CAM.k)
+    assert np.ptp(np.clip(uv[:, 0], 0, CAM.width - 1)) > 1.5 * w  # 175 px vs 109

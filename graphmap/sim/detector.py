@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from graphmap.records import Detection
@@ -90,6 +91,24 @@ def project(points_map: np.ndarray, map_to_optical: np.ndarray,
 Box = tuple[float, float, float, float]  # x0, y0, x1, y1 [px]
 
 
+def image_box(uv: np.ndarray, width: int, height: int) -> Box | None:
+    """Bounding box of the part inside the image ([0, width - 1] x [0, height - 1]) of the convex outline
+    of projected points (a prism's corners): what a detector can draw of an object the border cuts --
+    not the clipped box of the whole projection, which is wider where the part outside the image spreads
+    (the top of an object seen by a camera turned down). None when no part is inside."""
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    if lo[0] >= 0 and lo[1] >= 0 and hi[0] <= width - 1 and hi[1] <= height - 1:
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+    hull = cv2.convexHull(uv.astype(np.float32))
+    frame = np.array([[0, 0], [width - 1, 0], [width - 1, height - 1], [0, height - 1]], np.float32)
+    area, inside = cv2.intersectConvexConvex(hull, frame)
+    if inside is None or area <= 0:
+        return None
+    pts = inside.reshape(-1, 2).astype(float)
+    (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
+    return float(x0), float(y0), float(x1), float(y1)
+
+
 def _clip_box(x0: float, y0: float, x1: float, y1: float, cam: CameraModel) -> Box:
     return max(x0, 0.0), max(y0, 0.0), min(x1, cam.width - 1.0), min(y1, cam.height - 1.0)
 
@@ -129,8 +148,10 @@ def detect(world: World, r: Render, map_to_optical: np.ndarray, t_s: float, cam:
         if model.boxes == "modal":
             x0, y0, x1, y1 = visible_box(r.labels, j)
         else:
-            x0, y0 = uv.min(axis=0)
-            x1, y1 = uv.max(axis=0)
+            inside = image_box(uv, cam.width, cam.height)
+            if inside is None:
+                continue
+            x0, y0, x1, y1 = inside
         w, h = x1 - x0, y1 - y0
         noise = rng.normal(0.0, model.box_sigma_rel, 4) * np.array([w, h, w, h])
         box = _clip_box(x0 + noise[0], y0 + noise[1], x1 + noise[2], y1 + noise[3], cam)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from graphmap.sim.camera import CameraModel, Render, render
-from graphmap.sim.detector import object_outline, project, visible_box
+from graphmap.sim.detector import image_box, object_outline, project, visible_box
 from graphmap.sim.sensors import BASE_HEIGHT_M
 from graphmap.sim.tilted import render_tilted
 from graphmap.sim.world import World, WorldObject
@@ -71,9 +71,9 @@ def camera_view(objects: list[WorldObject], base_pose: np.ndarray, t_base_optica
         uv, z = project(object_outline(obj, 0.0), optical, cam.k)
         if np.any(z <= 0.05):
             continue
-        x0, y0 = np.maximum(uv.min(axis=0), 0.0)
-        x1, y1 = np.minimum(uv.max(axis=0), [cam.width - 1.0, cam.height - 1.0])
-        if modal:
-            x0, y0, x1, y1 = visible_box(r.labels, i)
+        inside = visible_box(r.labels, i) if modal else image_box(uv, cam.width, cam.height)
+        if inside is None:
+            continue
+        x0, y0, x1, y1 = inside
         boxes[i] = ((x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0)
     return View(depth.astype(np.float32), boxes)
