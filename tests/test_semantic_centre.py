@@ -640,3 +640,20 @@ def test_a_pitched_camera_sees_the_wall_go_on_above_a_box(pitch_deg: float):
     points = np.array([[3.0, 0.0], [3.0, 0.3], [3.3, 0.8], [3.3, -0.9]])  # face, face, wall, wall
     above = surface_above_box(depth, box, CAM.k, (1.0, 1.0), t_bo, points)
     assert above.tolist() == [False, False, True, True]
+
+
+@pytest.mark.parametrize("bearing", [0.3, 0.45])
+def test_box_sides_give_the_object_s_bearings_when_the_camera_is_turned_down(bearing: float):
+    """Turned down 25 deg, a camera sees a plant's vertical sides lean (they meet below the image): the box
+    side is the object's at the box's top or bottom row only. Its bearings there are the tangents' within
+    6 mrad (1.5 cm at 2.5 m; the bottom circle's bulge below the tangents); at the box's middle rows they
+    were 12-27 mrad wide."""
+    optical = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))
+    t_bo = se3(np.array([0.3, 0.0, 0.25]), quat_from_rpy(0.0, np.deg2rad(25.0), 0.0)) @ optical
+    d = 2.5
+    plant = prism("potted plant", 0.3 + d * np.cos(bearing), d * np.sin(bearing), 0.0, "circle", 0.4, 0.4, 1.0)
+    view = camera_view([plant], np.zeros(3), t_bo, CAM, None, base_height_m=BASE_Z)
+    o = surface_outline(view.depth, view.boxes[0], CAM.k, (1.0, 1.0), t_bo, 0.8, 0.2, 0.72, CAM.width)
+    half = np.arcsin(0.2 / d)
+    assert o.bearing_left == pytest.approx(bearing + half, abs=0.006)
+    assert o.bearing_right == pytest.approx(bearing - half, abs=0.006)

@@ -324,14 +324,20 @@ def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float],
     xn = (u - k[0, 2] - k[0, 1] * yn) / k[0, 0]
     p_opt = np.stack([xn * z, yn * z, z], axis=1)
     pts = (p_opt @ rot.T + trans)[:, :2]
-    yn_band = (v_top + 0.5 * (ROWS_TOP + ROWS_BOTTOM) * bh - k[1, 2]) / k[1, 1]  # the box edges' bearings
+    yn_band = (v_top + 0.5 * (ROWS_TOP + ROWS_BOTTOM) * bh - k[1, 2]) / k[1, 1]  # the rows the depth is from
 
-    def bearing(uu: float) -> float:
-        xq = (uu - k[0, 2] - k[0, 1] * yn_band) / k[0, 0]
-        d = rot @ np.array([xq, yn_band, 1.0])
+    def bearing(uu: float, yn: float = yn_band) -> float:
+        xq = (uu - k[0, 2] - k[0, 1] * yn) / k[0, 0]
+        d = rot @ np.array([xq, yn, 1.0])
         return float(np.arctan2(d[1], d[0]))
 
-    left, right = bearing(cx - 0.5 * bw), bearing(cx + 0.5 * bw)
+    centre = bearing(cx)
+    # the box's side is the object's at its top or bottom row: a camera turned down sees vertical edges lean
+    # (they meet below the image), so the silhouette reaches the box side at one end only; of the bearings
+    # there, the inner one is the object's (a level camera's are the same)
+    ends_yn = [(v - k[1, 2]) / k[1, 1] for v in (v_top, v_top + bh)]
+    left = min((bearing(cx - 0.5 * bw, yn) for yn in ends_yn), key=lambda b: _wrap(b - centre))
+    right = max((bearing(cx + 0.5 * bw, yn) for yn in ends_yn), key=lambda b: _wrap(b - centre))
 
     def reach(end: tuple[str, int | None], box_bearing: float, side: int) -> float:
         if end[1] is None:
@@ -340,7 +346,7 @@ def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float],
         return max(b, box_bearing) if side == 0 else min(b, box_bearing)
 
     ends = ("end", "edge", "hidden")
-    return Outline(pts, trans[:2].copy(), left, right, bearing(cx), end_l[0] not in ends,
+    return Outline(pts, trans[:2].copy(), left, right, centre, end_l[0] not in ends,
                    end_r[0] not in ends,
                    cols.copy(), z.copy(), reach(end_l, left, 0), reach(end_r, right, 1),
                    occluded_left=end_l[0] == "occluded", occluded_right=end_r[0] == "occluded",
