@@ -18,9 +18,10 @@ from test_semantic_centre import CAM, t_base_optical
 NS = 1_000_000_000
 
 
-def visible(xy: list[tuple[float, float]], depth_value: float, base_pose=(0.0, 0.0, 0.0)) -> np.ndarray:
+def visible(xy: list[tuple[float, float]], depth_value: float, base_pose=(0.0, 0.0, 0.0),
+            t_bo: np.ndarray | None = None) -> np.ndarray:
     depth = np.full((CAM.height, CAM.width), depth_value, np.float32)
-    t_map_optical = planar_to_matrix(np.array(base_pose, float)) @ t_base_optical()
+    t_map_optical = planar_to_matrix(np.array(base_pose, float)) @ (t_base_optical() if t_bo is None else t_bo)
     return expected_visible(np.array(xy, float), np.full(len(xy), 0.25), t_map_optical, CAM.k, CAM.width,
                             depth, (1.0, 1.0), 0.3, 5.0, 20.0, 0.3)
 
@@ -42,6 +43,19 @@ def test_outside_frustum_or_range_is_not_expected():
 
 def test_no_valid_depth_is_unknown():
     assert visible([(3.3, 0.0)], 0.0).tolist() == [False]
+
+
+def test_a_camera_turned_down_past_the_horizon_looks_lower_on_the_object():
+    """Turned down 35 deg (the image's top row 8 deg below level), the camera's height is above the image: an
+    object 1.3 m ahead is looked at lower on its axis, where the camera sees it; 3 m ahead the image shows it
+    only below base_link's height (the floor's is not known): not expected. Turned down 60 deg, neither."""
+    from graphmap.geometry import quat_from_rpy, se3
+
+    optical = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))
+    for pitch_deg, near_in_view in ((35.0, True), (60.0, False)):
+        t_bo = se3(np.array([0.3, 0.0, 0.25]), quat_from_rpy(0.0, np.deg2rad(pitch_deg), 0.0)) @ optical
+        assert visible([(1.6, 0.0), (3.3, 0.0)], 6.0, t_bo=t_bo).tolist() == [near_in_view, False]
+        assert visible([(1.6, 0.0)], 0.5, t_bo=t_bo).tolist() == [False]  # occluded
 
 
 def obj(oid: int, dynamic: bool, x: float = 3.3, y: float = 0.0, last_ns: int = 0) -> ConfirmedObject:

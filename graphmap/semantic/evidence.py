@@ -4,10 +4,11 @@ removed.
 Per camera frame, for every confirmed object not detected in the frame (`expected_visible`):
 
 - in the camera frustum: its centre, on a horizontal ray at the camera's height, projects at least
-  `edge_margin_px` inside the image width, in front of the camera;
+  `edge_margin_px` inside the image width, in front of the camera (a camera turned down that sees that
+  height above the image looks at a lower point of the object's axis, down to base_link's height);
 - within range: the expected visible surface (centre range minus half the prior's width) lies inside the
   depth gate and within `max_range_m`;
-- not occluded: the measured depth around its projected column at the horizon row is not notably nearer
+- not occluded: the measured depth around that point's pixel is not notably nearer
   than that surface (`occlusion_margin_m`); no valid depth counts as unknown (not expected).
 
 The time the object is expected but not detected accumulates (each frame counts its gap to the previous
@@ -29,12 +30,17 @@ from graphmap.semantic.objects import ConfirmedObject
 NS = 1_000_000_000
 
 
-def project_to_image(xy_map: np.ndarray, t_map_optical: np.ndarray, k: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Columns u and optical depths z of map points on the horizontal plane of the optical centre."""
-    pts = np.column_stack([np.asarray(xy_map, float).reshape(-1, 2),
-                           np.full(len(np.asarray(xy_map).reshape(-1, 2)), t_map_optical[2, 3])])
-    p = (pts - t_map_optical[:3, 3]) @ t_map_optical[:3, :3]
+# the lowest point of an object's vertical axis looked at: base_link's height (map z = 0) -- the floor's is not
+# known, and a legged robot's base_link is above it, so an object there is one taller than the robot's body
+PROBE_LOWEST_M = 0.0
+PROBE_STEPS = 8  # heights tried from the optical centre's down to PROBE_LOWEST_M
+PROBE_ROW_MARGIN_PX = 2.0  # a probe's row at least this far inside the image (its depth patch)
+
+
+def project_to_image(points_map: np.ndarray, t_map_optical: np.ndarray, k: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Columns u, optical depths z and rows v of map points (n, 3); u, v NaN behind the camera."""
+    p = (np.asarray(points_map, float).reshape(-1, 3) - t_map_optical[:3, 3]) @ t_map_optical[:3, :3]
     z = p[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         u = k[0, 0] * p[:, 0] / z + k[0, 1] * p[:, 1] / z + k[0, 2]
@@ -42,9 +48,29 @@ def project_to_image(xy_map: np.ndarray, t_map_optical: np.ndarray, k: np.ndarra
     return np.where(z > 0, u, np.nan), z, np.where(z > 0, v, np.nan)
 
 
+def probe_in_image(xy_map: np.ndarray, t_map_optical: np.ndarray, k: np.ndarray, height_px: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per map point (an object's centre) the pixel (u, v) and optical depth z of the point on its vertical
+    axis the camera sees: at the optical centre's height (a level camera's horizon row), or where that row
+    is out of the image (a camera turned down sees it above the top) the highest of a few lower points,
+    down to base_link's height (`PROBE_LOWEST_M`), inside it; u, v NaN where none is."""
+    xy = np.asarray(xy_map, float).reshape(-1, 2)
+    top = max(float(t_map_optical[2, 3]), PROBE_LOWEST_M)
+    heights = np.linspace(top, PROBE_LOWEST_M, PROBE_STEPS)
+    pts = np.concatenate([np.repeat(xy, len(heights), axis=0),
+                          np.tile(heights, len(xy))[:, None]], axis=1)
+    u, z, v = (a.reshape(len(xy), len(heights)) for a in project_to_image(pts, t_map_optical, k))
+    inside = np.isfinite(v) & (v >= PROBE_ROW_MARGIN_PX) & (v <= height_px - 1 - PROBE_ROW_MARGIN_PX)
+    first = np.argmax(inside, axis=1)
+    rows = np.arange(len(xy))
+    seen = inside[rows, first]
+    return (np.where(seen, u[rows, first], np.nan), z[rows, first], np.where(seen, v[rows, first], np.nan))
+
+
 def depth_at_columns(depth_m: np.ndarray, u: np.ndarray, v: np.ndarray, scale_uv: tuple[float, float],
                      half_px: int = 2) -> np.ndarray:
-    """Median valid depth of a (2 half_px + 1)-square patch per colour pixel (u, v); NaN where none."""
+    """Median valid depth of a (2 half_px + 1)-square patch per colour pixel (u, v); NaN where none or
+    outside the image."""
     h, w = depth_m.shape
     out = np.full(len(u), np.nan)
     for i, (uu, vv) in enumerate(zip(np.asarray(u, float), np.asarray(v, float))):
@@ -52,6 +78,8 @@ def depth_at_columns(depth_m: np.ndarray, u: np.ndarray, v: np.ndarray, scale_uv
             continue
         c = int(round((uu + 0.5) * scale_uv[0] - 0.5))
         r = int(round((vv + 0.5) * scale_uv[1] - 0.5))
+        if not (0 <= r < h and 0 <= c < w):
+            continue  # outside the image (a negative slice end would wrap round)
         patch = depth_m[max(r - half_px, 0):min(r + half_px + 1, h),
                         max(c - half_px, 0):min(c + half_px + 1, w)]
         vals = patch[np.isfinite(patch) & (patch > 0)]
@@ -65,7 +93,7 @@ def expected_visible(xy_map: np.ndarray, half_depth_m: np.ndarray, t_map_optical
                      max_m: float,
                      edge_margin_px: float, occlusion_margin_m: float) -> np.ndarray:
     """Mask of map points (object centres) the camera should see now: in frustum, in range, not occluded."""
-    u, z, v = project_to_image(xy_map, t_map_optical, k)
+    u, z, v = probe_in_image(xy_map, t_map_optical, k, depth_m.shape[0] / scale_uv[1])
     surface = z - np.asarray(half_depth_m, float)
     in_view = np.isfinite(u) & (u >= edge_margin_px) & (u <= width - 1 - edge_margin_px)
     in_view &= (surface >= min_m) & (surface <= max_m)
