@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/semantic_sim.py [--seeds 1 2 3] [--duration 240] [--world default]
                                            [--lidar 360] [--boxes amodal] [--out /tmp/semantic_sim] [--jobs 2]
-                                           [--reuse] [--true-sizes]
+                                           [--reuse] [--true-sizes] [--camera-pitch DEG]
 
 Per seed: `graphmap sim` (reused with --reuse when OUT/sim-WORLD-LIDAR[-modal]-SEED-DURATION exists), then
 `graphmap run` in each mode (paper; frozen = graphmap mode with the paper's frozen objects; graphmap) and
@@ -44,25 +44,31 @@ MODE_SETTINGS = {"paper": ["semantic.mode=paper"],
                  "graphmap": ["semantic.mode=graphmap"]}
 
 
-def _variant(lidar: str, boxes: str) -> str:
-    """The name part of a sensor variant: the LiDAR, and '-modal' for modal detection boxes."""
-    return lidar if boxes == "amodal" else f"{lidar}-{boxes}"
+def _variant(lidar: str, boxes: str, pitch_deg: float = 0.0) -> str:
+    """The name part of a sensor variant: the LiDAR, '-modal' for modal detection boxes, '-pitchN' for a
+    camera turned down N deg."""
+    name = lidar if boxes == "amodal" else f"{lidar}-{boxes}"
+    return name if not pitch_deg else f"{name}-pitch{pitch_deg:g}"
 
 
 def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool, lidar: str,
-              boxes: str = "amodal") -> Path:
+              boxes: str = "amodal", pitch_deg: float = 0.0) -> Path:
+    import math
+
+    from graphmap.config import load_config
     from graphmap.sim.detector import DetectorModel
-    from graphmap.sim.sensors import LIDARS
+    from graphmap.sim.sensors import LIDARS, tilt_camera
     from graphmap.sim.simulate import SimParams, simulate
 
-    sim_dir = out / f"sim-{world}-{_variant(lidar, boxes)}-{seed}-{duration:g}"
+    sim_dir = out / f"sim-{world}-{_variant(lidar, boxes, pitch_deg)}-{seed}-{duration:g}"
     if reuse and (sim_dir / "sample.mcap").exists() and (sim_dir / "ground_truth.json").exists():
         return sim_dir
     if sim_dir.exists():
         import shutil
 
         shutil.rmtree(sim_dir)
-    simulate(sim_dir, seed=seed, duration_s=duration, world=world,
+    config = tilt_camera(load_config(), math.radians(pitch_deg)) if pitch_deg else None
+    simulate(sim_dir, seed=seed, duration_s=duration, world=world, config=config,
              params=SimParams(lidar=LIDARS[lidar], detector=DetectorModel(boxes=boxes)))
     return sim_dir
 
@@ -136,12 +142,12 @@ def _median(values: list[float]) -> float | None:
 
 def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool,
              lidar: str = "360", modes: tuple[str, ...] = DEFAULT_MODES,
-             boxes: str = "amodal", true_sizes: bool = False) -> list[dict[str, Any]]:
-    sim_dir = _simulate(out, seed, duration, world, reuse, lidar, boxes)
+             boxes: str = "amodal", true_sizes: bool = False, pitch_deg: float = 0.0) -> list[dict[str, Any]]:
+    sim_dir = _simulate(out, seed, duration, world, reuse, lidar, boxes, pitch_deg)
     rows = []
     for mode in modes:
         suffix = TRUE_SIZES_SUFFIX if true_sizes else ""
-        run_dir = out / f"run-{world}-{_variant(lidar, boxes)}-{seed}-{duration:g}-{mode}{suffix}"
+        run_dir = out / f"run-{world}-{_variant(lidar, boxes, pitch_deg)}-{seed}-{duration:g}-{mode}{suffix}"
         info = _run(sim_dir, run_dir, mode, true_sizes)
         res = _evaluate(sim_dir, run_dir)
         early = before_closure(run_dir, res)
@@ -200,6 +206,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reuse", action="store_true", help="reuse simulated bags already in --out")
     ap.add_argument("--modes", nargs="+", choices=MODES, default=list(DEFAULT_MODES),
                     help="refined = frozen objects that are still refined (anchoring alone)")
+    ap.add_argument("--camera-pitch", type=float, default=0.0, metavar="DEG",
+                    help="simulated camera turned down this many degrees (graphmap sim --camera-pitch)")
     ap.add_argument("--true-sizes", action="store_true",
                     help="diagnosis: each class's size prior is its true median size in the world")
     args = ap.parse_args(argv)
@@ -207,12 +215,14 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
         futures = [pool.submit(one_seed, args.out, s, args.duration, args.world, args.reuse, args.lidar,
-                               tuple(args.modes), args.boxes, args.true_sizes) for s in args.seeds]
+                               tuple(args.modes), args.boxes, args.true_sizes, args.camera_pitch)
+                   for s in args.seeds]
         for f in futures:
             rows += f.result()
     rows.sort(key=lambda r: (r["world"], r["seed"], MODES.index(r["mode"])))
     suffix = TRUE_SIZES_SUFFIX if args.true_sizes else ""
-    results = args.out / f"results-{args.world}-{_variant(args.lidar, args.boxes)}{suffix}.json"
+    variant = _variant(args.lidar, args.boxes, args.camera_pitch)
+    results = args.out / f"results-{args.world}-{variant}{suffix}.json"
     results.write_text(json.dumps(rows, indent=2))
     print(table(rows))
     print("\npublished footprints of elongated objects: direction error median / max [deg], length error "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -128,10 +129,12 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     from graphmap.sim.detector import DetectorModel
-    from graphmap.sim.sensors import LIDARS
+    from graphmap.sim.sensors import LIDARS, tilt_camera
     from graphmap.sim.simulate import SimParams, simulate
 
     config = _config(args)
+    if args.camera_pitch:
+        config = tilt_camera(config, math.radians(args.camera_pitch))
     start = time.perf_counter()
     params = SimParams(lidar=LIDARS[args.lidar], detector=DetectorModel(boxes=args.boxes))
     result = simulate(args.out, seed=args.seed, duration_s=args.duration, config=config, world=args.world,
@@ -275,6 +278,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--world", default="default",
                      help="default, twin_rooms; procedural, a new floor per seed: office, corridor_loop")
     # the choices are sim.detector.BOX_KINDS, not imported here: the simulator loads lazily
+    sim.add_argument("--camera-pitch", type=float, default=0.0, metavar="DEG",
+                     help="turn the camera down this many degrees (on top of the config's mounting; "
+                          "at most 60 from level)")
     sim.add_argument("--boxes", default="amodal", choices=["amodal", "modal"],
                      help="detection boxes: the whole projected object (amodal) or its visible pixels "
                           "(modal, as a COCO-trained detector draws them)")

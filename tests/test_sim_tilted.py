@@ -3,7 +3,6 @@ whole simulated run with such a camera mapped by `graphmap run`."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,7 @@ from graphmap.geometry import quat_from_rpy, se3
 from graphmap.sim import Simulation, default_world
 from graphmap.sim.camera import LABEL_CEILING, LABEL_FLOOR, LABEL_WALL, CameraModel, render
 from graphmap.sim.office import office_world
-from graphmap.sim.sensors import BASE_HEIGHT_M, mounting_from_config
+from graphmap.sim.sensors import BASE_HEIGHT_M, mounting_from_config, tilt_camera
 from graphmap.sim.tilted import pixel_rays, render_tilted
 from graphmap.sim.views import FAR_ROOM as FAR_WALLS
 from graphmap.sim.views import base_to_map, is_level, render_view
@@ -28,14 +27,6 @@ OPTICAL = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))  # camera
 def base_to_optical(pitch: float, roll: float = 0.0) -> np.ndarray:
     """The default mounting (0.30 m ahead of base_link, 0.25 m up) turned down by `pitch` and rolled."""
     return se3(np.array([0.30, 0.0, 0.25]), quat_from_rpy(roll, pitch, 0.0)) @ OPTICAL
-
-
-def pitched_overrides(pitch: float) -> list[str]:
-    ext = [{"parent": "base_link", "child": "laser", "xyz": [0.2, 0.0, 0.3], "rpy": [0.0, 0.0, 0.0]},
-           {"parent": "base_link", "child": "camera_link", "xyz": [0.3, 0.0, 0.25], "rpy": [0.0, pitch, 0.0]},
-           {"parent": "camera_link", "child": "camera_color_optical_frame", "xyz": [0.0, 0.0, 0.0],
-            "rpy": [-np.pi / 2, 0.0, -np.pi / 2]}]
-    return ["extrinsics=" + json.dumps(ext)]
 
 
 def poses_on_route(world: World, n: int, seed: int) -> list[np.ndarray]:
@@ -127,12 +118,14 @@ def test_tilted_view_of_a_wall_ahead():
 
 
 def test_the_simulator_mounts_a_camera_turned_down_and_refuses_one_looking_at_the_floor():
-    m = mounting_from_config(load_config(overrides=pitched_overrides(0.35)))
+    config = load_config()
+    level = mounting_from_config(config)
+    m = mounting_from_config(tilt_camera(config, 0.35))
     down = m.base_to_optical[:3, 2]  # optical axis in base_link
     assert np.arcsin(-down[2]) == pytest.approx(0.35)
-    assert m.camera_z == pytest.approx(BASE_HEIGHT_M + 0.25)
+    np.testing.assert_allclose(m.base_to_optical[:3, 3], level.base_to_optical[:3, 3])
     with pytest.raises(GraphmapError, match="within 60 deg of horizontal"):
-        mounting_from_config(load_config(overrides=pitched_overrides(1.2)))
+        mounting_from_config(tilt_camera(config, 1.2))
 
 
 @pytest.fixture(scope="module")
@@ -141,8 +134,7 @@ def pitched_sim(tmp_path_factory) -> Path:
     from graphmap.cli import main
 
     out = tmp_path_factory.mktemp("pitched") / "sim"
-    sets = [a for o in pitched_overrides(np.deg2rad(20.0)) for a in ("--set", o)]
-    assert main(["sim", "--out", str(out), "--duration", "20", "--seed", "6", *sets]) == 0
+    assert main(["sim", "--out", str(out), "--duration", "20", "--seed", "6", "--camera-pitch", "20"]) == 0
     return out
 
 
@@ -153,7 +145,7 @@ def test_a_pitched_simulation_carries_the_pitch_in_its_tf_and_depth(pitched_sim:
     src = open_source(pitched_sim / "sample.mcap", load_config().topics)
     link = next(r for r in src.records() if isinstance(r, Transform) and r.static and r.child == "camera_link")
     np.testing.assert_allclose(link.rotation, quat_from_rpy(0.0, np.deg2rad(20.0), 0.0), atol=1e-9)
-    sim = Simulation(default_world(6), load_config(overrides=pitched_overrides(np.deg2rad(20.0))), 20.0, 6)
+    sim = Simulation(default_world(6), tilt_camera(load_config(), np.deg2rad(20.0)), 20.0, 6)
     frame = sim.camera_frame(40)
     depth = frame.depth.depth_m
     rays = pixel_rays(sim.map_to_optical(frame.info.stamp_ns), sim.params.camera)

@@ -48,6 +48,19 @@ def _matrix(ext: StaticTransform) -> np.ndarray:
     return se3(np.array(ext.xyz, float), quat_from_rpy(*ext.rpy))
 
 
+def tilt_camera(config: Config, pitch_rad: float) -> Config:
+    """The config with its base_link -> camera_link extrinsic turned down by `pitch_rad` (REP-103: a positive
+    pitch about y turns x forward towards the floor) on top of its own rotation."""
+    f = config.frames
+    link = _find(config, f.base_link, f.camera_link)
+    rot = _matrix(link)[:3, :3] @ _matrix(StaticTransform(parent="", child="", xyz=[0.0, 0.0, 0.0],
+                                                         rpy=[0.0, pitch_rad, 0.0]))[:3, :3]
+    rpy = [float(np.arctan2(rot[2, 1], rot[2, 2])), float(np.arcsin(-np.clip(rot[2, 0], -1.0, 1.0))),
+           float(np.arctan2(rot[1, 0], rot[0, 0]))]
+    tilted = link.model_copy(update={"rpy": rpy})
+    return config.model_copy(update={"extrinsics": [tilted if e is link else e for e in config.extrinsics]})
+
+
 def mounting_from_config(config: Config) -> Mounting:
     """Laser and camera mounting from `config.extrinsics`; the camera may be turned down (or up) and rolled,
     within `MAX_CAMERA_TILT_RAD` of level."""
