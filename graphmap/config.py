@@ -16,7 +16,7 @@ from pydantic import (BaseModel, ConfigDict, Field, ValidationError, ValidationI
                       model_validator)
 
 from graphmap.errors import ConfigError
-from graphmap.semantic.classes import canonical_class, index_names, normalise_class
+from graphmap.semantic.classes import canonical_class, index_names, tidy_class_name
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "config" / "default.yaml"
 
@@ -269,7 +269,7 @@ class Semantic(_Section):
             return data
 
         def norm(v: Any) -> Any:  # what is not a string is left for validation to name
-            return normalise_class(v) if isinstance(v, str) else v
+            return tidy_class_name(v) if isinstance(v, str) else v
 
         out = dict(data)
         if isinstance(out.get("class_aliases"), dict):

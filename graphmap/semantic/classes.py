@@ -5,8 +5,9 @@ a VOC-trained MobileNet-SSD "diningtable", a ROS 1 `vision_msgs` 1.x array carri
 Isaac ROS-style decoders publish the index as a string ("60"). The size priors, confidence cutoffs,
 dynamic classes and whitelist are keyed by COCO names, so a label that is not one silently gets the
 defaults (a sofa placed as a 0.4 m object). `ClassVocabulary` maps each label once, at the semantic
-layer's entry: lower case with '_' and '-' as spaces (`normalise_class`), a numeric id through
-`semantic.class_names` (an index -> name list, or COCO's 80 classes), then `semantic.class_aliases`.
+layer's entry: lower case with '_' and '-' as spaces (`tidy_class_name`), a numeric id through
+`semantic.class_names` (an index -> name list, or COCO's 80 classes), then `semantic.class_aliases`
+(`canonical_class`; `graphmap eval`'s `normalise_class` is it with the default aliases).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ COCO80: tuple[str, ...] = (
 NAMED_LISTS: dict[str, tuple[str, ...]] = {"coco80": COCO80}
 
 
-def normalise_class(name: str) -> str:
+def tidy_class_name(name: str) -> str:
     """Lower case, '_' and '-' as spaces, single spaces: 'Dining_Table' -> 'dining table'."""
     return " ".join(str(name).replace("_", " ").replace("-", " ").lower().split())
 
@@ -43,7 +44,7 @@ def index_names(spec: str | Sequence[str] | None) -> tuple[str, ...] | None:
     if spec is None:
         return None
     if isinstance(spec, str):
-        key = normalise_class(spec).replace(" ", "")
+        key = tidy_class_name(spec).replace(" ", "")
         if key not in NAMED_LISTS:
             known = ", ".join(NAMED_LISTS)
             raise ValueError(f"unknown class list {spec!r} (known: {known}, or a list of names)")
@@ -55,17 +56,17 @@ def canonical_class(label: str, aliases: Mapping[str, str] = {},
                     names: Sequence[str] | None = None) -> str:
     """The vocabulary's name for one label (see the module doc); a numeric id outside `names`, or without
     them, stays the id."""
-    name = normalise_class(label)
+    name = tidy_class_name(label)
     if names is not None and name.isdigit() and int(name) < len(names):
-        name = normalise_class(names[int(name)])
-    return normalise_class(aliases.get(name, name))
+        name = tidy_class_name(names[int(name)])
+    return tidy_class_name(aliases.get(name, name))
 
 
 class ClassVocabulary:
     """Relabels detections onto the settings' class names and counts what it renamed, for the run report."""
 
     def __init__(self, aliases: Mapping[str, str], names: str | Sequence[str] | None = None) -> None:
-        self.aliases = {normalise_class(k): normalise_class(v) for k, v in aliases.items()}
+        self.aliases = {tidy_class_name(k): tidy_class_name(v) for k, v in aliases.items()}
         self.names = index_names(names)
         self.renamed: Counter[str] = Counter()  # "label -> name": detections
         self.unnamed_ids: Counter[str] = Counter()  # numeric ids no name list covers: detections
