@@ -651,7 +651,8 @@ def test_box_sides_give_the_object_s_bearings_when_the_camera_is_turned_down(bea
     optical = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))
     t_bo = se3(np.array([0.3, 0.0, 0.25]), quat_from_rpy(0.0, np.deg2rad(25.0), 0.0)) @ optical
     d = 2.5
-    plant = prism("potted plant", 0.3 + d * np.cos(bearing), d * np.sin(bearing), 0.0, "circle", 0.4, 0.4, 1.0)
+    x, y = 0.3 + d * np.cos(bearing), d * np.sin(bearing)
+    plant = prism("potted plant", x, y, 0.0, "circle", 0.4, 0.4, 1.0)
     view = camera_view([plant], np.zeros(3), t_bo, CAM, None, base_height_m=BASE_Z)
     o = surface_outline(view.depth, view.boxes[0], CAM.k, (1.0, 1.0), t_bo, 0.8, 0.2, 0.72, CAM.width)
     half = np.arcsin(0.2 / d)

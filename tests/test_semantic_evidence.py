@@ -21,7 +21,8 @@ NS = 1_000_000_000
 def visible(xy: list[tuple[float, float]], depth_value: float, base_pose=(0.0, 0.0, 0.0),
             t_bo: np.ndarray | None = None) -> np.ndarray:
     depth = np.full((CAM.height, CAM.width), depth_value, np.float32)
-    t_map_optical = planar_to_matrix(np.array(base_pose, float)) @ (t_base_optical() if t_bo is None else t_bo)
+    t_bo = t_base_optical() if t_bo is None else t_bo
+    t_map_optical = planar_to_matrix(np.array(base_pose, float)) @ t_bo
     return expected_visible(np.array(xy, float), np.full(len(xy), 0.25), t_map_optical, CAM.k, CAM.width,
                             depth, (1.0, 1.0), 0.3, 5.0, 20.0, 0.3)
 

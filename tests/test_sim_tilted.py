@@ -18,7 +18,9 @@ from graphmap.sim.sensors import BASE_HEIGHT_M, mounting_from_config, tilt_camer
 from graphmap.sim.tilted import pixel_rays, render_tilted
 from graphmap.sim.views import FAR_ROOM as FAR_WALLS
 from graphmap.sim.views import base_to_map, is_level, render_view
-from graphmap.sim.world import World, WorldObject, point_segment_distance
+from graphmap.sim.world import World, point_segment_distance
+
+from test_semantic_centre import prism
 
 CAM = CameraModel()
 OPTICAL = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))  # camera_link -> optical (REP-103)
@@ -54,21 +56,15 @@ def test_a_level_camera_renders_the_same_per_pixel_as_per_column(world: World):
         assert is_level(t)
 
 
-def _prism(oid: int, cls: str, x: float, y: float, yaw: float, shape: str, length: float, width: float,
-           height: float) -> WorldObject:
-    radius = length / 2 if shape == "circle" else float(np.hypot(length, width) / 2)
-    return WorldObject(oid, cls, x, y, yaw, shape, radius, length, width, height, (100, 100, 100))
-
-
 def test_every_pixel_of_a_tilted_view_lies_on_the_surface_it_is_labelled():
     """A camera turned down 30 deg and rolled 5 deg in a room with a low bench (seen from above), a table
     and a plant: each pixel's back-projected point lies on its labelled surface -- floor, ceiling, a wall,
     an object's side within its height or its top face inside its footprint."""
     walls = np.array([[[-1.0, -3.0], [6.0, -3.0]], [[6.0, -3.0], [6.0, 3.0]], [[6.0, 3.0], [-1.0, 3.0]],
                       [[-1.0, 3.0], [-1.0, -3.0]]])
-    objects = (_prism(0, "bench", 1.6, 0.0, 0.2, "box", 1.5, 0.45, 0.40),
-               _prism(1, "dining table", 3.5, 1.0, -0.3, "box", 1.4, 0.8, 0.75),
-               _prism(2, "potted plant", 2.2, -1.2, 0.0, "circle", 0.4, 0.4, 0.9))
+    objects = (prism("bench", 1.6, 0.0, 0.2, "box", 1.5, 0.45, 0.40, oid=0),
+               prism("dining table", 3.5, 1.0, -0.3, "box", 1.4, 0.8, 0.75, oid=1),
+               prism("potted plant", 2.2, -1.2, 0.0, "circle", 0.4, 0.4, 0.9, oid=2))
     world = World("room", walls, objects, np.zeros((2, 2)))
     t = base_to_map(np.array([0.0, 0.0, 0.0])) @ base_to_optical(np.deg2rad(30.0), np.deg2rad(5.0))
     r = render_view(world, t, 0.0, CAM)
@@ -96,7 +92,8 @@ def test_every_pixel_of_a_tilted_view_lies_on_the_surface_it_is_labelled():
         local = (pts[top, :2] - [obj.x, obj.y]) @ np.array([[c, -s], [s, c]])
         inside = (np.abs(local[:, 0]) <= obj.length / 2 + tol) & (np.abs(local[:, 1]) <= obj.width / 2 + tol)
         assert obj.shape != "box" or inside.all()
-    assert (np.abs(points[lab == 0][:, 2] - objects[0].height) < tol).sum() > 200  # the bench's top, from above
+    bench_top = np.abs(points[lab == 0][:, 2] - objects[0].height) < tol
+    assert bench_top.sum() > 200  # the bench seen from above
     # turned down 30 deg from 0.55 m the floor fills the lower image and no ceiling shows
     assert (lab[-1] == LABEL_FLOOR).all() and not (lab == LABEL_CEILING).any()
 
@@ -143,7 +140,8 @@ def test_a_pitched_simulation_carries_the_pitch_in_its_tf_and_depth(pitched_sim:
     from graphmap.records import Transform
 
     src = open_source(pitched_sim / "sample.mcap", load_config().topics)
-    link = next(r for r in src.records() if isinstance(r, Transform) and r.static and r.child == "camera_link")
+    link = next(r for r in src.records()
+                if isinstance(r, Transform) and r.static and r.child == "camera_link")
     np.testing.assert_allclose(link.rotation, quat_from_rpy(0.0, np.deg2rad(20.0), 0.0), atol=1e-9)
     sim = Simulation(default_world(6), tilt_camera(load_config(), np.deg2rad(20.0)), 20.0, 6)
     frame = sim.camera_frame(40)
@@ -160,8 +158,8 @@ def _static_eval(run: Path, sim: Path) -> dict:
     return evaluate_objects(load_estimates(run), load_ground_truth(sim / "ground_truth.json"))["static"]
 
 
-def test_a_camera_turned_down_maps_the_objects_a_level_one_does(pitched_sim: Path, sim_dir: Path, sim_run: Path,
-                                                                 tmp_path: Path):
+def test_a_camera_turned_down_maps_the_objects_a_level_one_does(pitched_sim: Path, sim_dir: Path,
+                                                                 sim_run: Path, tmp_path: Path):
     """The shared sim's run again with the camera turned down 20 deg (the bag's TF says so): every object the
     level camera's run found is found, none falsely, within the bar's 0.10 m (RMSE) and no duplicates."""
     from graphmap.cli import main
@@ -184,7 +182,7 @@ def test_a_box_cut_by_the_image_border_is_that_of_the_part_inside():
     from graphmap.sim.detector import object_outline, project, visible_box
     from graphmap.sim.views import camera_view
 
-    plant = _prism(0, "potted plant", 1.4, 0.0, 0.0, "circle", 0.45, 0.45, 1.2)
+    plant = prism("potted plant", 1.4, 0.0, 0.0, "circle", 0.45, 0.45, 1.2)
     t_bo = base_to_optical(np.deg2rad(30.0))
     view = camera_view([plant], np.zeros(3), t_bo, CAM, base_height_m=BASE_HEIGHT_M)
     world = World("one", FAR_WALLS, (plant,), np.zeros((2, 2)))

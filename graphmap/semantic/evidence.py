@@ -30,8 +30,8 @@ from graphmap.semantic.objects import ConfirmedObject
 NS = 1_000_000_000
 
 
-# the lowest point of an object's vertical axis looked at: base_link's height (map z = 0) -- the floor's is not
-# known, and a legged robot's base_link is above it, so an object there is one taller than the robot's body
+# the lowest point of an object's vertical axis looked at: base_link's height (map z = 0) -- the floor's is
+# not known, and a legged robot's base_link is above it, so an object there is one taller than its body
 PROBE_LOWEST_M = 0.0
 PROBE_STEPS = 8  # heights tried from the optical centre's down to PROBE_LOWEST_M
 PROBE_ROW_MARGIN_PX = 2.0  # a probe's row at least this far inside the image (its depth patch)

@@ -74,8 +74,8 @@ def mounting_from_config(config: Config) -> Mounting:
     t_opt = _matrix(cam) @ _matrix(opt)
     if abs(t_opt[2, 2]) > np.sin(MAX_CAMERA_TILT_RAD) or t_opt[2, 1] > 0.0:
         raise GraphmapError(
-            f"config extrinsics: the simulated camera must look within {np.rad2deg(MAX_CAMERA_TILT_RAD):.0f} deg "
-            "of horizontal, image upright (optical z near horizontal, y downwards)"
+            f"config extrinsics: the simulated camera must look within {np.rad2deg(MAX_CAMERA_TILT_RAD):.0f} "
+            "deg of horizontal, image upright (optical z near horizontal, y downwards)"
         )
     laser_pose = np.array([t_laser[0, 3], t_laser[1, 3], np.arctan2(t_laser[1, 0], t_laser[0, 0])])
     return Mounting(laser_pose, BASE_HEIGHT_M + float(t_laser[2, 3]), t_opt, (laser, cam, opt))

@@ -84,7 +84,8 @@ def _object_spans(origin: np.ndarray, directions: np.ndarray, world: World, t_s:
     dist = np.hypot(*(circles[:, :2] - origin).T)
     half = np.where(dist > circles[:, 2], np.arcsin(np.minimum(circles[:, 2] / np.maximum(dist, 1e-12), 1.0)),
                     np.pi)
-    circle_in = _in_wedge(_bearing_spans(origin, circles[:, :2]), half, *wedge) & (dist - circles[:, 2] <= reach)
+    circle_in = _in_wedge(_bearing_spans(origin, circles[:, :2]), half, *wedge)
+    circle_in &= dist - circles[:, 2] <= reach
     owners = np.concatenate([boxes[box_in], circle_owner[circle_in]])
     r = len(directions)
     t_in, t_out = np.full((r, len(owners)), np.inf), np.full((r, len(owners)), np.inf)

@@ -51,12 +51,12 @@ def render_view(world: World, t_map_optical: np.ndarray, t_s: float, cam: Camera
 
 
 def camera_view(objects: list[WorldObject], base_pose: np.ndarray, t_base_optical: np.ndarray,
-               cam: CameraModel, rng: np.random.Generator | None = None, walls: np.ndarray = FAR_ROOM,
-               modal: bool = False, base_height_m: float = BASE_HEIGHT_M) -> View:
-    """What a camera mounted at `t_base_optical` (level or tilted) on a robot at `base_pose` sees of `objects`: depth
-    (with noise when `rng` is given) and the boxes of the objects with visible pixels and in front of the
-    camera -- the whole projected object clipped to the image, or (`modal`) its visible pixels, as a
-    COCO-trained detector draws them."""
+                cam: CameraModel, rng: np.random.Generator | None = None, walls: np.ndarray = FAR_ROOM,
+                modal: bool = False, base_height_m: float = BASE_HEIGHT_M) -> View:
+    """What a camera mounted at `t_base_optical` (level or tilted) on a robot at `base_pose` sees of
+    `objects`: depth (with noise when `rng` is given) and the boxes of the objects with visible pixels and in
+    front of the camera -- the part of the projected object inside the image, or (`modal`) its visible
+    pixels, as a COCO-trained detector draws them."""
     world = World("view", walls, tuple(objects), np.zeros((2, 2)))
     tb = base_to_map(np.asarray(base_pose, float), base_height_m)
     optical = tb @ t_base_optical
