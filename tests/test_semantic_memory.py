@@ -464,6 +464,21 @@ def test_refining_a_frame_of_objects_at_once_is_each_objects_running_mean():
     assert mem.update(last).object_ids == tuple(range(1, 21))
 
 
+def test_a_person_follows_its_full_sightings_not_a_view_cut_by_the_border():
+    """A dynamic-class object follows its latest sighting (it may walk), but not a partial view (an elongated
+    prior's box cut by the image border, weight below 1): a standing person seen last at the border's edge,
+    0.66 m off (default world seed 6, camera turned down 20 deg), stays where its full views put it."""
+    mem = memory("semantic.mode=graphmap")
+    confirmed(mem, "person", 2.0, 1.0, oid=3)
+    mem.update([obs(5.0, "person", x=2.1, y=1.0)])
+    partial = replace(obs(5.1, "person", x=2.2, y=0.4), weight=mem.cfg.centre.partial_weight)
+    mem.update([partial])
+    (person,) = mem.objects()
+    assert (person.x, person.y) == (2.1, 1.0) and person.hits >= 2
+    mem.update([obs(5.2, "person", x=2.3, y=1.1)])
+    assert (mem.objects()[0].x, mem.objects()[0].y) == (2.3, 1.1)
+
+
 @pytest.mark.parametrize("refine", [True, False])
 def test_an_object_promoted_from_a_wrong_cluster_moves_to_where_most_sightings_agree(refine: bool):
     """Seven sightings on a first pass (under the 10-hit gate, kept: `revisit`), then three 0.45 m off on

@@ -9,7 +9,7 @@ candidate passing `promotion_gate` is promoted to the long-term list. Candidates
 `candidate_expiry_s` expire.
 
 Graphmap-mode extensions (off in paper mode): `refine_positions` (Huber running mean of the sightings;
-a dynamic-class object follows its latest sighting instead), `revisit` (a candidate with enough hits is
+a dynamic-class object follows its latest full sighting instead), `revisit` (a candidate with enough hits is
 kept across visits and its earlier hits count towards the gate; refined, its sightings of every visit are
 kept (`history.SightingHistory`) and now and then (`history.refit_due`) the object is placed where most
 of them agree: the running mean alone cannot leave a wrong first cluster), `confusion_ratio` (class vote: a
@@ -315,10 +315,12 @@ class LongTermMemory:
     def _refine(self, s: int, x: float, y: float, weight: float = 1.0,
                 o: ObjectObservation | None = None) -> None:
         """Huber-weighted running mean of the sightings: far sightings pull with weight huber / r (times
-        the sighting's own weight). A dynamic object (it may walk) follows its latest sighting instead. An
+        the sighting's own weight). A dynamic object (it may walk) follows its latest full sighting instead
+        (a partial view -- cut by the image border, weight below 1 -- says little of where it stands). An
         object with a joint footprint takes the sighting's placements and sits at their agreed direction."""
         if s in self.dynamic_slots:
-            self.move_slot(s, x, y)
+            if weight >= 1.0:
+                self.move_slot(s, x, y)
             return
         fp = self.footprints.get(s)
         if fp is not None and o is not None and o.hypotheses is not None:
