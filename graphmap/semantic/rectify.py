@@ -11,6 +11,7 @@ border. The D435's colour stream reports zero coefficients, for which nothing is
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 
 import cv2
@@ -76,31 +77,52 @@ class Rectifier:
         return replace(depth, depth_m=rect)
 
     def detections(self, detections: Detections) -> Detections:
-        """Each box as the pinhole box inscribed in its undistorted outline: the detector's box touches the
-        object's distorted outline once on each edge and holds the object, so its top edge, undistorted (a
-        curve), runs above the pinhole box's top edge but where it touches it: the top is the curve's
-        largest v, the bottom its smallest, and so on (a box-shaped outline to 0.1 px at k1 = -0.25)."""
-        dets = detections.detections
-        if not dets:
-            return detections
-        box = np.array([(d.cx, d.cy, d.w, d.h) for d in dets], float)
-        t = np.linspace(-0.5, 0.5, EDGE_SAMPLES)
-        n, m = len(dets), EDGE_SAMPLES
-        along_u = box[:, :1] + t * box[:, 2:3]  # (n, m): u along the top and bottom edges
-        along_v = box[:, 1:2] + t * box[:, 3:4]
-        top, bottom = box[:, 1:2] - box[:, 3:4] / 2, box[:, 1:2] + box[:, 3:4] / 2
-        left, right = box[:, :1] - box[:, 2:3] / 2, box[:, :1] + box[:, 2:3] / 2
-        edges = [(along_u, np.broadcast_to(top, (n, m))), (along_u, np.broadcast_to(bottom, (n, m))),
-                 (np.broadcast_to(left, (n, m)), along_v), (np.broadcast_to(right, (n, m)), along_v)]
-        points = np.concatenate([np.stack([u, v], -1).reshape(-1, 2) for u, v in edges])
-        uv = undistort_pixels(points, self.info).reshape(4, n, m, 2)
-        lo = np.column_stack([uv[2, :, :, 0].max(axis=1), uv[0, :, :, 1].max(axis=1)])
-        hi = np.column_stack([uv[3, :, :, 0].min(axis=1), uv[1, :, :, 1].min(axis=1)])
-        # an edge cut by the distorted image's border stays cut by the pinhole image's (the object goes on)
-        size = np.array([self.info.width - 1.0, self.info.height - 1.0])
-        lo = np.where(box[:, :2] - box[:, 2:] / 2 <= BORDER_PX, 0.0, np.clip(lo, 0.0, size))
-        hi = np.where(box[:, :2] + box[:, 2:] / 2 >= size - BORDER_PX, size, np.clip(hi, 0.0, size))
-        hi = np.maximum(hi, lo)  # a sliver of a box never turns inside out
-        out = tuple(replace(d, cx=float((a[0] + b[0]) / 2), cy=float((a[1] + b[1]) / 2), w=float(b[0] - a[0]),
-                            h=float(b[1] - a[1])) for d, a, b in zip(dets, lo, hi))
-        return replace(detections, detections=out)
+        """Each box as the pinhole box inscribed in its undistorted outline (`inscribed_boxes`)."""
+        size = (self.info.width - 1.0, self.info.height - 1.0)
+        return inscribed_boxes(detections, lambda uv: undistort_pixels(uv, self.info), size, size)
+
+
+def box_edges_mapped(box: np.ndarray, to_target: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """`EDGE_SAMPLES` points along each edge of boxes (n, 4: cx, cy, w, h) mapped by `to_target` (pixels
+    (k, 2) -> pixels (k, 2)): (4, n, EDGE_SAMPLES, 2) for the top, bottom, left and right edges."""
+    t = np.linspace(-0.5, 0.5, EDGE_SAMPLES)
+    n, m = len(box), EDGE_SAMPLES
+    along_u = box[:, :1] + t * box[:, 2:3]  # (n, m): u along the top and bottom edges
+    along_v = box[:, 1:2] + t * box[:, 3:4]
+    top, bottom = box[:, 1:2] - box[:, 3:4] / 2, box[:, 1:2] + box[:, 3:4] / 2
+    left, right = box[:, :1] - box[:, 2:3] / 2, box[:, :1] + box[:, 2:3] / 2
+    edges = [(along_u, np.broadcast_to(top, (n, m))), (along_u, np.broadcast_to(bottom, (n, m))),
+             (np.broadcast_to(left, (n, m)), along_v), (np.broadcast_to(right, (n, m)), along_v)]
+    points = np.concatenate([np.stack([u, v], -1).reshape(-1, 2) for u, v in edges])
+    return to_target(points).reshape(4, n, m, 2)
+
+
+def inscribed_boxes(detections: Detections, to_target: Callable[[np.ndarray], np.ndarray],
+                    size_in: tuple[float, float], size_out: tuple[float, float]) -> Detections:
+    """Each box as the box inscribed in its outline mapped by `to_target` (pixels (n, 2) -> pixels (n, 2)):
+    the detector's box touches the object's outline once on each edge and holds the object, so its top edge,
+    mapped (a curve), runs above the target box's top edge but where it touches it: the top is the curve's
+    largest v, the bottom its smallest, and so on (a box-shaped outline to 0.1 px through a k1 = -0.25 lens).
+    An edge within `BORDER_PX` of the source image's border (`size_in`: last column and row) stays at the
+    target's (`size_out`): the object goes on."""
+    dets = detections.detections
+    if not dets:
+        return detections
+    box = np.array([(d.cx, d.cy, d.w, d.h) for d in dets], float)
+    uv = box_edges_mapped(box, to_target)
+    lo = np.column_stack([uv[2, :, :, 0].max(axis=1), uv[0, :, :, 1].max(axis=1)])
+    hi = np.column_stack([uv[3, :, :, 0].min(axis=1), uv[1, :, :, 1].min(axis=1)])
+    src, dst = np.array(size_in), np.array(size_out)
+    lo = np.where(box[:, :2] - box[:, 2:] / 2 <= BORDER_PX, 0.0, np.clip(lo, 0.0, dst))
+    hi = np.where(box[:, :2] + box[:, 2:] / 2 >= src - BORDER_PX, dst, np.clip(hi, 0.0, dst))
+    return with_boxes(detections, lo, np.maximum(hi, lo))  # a sliver of a box never turns inside out
+
+
+def with_boxes(detections: Detections, lo: np.ndarray, hi: np.ndarray,
+               cut: np.ndarray | None = None) -> Detections:
+    """The detections with their boxes' corners (n, 2) replaced (and their sides' `cut` flags (n, 2))."""
+    out = tuple(replace(d, cx=float((a[0] + b[0]) / 2), cy=float((a[1] + b[1]) / 2), w=float(b[0] - a[0]),
+                        h=float(b[1] - a[1]), **({} if cut is None else {"cut": (bool(c[0]), bool(c[1]))}))
+                for d, a, b, c in zip(detections.detections, lo, hi,
+                                      cut if cut is not None else [None] * len(lo)))
+    return replace(detections, detections=out)
