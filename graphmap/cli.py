@@ -80,7 +80,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _input_notes(rep: dict) -> list[str]:
     """What the run did to inputs off the contract (report.json has the counts): odometry of another
-    frame, a distorted camera, class labels renamed or left as numeric ids."""
+    frame, a distorted or tilted camera, class labels renamed or left as numeric ids."""
     notes = []
     for child, offset in rep["odometry"].get("child_frames", {}).items():
         notes.append(f"odometry: child frame {child} moved onto base_link" if offset is not None else
@@ -92,6 +92,10 @@ def _input_notes(rep: dict) -> list[str]:
     elif camera.get("rectified_frames"):
         notes.append(f"camera: {camera['distortion_model']} distortion, {camera['rectified_frames']} frames "
                      "rectified")
+    if camera.get("levelled_frames"):
+        tilt = camera["tilt_deg"]
+        notes.append(f"camera: turned {abs(tilt):.1f} deg {'down' if tilt > 0 else 'up'} (or rolled), "
+                     f"{camera['levelled_frames']} frames seen as the level camera")
     labels = rep.get("semantic", {}).get("class_labels", {})
     renamed = sorted(labels.get("renamed", {}).items(), key=lambda kv: -kv[1])
     if renamed:

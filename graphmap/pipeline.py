@@ -33,6 +33,7 @@ from graphmap.occupancy import OccupancyParams, render_occupancy, scan_rays
 from graphmap.records import RECORD_KINDS, CameraInfo, Depth, Detections, Image, Odometry, Record, Scan, Transform
 from graphmap.semantic.mapper import SemanticMapper
 from graphmap.semantic.objects import objects_to_json
+from graphmap.semantic.level import Leveller, is_level
 from graphmap.semantic.rectify import SUPPORTED, Rectifier, is_distorted
 from graphmap.semantic.restored import RestoredObjects
 from graphmap.slam import Slam
@@ -184,6 +185,9 @@ class CameraStage:
         self.detector_s = 0.0
         self._rectifier: tuple[tuple, Rectifier | None] | None = None  # (intrinsics key, rectifier)
         self.rectified_frames = 0
+        self._leveller: tuple[tuple, Leveller] | None = None  # (intrinsics and mounting key, leveller)
+        self.levelled_frames = 0
+        self.tilt_deg: float | None = None  # the camera's optical axis below level (last frame), degrees
 
     def add_image(self, image: Image) -> None:
         if self.detector is None:
@@ -241,6 +245,12 @@ class CameraStage:
         if rectifier is not None:  # a distorted camera, seen as its pinhole from here on
             dets, depth, info = rectifier.detections(dets), rectifier.depth(depth), rectifier.pinhole
             self.rectified_frames += 1
+        self.tilt_deg = float(np.degrees(np.arcsin(np.clip(-t_base_optical[2, 2], -1.0, 1.0))))
+        if not is_level(t_base_optical):  # a camera turned down, seen as the level one from here on
+            leveller = self.leveller(info, t_base_optical)
+            dets, depth, info, t_base_optical = (leveller.detections(dets), leveller.depth(depth),
+                                                 leveller.level_info, leveller.t_base_level)
+            self.levelled_frames += 1
         self.mapper.add_frame(dets, depth, info, t_base_optical, base_pose, keyframe, keyframe_pose,
                               self.slam.latest_scan)
 
@@ -255,12 +265,20 @@ class CameraStage:
             self._rectifier = (key, Rectifier(info) if info.distortion_model in SUPPORTED else None)
         return self._rectifier[1]
 
+    def leveller(self, info: CameraInfo, t_base_optical: np.ndarray) -> Leveller:
+        """The level camera of these intrinsics and this mounting (built once per pair)."""
+        key = (info.width, info.height, *np.ravel(info.k), *np.round(np.ravel(t_base_optical[:3, :3]), 9))
+        if self._leveller is None or self._leveller[0] != key:
+            self._leveller = (key, Leveller(info, t_base_optical))
+        return self._leveller[1]
+
     def camera_summary(self) -> dict[str, Any]:
         """For report.json: the distortion model, whether frames were rectified, and how many."""
         info = self.info
         distorted = info is not None and is_distorted(info)
         return {"distortion_model": None if info is None else info.distortion_model,
                 "distorted": distorted, "rectified_frames": self.rectified_frames,
+                "tilt_deg": self.tilt_deg, "levelled_frames": self.levelled_frames,
                 "unsupported_model": distorted and info.distortion_model not in SUPPORTED}
 
     def reanchor_if_moved(self) -> None:

@@ -81,7 +81,9 @@ class CameraInfo:
 
 @dataclass(frozen=True, slots=True)
 class Detection:
-    """One 2D detection: box centre and size in pixels, class name, score in [0, 1]."""
+    """One 2D detection: box centre and size in pixels, class name, score in [0, 1]; `cut`: its left and
+    right sides lie on the border of the image it was detected in, where that is not this box's image's
+    border (a box moved onto the level camera's canvas: `semantic.level`)."""
 
     class_id: str
     score: float
@@ -89,6 +91,7 @@ class Detection:
     cy: float
     w: float
     h: float
+    cut: tuple[bool, bool] = (False, False)
 
 
 @dataclass(frozen=True, slots=True)

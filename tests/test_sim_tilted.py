@@ -3,6 +3,7 @@ whole simulated run with such a camera mapped by `graphmap run`."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -160,19 +161,22 @@ def _static_eval(run: Path, sim: Path) -> dict:
 
 def test_a_camera_turned_down_maps_the_objects_a_level_one_does(pitched_sim: Path, sim_dir: Path,
                                                                  sim_run: Path, tmp_path: Path):
-    """The shared sim's run again with the camera turned down 20 deg (the bag's TF says so): every object the
-    level camera's run found is found, none falsely, within the bar's 0.10 m (RMSE) and no duplicates."""
+    """The shared sim's run again with the camera turned down 20 deg (the bag's TF says so; the run sees it
+    as the level camera): every object the level camera's run found is found, none falsely, within 1 cm of
+    the level run's RMSE and no duplicates."""
     from graphmap.cli import main
 
     out = tmp_path / "run"
     assert main(["run", str(pitched_sim / "sample.mcap"), "--out", str(out), "--no-progress"]) == 0
     level, pitched = _static_eval(sim_run, sim_dir), _static_eval(out, pitched_sim)
+    camera = json.loads((out / "report.json").read_text())["semantic"]["camera"]
+    assert camera["tilt_deg"] == pytest.approx(20.0, abs=1e-6) and camera["levelled_frames"] > 100
     found = {m["true_id"] for m in pitched["matches"]}
     assert {m["true_id"] for m in level["matches"]} <= found
     overall = pitched["overall"]
-    assert overall["fp"] == 0 and overall["duplicates"] == 0
+    assert overall["fp"] == 0 and overall["duplicates"] == 0 and overall["f1"] >= 0.95
     assert overall["rmse_m"] <= 0.10
-    assert overall["rmse_m"] <= level["overall"]["rmse_m"] + 0.02
+    assert overall["rmse_m"] <= level["overall"]["rmse_m"] + 0.01  # seen as the level camera: 0.033 vs 0.034
 
 
 def test_a_box_cut_by_the_image_border_is_that_of_the_part_inside():

@@ -276,18 +276,20 @@ def surface_outline(depth_m: np.ndarray, box: tuple[float, float, float, float],
                     scale_uv: tuple[float, float], t_base_optical: np.ndarray, core: float,
                     near_quantile: float, band_m: float, image_width: int | None = None,
                     edge_px: float = 1.5, jump_m: float = 0.25,
-                    occluders: list[Outline] | None = None) -> Outline | None:
+                    occluders: list[Outline] | None = None,
+                    cut: tuple[bool, bool] = (False, False)) -> Outline | None:
     """The nearest-surface outline of a box (cx, cy, w, h in colour pixels) from the aligned depth image
     (sampled at `scale_uv` = depth px per colour px); None when the box holds no valid depth. With
     `image_width`, a box within `edge_px` of the left/right border is flagged truncated on that side (its
     core then reaches the border). `occluders`: outlines of other detections of the frame (larger
     overlapping boxes of other classes); when the surface run at the box centre is (mostly) one of them
     -- same columns, same depths -- the pixels at and in front of it are ignored and the object is looked
-    for behind (a chair behind a table)."""
+    for behind (a chair behind a table). `cut`: sides the border of the image the box was detected in cuts
+    (where that is not this depth image's border: `semantic.level`), truncated as at the border."""
     cx, cy, bw, bh = box
     su, sv = scale_uv
-    trunc_l = image_width is not None and cx - 0.5 * bw <= edge_px
-    trunc_r = image_width is not None and cx + 0.5 * bw >= image_width - 1 - edge_px
+    trunc_l = cut[0] or (image_width is not None and cx - 0.5 * bw <= edge_px)
+    trunc_r = cut[1] or (image_width is not None and cx + 0.5 * bw >= image_width - 1 - edge_px)
     half = 0.5 * core * bw
     v_top = cy - 0.5 * bh
     lo_u = cx - 0.5 * bw if trunc_l else cx - half

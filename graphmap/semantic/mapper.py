@@ -435,7 +435,7 @@ class SemanticMapper:
         cc, prior = self.cfg.centre, self.cfg.prior(d.class_id)
         return surface_outline(depth.depth_m, (d.cx, d.cy, d.w, d.h), k, scale_uv, t_base_optical, cc.box_core,
                                cc.near_quantile, float(np.hypot(prior.length, prior.width)) + cc.surface_band_m,
-                               width, EDGE_PX, occluders=occluders)
+                               width, EDGE_PX, occluders=occluders, cut=d.cut)
 
     def _lidar_outline(self, scan: tuple[Scan, np.ndarray] | None, seeds: np.ndarray,
                        laser_map: np.ndarray | None, base_pose: np.ndarray, outline: Outline,

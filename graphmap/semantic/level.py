@@ -1,0 +1,145 @@
+"""A camera turned down (or rolled) seen as the level camera at its optical centre, once, at the edge.
+
+The outline steps read a box's depth column by column, as a level camera's columns are vertical planes: a
+vertical edge is a column, a box side is the object's side at every row. A camera turned down sees vertical
+edges lean (they meet below the image), so at a side border the object leaves its box's upper rows, and a box
+side is the object's at one end only. Here such a camera is turned into the level camera with the same optical
+centre, focal lengths and heading (optical z the horizontal heading of the real one, y straight down): the
+aligned depth is resampled on the level camera's pixel grid (nearest neighbour, each depth converted to the
+level camera's optical depth), on a canvas that holds the whole real image, and each box becomes the level box
+inscribed in its outline there -- a side the real image's left or right border cuts reaches as far as that
+border does on the canvas and is flagged `cut` (the object goes on). The static transform to base_link is the
+level camera's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from graphmap.records import CameraInfo, Depth, Detections
+from graphmap.semantic.rectify import BORDER_PX, box_edges_mapped, with_boxes
+
+LEVEL_TOL = 1e-6  # |optical z's vertical component|, optical y's from straight down: level within this
+MAX_CANVAS = 4  # the level canvas at most this many times the real image's width and height
+_BORDER_SAMPLES = 64  # points per image edge mapped to size the canvas
+
+
+def is_level(t_base_optical: np.ndarray, tol: float = LEVEL_TOL) -> bool:
+    """Whether the camera's optical axis is horizontal and its image y axis points straight down."""
+    rot = np.asarray(t_base_optical, float)[:3, :3]
+    return abs(rot[2, 2]) <= tol and rot[2, 1] <= -1.0 + tol
+
+
+def level_rotation(t_base_optical: np.ndarray) -> np.ndarray:
+    """3x3 rotation of the level optical frame in base_link: z the horizontal heading of the optical axis, y
+    down, x = y cross z (right)."""
+    rot = np.asarray(t_base_optical, float)[:3, :3]
+    heading = np.array([rot[0, 2], rot[1, 2], 0.0])
+    if np.linalg.norm(heading) < 1e-6:
+        raise ValueError("the camera looks straight up or down: no level camera shares its heading")
+    z = heading / np.linalg.norm(heading)
+    y = np.array([0.0, 0.0, -1.0])
+    return np.column_stack([np.cross(y, z), y, z])
+
+
+class Leveller:
+    """Turns one tilted camera's boxes, aligned depth, intrinsics and mounting into the level camera's."""
+
+    def __init__(self, info: CameraInfo, t_base_optical: np.ndarray) -> None:
+        self.info = info
+        k = np.asarray(info.k, float)
+        self.k_inv = np.linalg.inv(k)
+        rot = np.asarray(t_base_optical, float)[:3, :3]
+        self.r_level_base = level_rotation(t_base_optical)
+        self.r_level_optical = self.r_level_base.T @ rot  # real optical coordinates -> level ones
+        self.t_base_level = np.array(t_base_optical, float, copy=True)
+        self.t_base_level[:3, :3] = self.r_level_base
+        fx, fy = k[0, 0], k[1, 1]
+        w, h = info.width, info.height
+        t = np.linspace(0.0, 1.0, _BORDER_SAMPLES)
+        edge = np.concatenate([np.column_stack([t * (w - 1), np.zeros_like(t)]),
+                               np.column_stack([t * (w - 1), np.full_like(t, h - 1.0)]),
+                               np.column_stack([np.zeros_like(t), t * (h - 1)]),
+                               np.column_stack([np.full_like(t, w - 1.0), t * (h - 1)])])
+        ray = self._level_rays(edge)
+        ahead = ray[:, 2] > 1e-3
+        xn, yn = ray[ahead, 0] / ray[ahead, 2], ray[ahead, 1] / ray[ahead, 2]
+        lo = np.array([max(fx * xn.min(), -MAX_CANVAS * w), max(fy * yn.min(), -MAX_CANVAS * h)])
+        hi = np.array([min(fx * xn.max(), MAX_CANVAS * w), min(fy * yn.max(), MAX_CANVAS * h)])
+        c = np.ceil(-lo)
+        size = np.ceil(hi + c).astype(int) + 1
+        self.level_k = np.array([[fx, 0.0, c[0]], [0.0, fy, c[1]], [0.0, 0.0, 1.0]])
+        self.level_info = replace(info, width=int(size[0]), height=int(size[1]), k=self.level_k,
+                                  d=np.zeros_like(np.asarray(info.d, float)))
+        self._depth_maps: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def _level_rays(self, uv: np.ndarray) -> np.ndarray:
+        """Real colour pixels (n, 2) -> their rays (n, 3) in the level optical frame (real optical z = 1)."""
+        uv = np.asarray(uv, float).reshape(-1, 2)
+        pix = np.column_stack([uv, np.ones(len(uv))])
+        return (pix @ self.k_inv.T) @ self.r_level_optical.T
+
+    def to_level(self, uv: np.ndarray) -> np.ndarray:
+        """Real colour pixels (n, 2) -> the level camera's pixels (n, 2) (NaN: behind it)."""
+        ray = self._level_rays(uv)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p = ray[:, :2] / ray[:, 2:3]
+        p = np.where(ray[:, 2:3] > 1e-6, p, np.nan)
+        return p * np.diag(self.level_k)[:2] + self.level_k[:2, 2]
+
+    def _maps_for(self, height: int, width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For an aligned depth image of this size: per level canvas pixel the real depth pixel it takes
+        (rows, columns), whether there is one, and the factor from its optical depth to the level one's."""
+        if (height, width) not in self._depth_maps:
+            info, lk = self.info, self.level_k
+            su, sv = width / info.width, height / info.height
+            uu, vv = np.meshgrid(np.arange(self.level_info.width, dtype=float),
+                                 np.arange(self.level_info.height, dtype=float))
+            level_ray = np.stack([(uu - lk[0, 2]) / lk[0, 0], (vv - lk[1, 2]) / lk[1, 1], np.ones_like(uu)],
+                                 -1)
+            real = level_ray @ self.r_level_optical  # = R^T r, row vectors
+            k = np.asarray(info.k, float)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                pix = real @ k.T
+                u, v = pix[..., 0] / pix[..., 2], pix[..., 1] / pix[..., 2]
+            col = np.round((u + 0.5) * su - 0.5)
+            row = np.round((v + 0.5) * sv - 0.5)
+            ok = (real[..., 2] > 1e-6) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
+            col, row = np.where(ok, col, 0).astype(np.intp), np.where(ok, row, 0).astype(np.intp)
+            # the sampled pixel's own ray (real optical depth 1), in the level frame: its depth there
+            centre = np.stack([(col + 0.5) / su - 0.5, (row + 0.5) / sv - 0.5, np.ones(col.shape)], -1)
+            factor = (centre @ self.k_inv.T) @ self.r_level_optical[2]
+            self._depth_maps[(height, width)] = (row, col, ok, factor)
+        return self._depth_maps[(height, width)]
+
+    def depth(self, depth: Depth) -> Depth:
+        """The depth image on the level camera's canvas (colour resolution; 0 where the real image does not
+        reach), as the level camera's optical depth."""
+        img = np.asarray(depth.depth_m, np.float32)
+        row, col, ok, factor = self._maps_for(*img.shape)
+        z = img[row, col]
+        level = np.where(ok & np.isfinite(z) & (z > 0), z * factor, 0.0).astype(np.float32)
+        return replace(depth, depth_m=level)
+
+    def detections(self, detections: Detections) -> Detections:
+        """Each box as the level box inscribed in its outline on the canvas (`rectify.inscribed_boxes`'
+        rule); a side the real image's left or right border cuts (within `BORDER_PX`) reaches as far as that
+        border does in the level view, and is flagged `cut` (the object goes on past it)."""
+        dets = detections.detections
+        if not dets:
+            return detections
+        box = np.array([(d.cx, d.cy, d.w, d.h) for d in dets], float)
+        uv = box_edges_mapped(box, self.to_level)
+        with np.errstate(invalid="ignore"):  # a point the level camera cannot see (NaN) bounds nothing
+            lo = np.column_stack([np.nanmax(uv[2, :, :, 0], axis=1), np.nanmax(uv[0, :, :, 1], axis=1)])
+            hi = np.column_stack([np.nanmin(uv[3, :, :, 0], axis=1), np.nanmin(uv[1, :, :, 1], axis=1)])
+            outer_l, outer_r = np.nanmin(uv[2, :, :, 0], axis=1), np.nanmax(uv[3, :, :, 0], axis=1)
+        cut_l = box[:, 0] - box[:, 2] / 2 <= BORDER_PX
+        cut_r = box[:, 0] + box[:, 2] / 2 >= self.info.width - 1.0 - BORDER_PX
+        lo[:, 0] = np.where(cut_l, outer_l, lo[:, 0])
+        hi[:, 0] = np.where(cut_r, outer_r, hi[:, 0])
+        size = np.array([self.level_info.width - 1.0, self.level_info.height - 1.0])
+        lo, hi = np.clip(lo, 0.0, size), np.clip(hi, 0.0, size)
+        return with_boxes(detections, lo, np.maximum(hi, lo), np.column_stack([cut_l, cut_r]))

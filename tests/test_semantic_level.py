@@ -1,0 +1,89 @@
+"""A camera turned down seen as the level camera at its optical centre: its rotation, depth and boxes, on
+views the simulator renders for the real (tilted) camera."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graphmap.geometry import quat_from_rpy, se3
+from graphmap.records import CameraInfo, Depth, Detection, Detections
+from graphmap.semantic.level import Leveller, is_level, level_rotation
+from graphmap.sim.views import camera_view
+
+from test_semantic_centre import BASE_Z, CAM, prism
+
+OPTICAL = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))  # camera_link -> optical (REP-103)
+INFO = CameraInfo("/ci", 0, "camera_color_optical_frame", CAM.width, CAM.height, CAM.k, np.zeros(5))
+
+
+def mounting(pitch_deg: float, yaw: float = 0.0, roll_deg: float = 0.0) -> np.ndarray:
+    rpy = (np.deg2rad(roll_deg), np.deg2rad(pitch_deg), yaw)
+    return se3(np.array([0.3, 0.0, 0.25]), quat_from_rpy(*rpy)) @ OPTICAL
+
+
+def test_the_level_camera_shares_the_heading_and_looks_level():
+    assert is_level(mounting(0.0, yaw=0.7)) and not is_level(mounting(20.0, yaw=0.7))
+    assert not is_level(mounting(0.0, roll_deg=3.0))
+    rot = level_rotation(mounting(25.0, yaw=0.7, roll_deg=4.0))
+    np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(rot[:, 1], [0.0, 0.0, -1.0])  # image y straight down
+    np.testing.assert_allclose(rot[:, 2], [np.cos(0.7), np.sin(0.7), 0.0], atol=1e-12)  # the heading, level
+    assert is_level(np.block([[rot, np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]]))
+
+
+def test_a_wall_ahead_is_at_one_level_depth_everywhere():
+    """Turned down 25 deg, a wall across the heading 3 m ahead has other optical depths row by row; seen as
+    the level camera it is at the same depth at every pixel (each depth sample is converted, not just
+    moved), and the canvas holds the whole real image."""
+    t_bo = mounting(25.0)
+    wall = np.array([[[3.3, -9.0], [3.3, 9.0]], [[-9.0, 9.0], [9.0, 9.0]]])
+    view = camera_view([], np.zeros(3), t_bo, CAM, None, walls=wall, base_height_m=BASE_Z)
+    leveller = Leveller(INFO, t_bo)
+    level = leveller.depth(Depth("/d", 0, "f", view.depth)).depth_m
+    assert level.max() <= 3.0 + 1e-4  # nothing beyond the wall; the floor in front is nearer
+    assert (np.abs(level - 3.0) < 1e-4).sum() > 5000  # float32 depth
+    column = view.depth[:, CAM.width // 2]  # the real camera's rows on the wall: 2.67 m at the top, 2.88 at
+    assert column[0] < 2.7 and column[60] > 2.85  # row 60, down the wall
+    assert leveller.level_info.width > CAM.width and leveller.level_info.height > CAM.height // 2
+    corners = leveller.to_level(np.array([[0.0, 0.0], [CAM.width - 1.0, CAM.height - 1.0]]))
+    size = (leveller.level_info.width, leveller.level_info.height)
+    assert ((corners >= -0.5) & (corners <= np.array(size) - 0.5)).all()
+
+
+@pytest.mark.parametrize("bearing", [0.25, 0.5])
+def test_a_leaning_box_becomes_the_level_box_of_the_object(bearing: float):
+    """A plant near the image's side, turned down 25 deg: its box in the real image is wider than the
+    object at any one row (its sides lean); the level box's sides are the plant's tangent bearings within
+    2 px, and a real box cut by the image border is flagged cut on that side and reaches past the object."""
+    t_bo = mounting(25.0)
+    d = 2.5
+    x, y = 0.3 + d * np.cos(bearing), d * np.sin(bearing)
+    plant = prism("potted plant", x, y, 0.0, "circle", 0.4, 0.4, 1.0)
+    view = camera_view([plant], np.zeros(3), t_bo, CAM, None, base_height_m=BASE_Z)
+    leveller = Leveller(INFO, t_bo)
+    det = Detection("potted plant", 0.9, *view.boxes[0])
+    (level,) = leveller.detections(Detections("/det", 0, "f", (det,))).detections
+    half = np.arcsin(0.2 / d)
+    k = leveller.level_k
+    cols = [k[0, 2] + k[0, 0] * np.tan(-(bearing + half)), k[0, 2] + k[0, 0] * np.tan(-(bearing - half))]
+    left, right = level.cx - level.w / 2, level.cx + level.w / 2
+    assert right == pytest.approx(cols[1], abs=2.0)  # the bottom circle bulges past the tangent's foot
+    if det.cx - det.w / 2 > 1.5:  # inside the real image: the level box is the object's
+        assert level.cut == (False, False)
+        assert left == pytest.approx(cols[0], abs=2.0)
+        assert det.w > level.w + 5  # the real box is wider than the object at any row: its sides lean
+    else:  # cut by the real image's left border: the object goes on past where that border is
+        assert level.cut == (True, False)
+        assert left < cols[0] - 3
+
+
+def test_a_box_cut_by_the_real_border_is_flagged_cut_on_the_canvas():
+    t_bo = mounting(30.0)
+    leveller = Leveller(INFO, t_bo)
+    det = Detection("couch", 0.9, 20.0, 150.0, 40.0, 60.0)  # its left side on the real image's border
+    (level,) = leveller.detections(Detections("/det", 0, "f", (det,))).detections
+    assert level.cut == (True, False)
+    border = leveller.to_level(np.array([[0.0, 120.0], [0.0, 180.0]]))  # that border on the canvas
+    assert level.cx - level.w / 2 == pytest.approx(border[:, 0].min(), abs=1e-6)
+    assert level.cx - level.w / 2 > 1.5  # not the canvas border: the canvas reaches past the real image
