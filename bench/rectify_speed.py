@@ -1,10 +1,14 @@
-"""Cost of seeing a distorted camera as its pinhole: one frame's depth image and boxes rectified.
+"""Cost of seeing a distorted camera as its pinhole, or a tilted one as the level camera: one frame's depth
+image and boxes remapped.
 
     .venv/bin/python bench/rectify_speed.py [--frames 200] [--boxes 20] [--width 640 --height 480]
+                                            [--tilt DEG]
 
 A plumb_bob camera (k1 = -0.25, the simulator's intrinsics' focal length and size by default): the
 `semantic.rectify.Rectifier`'s one-off map build, then per frame the nearest-neighbour resampling of a
-float32 depth image and the undistortion of `--boxes` detection boxes. Prints the medians [ms].
+float32 depth image and the undistortion of `--boxes` detection boxes. With `--tilt`, a pinhole camera turned
+down that many degrees through `semantic.level.Leveller` instead (maps built at the first depth image).
+Prints the medians [ms].
 """
 
 from __future__ import annotations
@@ -15,7 +19,9 @@ import time
 
 import numpy as np
 
+from graphmap.geometry import quat_from_rpy, se3
 from graphmap.records import CameraInfo, Depth, Detection, Detections
+from graphmap.semantic.level import Leveller
 from graphmap.semantic.rectify import Rectifier
 from graphmap.sim.camera import CameraModel
 
@@ -26,13 +32,20 @@ def main() -> None:
     ap.add_argument("--boxes", type=int, default=20)
     ap.add_argument("--width", type=int, default=CameraModel().width)
     ap.add_argument("--height", type=int, default=CameraModel().height)
+    ap.add_argument("--tilt", type=float, default=0.0, metavar="DEG", help="a pinhole camera turned down")
     args = ap.parse_args()
     w, h = args.width, args.height
     f = CameraModel().fx * w / CameraModel().width
     k = np.array([[f, 0.0, (w - 1) / 2], [0.0, f, (h - 1) / 2], [0.0, 0.0, 1.0]])
     info = CameraInfo("/camera_info", 0, "cam", w, h, k, np.array([-0.25, 0.08, 0.0005, -0.0005, 0.0]))
     t0 = time.perf_counter()
-    rect = Rectifier(info)
+    if args.tilt:
+        optical = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))
+        t_bo = se3(np.array([0.3, 0.0, 0.25]), quat_from_rpy(0.0, np.deg2rad(args.tilt), 0.0)) @ optical
+        rect = Leveller(CameraInfo("/camera_info", 0, "cam", w, h, k, np.zeros(5)), t_bo)
+        rect.depth(Depth("/depth", 0, "cam", np.ones((h, w), np.float32)))  # builds its maps
+    else:
+        rect = Rectifier(info)
     build_ms = 1e3 * (time.perf_counter() - t0)
     rng = np.random.default_rng(0)
     depth_ms, boxes_ms = [], []
@@ -49,7 +62,8 @@ def main() -> None:
         t2 = time.perf_counter()
         depth_ms.append(1e3 * (t1 - t0))
         boxes_ms.append(1e3 * (t2 - t1))
-    print(f"{w}x{h}, {args.boxes} boxes, {args.frames} frames: maps built once in {build_ms:.1f} ms; "
+    kind = f"turned down {args.tilt:g} deg, level canvas" if args.tilt else "plumb_bob"
+    print(f"{kind} {w}x{h}, {args.boxes} boxes, {args.frames} frames: maps built once in {build_ms:.1f} ms; "
           f"per frame depth {statistics.median(depth_ms):.2f} ms, boxes {statistics.median(boxes_ms):.2f} ms "
           "(medians)")
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import cv2
 import numpy as np
 
 from graphmap.records import CameraInfo, Depth, Detections
@@ -73,7 +74,7 @@ class Leveller:
         self.level_k = np.array([[fx, 0.0, c[0]], [0.0, fy, c[1]], [0.0, 0.0, 1.0]])
         self.level_info = replace(info, width=int(size[0]), height=int(size[1]), k=self.level_k,
                                   d=np.zeros_like(np.asarray(info.d, float)))
-        self._depth_maps: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._depth_maps: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def _level_rays(self, uv: np.ndarray) -> np.ndarray:
         """Real colour pixels (n, 2) -> their rays (n, 3) in the level optical frame (real optical z = 1)."""
@@ -89,9 +90,10 @@ class Leveller:
         p = np.where(ray[:, 2:3] > 1e-6, p, np.nan)
         return p * np.diag(self.level_k)[:2] + self.level_k[:2, 2]
 
-    def _maps_for(self, height: int, width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _maps_for(self, height: int, width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For an aligned depth image of this size: per level canvas pixel the real depth pixel it takes
-        (rows, columns), whether there is one, and the factor from its optical depth to the level one's."""
+        (columns, rows, whole numbers as float32 for `cv2.remap`; -1 where none) and the factor from its
+        optical depth to the level camera's."""
         if (height, width) not in self._depth_maps:
             info, lk = self.info, self.level_k
             su, sv = width / info.width, height / info.height
@@ -104,24 +106,25 @@ class Leveller:
             with np.errstate(divide="ignore", invalid="ignore"):
                 pix = real @ k.T
                 u, v = pix[..., 0] / pix[..., 2], pix[..., 1] / pix[..., 2]
-            col = np.round((u + 0.5) * su - 0.5)
-            row = np.round((v + 0.5) * sv - 0.5)
+                col = np.round((u + 0.5) * su - 0.5)
+                row = np.round((v + 0.5) * sv - 0.5)
             ok = (real[..., 2] > 1e-6) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
-            col, row = np.where(ok, col, 0).astype(np.intp), np.where(ok, row, 0).astype(np.intp)
+            col, row = np.where(ok, col, -1.0), np.where(ok, row, -1.0)
             # the sampled pixel's own ray (real optical depth 1), in the level frame: its depth there
             centre = np.stack([(col + 0.5) / su - 0.5, (row + 0.5) / sv - 0.5, np.ones(col.shape)], -1)
-            factor = (centre @ self.k_inv.T) @ self.r_level_optical[2]
-            self._depth_maps[(height, width)] = (row, col, ok, factor)
+            factor = np.where(ok, (centre @ self.k_inv.T) @ self.r_level_optical[2], 0.0)
+            self._depth_maps[(height, width)] = (col.astype(np.float32), row.astype(np.float32),
+                                                 factor.astype(np.float32))
         return self._depth_maps[(height, width)]
 
     def depth(self, depth: Depth) -> Depth:
         """The depth image on the level camera's canvas (colour resolution; 0 where the real image does not
         reach), as the level camera's optical depth."""
-        img = np.asarray(depth.depth_m, np.float32)
-        row, col, ok, factor = self._maps_for(*img.shape)
-        z = img[row, col]
-        level = np.where(ok & np.isfinite(z) & (z > 0), z * factor, 0.0).astype(np.float32)
-        return replace(depth, depth_m=level)
+        img = np.nan_to_num(np.asarray(depth.depth_m, np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+        col, row, factor = self._maps_for(*img.shape)
+        z = cv2.remap(img, col, row, interpolation=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                      borderValue=0.0)
+        return replace(depth, depth_m=np.where(z > 0, z * factor, 0.0).astype(np.float32))
 
     def detections(self, detections: Detections) -> Detections:
         """Each box as the level box inscribed in its outline on the canvas (`rectify.inscribed_boxes`'
