@@ -33,7 +33,7 @@ from graphmap.occupancy import OccupancyParams, render_occupancy, scan_rays
 from graphmap.records import RECORD_KINDS, CameraInfo, Depth, Detections, Image, Odometry, Record, Scan, Transform
 from graphmap.semantic.mapper import SemanticMapper
 from graphmap.semantic.objects import objects_to_json
-from graphmap.semantic.level import Leveller, is_level
+from graphmap.semantic.level import Leveller, needs_levelling
 from graphmap.semantic.rectify import SUPPORTED, Rectifier, is_distorted
 from graphmap.semantic.restored import RestoredObjects
 from graphmap.slam import Slam
@@ -246,8 +246,8 @@ class CameraStage:
             dets, depth, info = rectifier.detections(dets), rectifier.depth(depth), rectifier.pinhole
             self.rectified_frames += 1
         self.tilt_deg = float(np.degrees(np.arcsin(np.clip(-t_base_optical[2, 2], -1.0, 1.0))))
-        if not is_level(t_base_optical):  # a camera turned down, seen as the level one from here on
-            leveller = self.leveller(info, t_base_optical)
+        leveller = self.leveller(info, t_base_optical) if needs_levelling(t_base_optical) else None
+        if leveller is not None:  # a camera turned down, seen as the level one from here on
             dets, depth, info, t_base_optical = (leveller.detections(dets), leveller.depth(depth),
                                                  leveller.level_info, leveller.t_base_level)
             self.levelled_frames += 1

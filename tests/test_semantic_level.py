@@ -8,7 +8,7 @@ import pytest
 
 from graphmap.geometry import quat_from_rpy, se3
 from graphmap.records import CameraInfo, Depth, Detection, Detections
-from graphmap.semantic.level import Leveller, is_level, level_rotation
+from graphmap.semantic.level import Leveller, is_level, level_rotation, needs_levelling
 from graphmap.sim.views import camera_view
 
 from test_semantic_centre import BASE_Z, CAM, prism
@@ -87,3 +87,12 @@ def test_a_box_cut_by_the_real_border_is_flagged_cut_on_the_canvas():
     border = leveller.to_level(np.array([[0.0, 120.0], [0.0, 180.0]]))  # that border on the canvas
     assert level.cx - level.w / 2 == pytest.approx(border[:, 0].min(), abs=1e-6)
     assert level.cx - level.w / 2 > 1.5  # not the canvas border: the canvas reaches past the real image
+
+
+def test_a_camera_looking_straight_down_has_no_level_camera():
+    """Within 15 deg of straight down no level camera shares the view: such a camera is left as it is rather
+    than seen through a canvas of the floor at its feet; a level one needs nothing."""
+    with pytest.raises(ValueError, match="straight up or down"):
+        level_rotation(mounting(90.0))
+    pitches = (0.0, 20.0, 70.0, 80.0, -80.0)
+    assert [needs_levelling(mounting(p)) for p in pitches] == [False, True, True, False, False]
