@@ -96,3 +96,13 @@ def test_a_camera_looking_straight_down_has_no_level_camera():
         level_rotation(mounting(90.0))
     pitches = (0.0, 20.0, 70.0, 80.0, -80.0)
     assert [needs_levelling(mounting(p)) for p in pitches] == [False, True, True, False, False]
+
+
+def test_a_box_straight_below_the_level_camera_is_dropped():
+    """Turned down 70 deg, the image's bottom rows look behind the level camera (below its optical centre):
+    a box there is dropped, one higher up kept."""
+    leveller = Leveller(INFO, mounting(70.0))
+    low = Detection("chair", 0.9, 160.0, 230.0, 20.0, 15.0)
+    high = Detection("chair", 0.9, 160.0, 20.0, 20.0, 15.0)
+    out = leveller.detections(Detections("/det", 0, "f", (low, high))).detections
+    assert len(out) == 1 and np.isfinite([out[0].cx, out[0].cy, out[0].w, out[0].h]).all()

@@ -23,7 +23,7 @@ from graphmap.records import CameraInfo, Depth, Detections
 from graphmap.semantic.rectify import BORDER_PX, box_edges_mapped, with_boxes
 
 LEVEL_TOL = 1e-6  # |optical z's vertical component|, optical y's from straight down: level within this
-MAX_CANVAS = 4  # the level canvas at most this many times the real image's width and height
+MAX_CANVAS = 4  # the level canvas reaches at most this many image widths (heights) either side of its axis
 MAX_LEVELLED_TILT_DEG = 75.0  # a camera looking more steeply down or up is left as it is
 _BORDER_SAMPLES = 64  # points per image edge mapped to size the canvas
 
@@ -137,20 +137,25 @@ class Leveller:
     def detections(self, detections: Detections) -> Detections:
         """Each box as the level box inscribed in its outline on the canvas (`rectify.inscribed_boxes`'
         rule); a side the real image's left or right border cuts (within `BORDER_PX`) reaches as far as that
-        border does in the level view, and is flagged `cut` (the object goes on past it)."""
+        border does in the level view, and is flagged `cut` (the object goes on past it). A box the level
+        camera cannot see at all (straight below it, from a camera turned far down) is dropped."""
         dets = detections.detections
         if not dets:
             return detections
         box = np.array([(d.cx, d.cy, d.w, d.h) for d in dets], float)
         uv = box_edges_mapped(box, self.to_level)
-        with np.errstate(invalid="ignore"):  # a point the level camera cannot see (NaN) bounds nothing
-            lo = np.column_stack([np.nanmax(uv[2, :, :, 0], axis=1), np.nanmax(uv[0, :, :, 1], axis=1)])
-            hi = np.column_stack([np.nanmin(uv[3, :, :, 0], axis=1), np.nanmin(uv[1, :, :, 1], axis=1)])
-            outer_l, outer_r = np.nanmin(uv[2, :, :, 0], axis=1), np.nanmax(uv[3, :, :, 0], axis=1)
+        # a point the level camera cannot see (NaN) bounds nothing (fmax / fmin skip it)
+        lo = np.column_stack([np.fmax.reduce(uv[2, :, :, 0], axis=1), np.fmax.reduce(uv[0, :, :, 1], axis=1)])
+        hi = np.column_stack([np.fmin.reduce(uv[3, :, :, 0], axis=1), np.fmin.reduce(uv[1, :, :, 1], axis=1)])
+        outer_l, outer_r = np.fmin.reduce(uv[2, :, :, 0], axis=1), np.fmax.reduce(uv[3, :, :, 0], axis=1)
         cut_l = box[:, 0] - box[:, 2] / 2 <= BORDER_PX
         cut_r = box[:, 0] + box[:, 2] / 2 >= self.info.width - 1.0 - BORDER_PX
         lo[:, 0] = np.where(cut_l, outer_l, lo[:, 0])
         hi[:, 0] = np.where(cut_r, outer_r, hi[:, 0])
         size = np.array([self.level_info.width - 1.0, self.level_info.height - 1.0])
         lo, hi = np.clip(lo, 0.0, size), np.clip(hi, 0.0, size)
-        return with_boxes(detections, lo, np.maximum(hi, lo), np.column_stack([cut_l, cut_r]))
+        out = with_boxes(detections, lo, np.maximum(hi, lo), np.column_stack([cut_l, cut_r]))
+        seen = np.isfinite(lo).all(axis=1) & np.isfinite(hi).all(axis=1)  # not all behind the level camera
+        if seen.all():
+            return out
+        return replace(out, detections=tuple(d for d, ok in zip(out.detections, seen) if ok))
