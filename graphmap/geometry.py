@@ -56,6 +56,13 @@ def se3(translation: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     return t
 
 
+def is_level_camera(pose: np.ndarray, tol: float = 1e-6) -> bool:
+    """Whether a camera optical frame's pose (4x4 or 3x3, in a z-up frame: base_link, map) looks level: its
+    optical z axis horizontal and its image y axis straight down, within `tol`."""
+    rot = np.asarray(pose, float)[:3, :3]
+    return abs(rot[2, 2]) <= tol and rot[2, 1] <= -1.0 + tol
+
+
 def se2_compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a ⊕ b for poses (x, y, yaw); broadcasts over leading axes."""
     a, b = np.asarray(a, float), np.asarray(b, float)

@@ -32,6 +32,13 @@ def t_base_optical() -> np.ndarray:
     return se3(np.array(link.xyz), quat_from_rpy(*link.rpy)) @ se3(np.array(opt.xyz), quat_from_rpy(*opt.rpy))
 
 
+def tilted_mounting(pitch_deg: float, yaw: float = 0.0, roll_deg: float = 0.0) -> np.ndarray:
+    """base_link -> optical of a camera 0.30 m ahead, 0.25 m up, turned down `pitch_deg` (rolled, turned)."""
+    optical = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))  # camera_link -> optical (REP-103)
+    rpy = (np.deg2rad(roll_deg), np.deg2rad(pitch_deg), yaw)
+    return se3(np.array([0.3, 0.0, 0.25]), quat_from_rpy(*rpy)) @ optical
+
+
 def prism(cls: str, x: float, y: float, yaw: float, shape: str, length: float, width: float,
           height: float, oid: int = 0) -> WorldObject:
     radius = length / 2 if shape == "circle" else float(np.hypot(length, width) / 2)
@@ -648,8 +655,7 @@ def test_box_sides_give_the_object_s_bearings_when_the_camera_is_turned_down(bea
     side is the object's at the box's top or bottom row only. Its bearings there are the tangents' within
     6 mrad (1.5 cm at 2.5 m; the bottom circle's bulge below the tangents); at the box's middle rows they
     were 12-27 mrad wide."""
-    optical = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))
-    t_bo = se3(np.array([0.3, 0.0, 0.25]), quat_from_rpy(0.0, np.deg2rad(25.0), 0.0)) @ optical
+    t_bo = tilted_mounting(25.0)
     d = 2.5
     x, y = 0.3 + d * np.cos(bearing), d * np.sin(bearing)
     plant = prism("potted plant", x, y, 0.0, "circle", 0.4, 0.4, 1.0)

@@ -13,7 +13,7 @@ from graphmap.semantic.memory import sighting_speed
 from graphmap.semantic.objects import ConfirmedObject
 from graphmap.semantic.projection import planar_to_matrix
 
-from test_semantic_centre import CAM, t_base_optical
+from test_semantic_centre import CAM, t_base_optical, tilted_mounting
 
 NS = 1_000_000_000
 
@@ -50,11 +50,8 @@ def test_a_camera_turned_down_past_the_horizon_looks_lower_on_the_object():
     """Turned down 35 deg (the image's top row 8 deg below level), the camera's height is above the image: an
     object 1.3 m ahead is looked at lower on its axis, where the camera sees it; 3 m ahead the image shows it
     only below base_link's height (the floor's is not known): not expected. Turned down 60 deg, neither."""
-    from graphmap.geometry import quat_from_rpy, se3
-
-    optical = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))
     for pitch_deg, near_in_view in ((35.0, True), (60.0, False)):
-        t_bo = se3(np.array([0.3, 0.0, 0.25]), quat_from_rpy(0.0, np.deg2rad(pitch_deg), 0.0)) @ optical
+        t_bo = tilted_mounting(pitch_deg)
         assert visible([(1.6, 0.0), (3.3, 0.0)], 6.0, t_bo=t_bo).tolist() == [near_in_view, False]
         assert visible([(1.6, 0.0)], 0.5, t_bo=t_bo).tolist() == [False]  # occluded
 

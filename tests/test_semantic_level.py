@@ -6,20 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from graphmap.geometry import quat_from_rpy, se3
 from graphmap.records import CameraInfo, Depth, Detection, Detections
-from graphmap.semantic.level import Leveller, is_level, level_rotation, needs_levelling
+from graphmap.geometry import is_level_camera as is_level
+from graphmap.semantic.level import Leveller, level_rotation, needs_levelling
 from graphmap.sim.views import camera_view
 
-from test_semantic_centre import BASE_Z, CAM, prism
+from test_semantic_centre import BASE_Z, CAM, prism, tilted_mounting
 
-OPTICAL = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))  # camera_link -> optical (REP-103)
 INFO = CameraInfo("/ci", 0, "camera_color_optical_frame", CAM.width, CAM.height, CAM.k, np.zeros(5))
-
-
-def mounting(pitch_deg: float, yaw: float = 0.0, roll_deg: float = 0.0) -> np.ndarray:
-    rpy = (np.deg2rad(roll_deg), np.deg2rad(pitch_deg), yaw)
-    return se3(np.array([0.3, 0.0, 0.25]), quat_from_rpy(*rpy)) @ OPTICAL
+mounting = tilted_mounting
 
 
 def test_the_level_camera_shares_the_heading_and_looks_level():

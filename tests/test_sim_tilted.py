@@ -11,25 +11,23 @@ import pytest
 
 from graphmap.config import load_config
 from graphmap.errors import GraphmapError
-from graphmap.geometry import quat_from_rpy, se3
+from graphmap.geometry import is_level_camera as is_level
+from graphmap.geometry import quat_from_rpy
 from graphmap.sim import Simulation, default_world
 from graphmap.sim.camera import LABEL_CEILING, LABEL_FLOOR, LABEL_WALL, CameraModel, render
 from graphmap.sim.office import office_world
 from graphmap.sim.sensors import BASE_HEIGHT_M, mounting_from_config, tilt_camera
 from graphmap.sim.tilted import pixel_rays, render_tilted
 from graphmap.sim.views import FAR_ROOM as FAR_WALLS
-from graphmap.sim.views import base_to_map, is_level, render_view
+from graphmap.sim.views import base_to_map, render_view
 from graphmap.sim.world import World, point_segment_distance
 
-from test_semantic_centre import prism
+from test_semantic_centre import prism, tilted_mounting
 
 CAM = CameraModel()
-OPTICAL = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))  # camera_link -> optical (REP-103)
-
-
 def base_to_optical(pitch: float, roll: float = 0.0) -> np.ndarray:
-    """The default mounting (0.30 m ahead of base_link, 0.25 m up) turned down by `pitch` and rolled."""
-    return se3(np.array([0.30, 0.0, 0.25]), quat_from_rpy(roll, pitch, 0.0)) @ OPTICAL
+    """The default mounting (0.30 m ahead of base_link, 0.25 m up) turned down by `pitch` and rolled [rad]."""
+    return tilted_mounting(np.rad2deg(pitch), roll_deg=np.rad2deg(roll))
 
 
 def poses_on_route(world: World, n: int, seed: int) -> list[np.ndarray]:
@@ -103,7 +101,7 @@ def test_tilted_view_of_a_wall_ahead():
     """A wall 1.2 m ahead of a camera 0.55 m up, turned down 20 deg: the image centre's optical depth is
     1.2 / cos 20 deg; the rows down to where the ray meets the wall's foot show the wall, below the floor."""
     world = World("wall", np.array([[[1.5, -9.0], [1.5, 9.0]]]), (), np.zeros((2, 2)))
-    t = se3(np.array([0.3, 0.0, 0.55]), quat_from_rpy(0.0, np.deg2rad(20.0), 0.0)) @ OPTICAL
+    t = base_to_map(np.zeros(3), 0.30) @ tilted_mounting(20.0)  # the optical centre 0.55 m up, at x = 0.3
     r = render_tilted(world, t, 0.0, CAM)
     cu, cv = int(CAM.k[0, 2]), int(CAM.k[1, 2])  # half a pixel off the axis
     assert r.depth[cv, cu] == pytest.approx(1.2 / np.cos(np.deg2rad(20.0)), abs=0.005)

@@ -19,26 +19,20 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
+from graphmap.geometry import is_level_camera
 from graphmap.records import CameraInfo, Depth, Detections
 from graphmap.semantic.rectify import BORDER_PX, box_edges_mapped, with_boxes
 
-LEVEL_TOL = 1e-6  # |optical z's vertical component|, optical y's from straight down: level within this
 MAX_CANVAS = 4  # the level canvas reaches at most this many image widths (heights) either side of its axis
 MAX_LEVELLED_TILT_DEG = 75.0  # a camera looking more steeply down or up is left as it is
 _BORDER_SAMPLES = 64  # points per image edge mapped to size the canvas
-
-
-def is_level(t_base_optical: np.ndarray, tol: float = LEVEL_TOL) -> bool:
-    """Whether the camera's optical axis is horizontal and its image y axis points straight down."""
-    rot = np.asarray(t_base_optical, float)[:3, :3]
-    return abs(rot[2, 2]) <= tol and rot[2, 1] <= -1.0 + tol
 
 
 def needs_levelling(t_base_optical: np.ndarray) -> bool:
     """Whether a camera is seen as its level camera: tilted, but not within 90 - `MAX_LEVELLED_TILT_DEG` deg
     of straight down or up (no level camera shares such a view: it is left as it is)."""
     steep = abs(float(np.asarray(t_base_optical, float)[2, 2])) > np.sin(np.deg2rad(MAX_LEVELLED_TILT_DEG))
-    return not is_level(t_base_optical) and not steep
+    return not is_level_camera(t_base_optical) and not steep
 
 
 def level_rotation(t_base_optical: np.ndarray) -> np.ndarray:

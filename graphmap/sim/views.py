@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from graphmap.geometry import is_level_camera
 from graphmap.sim.camera import CameraModel, Render, render
 from graphmap.sim.detector import image_box, object_outline, project, visible_box
 from graphmap.sim.sensors import BASE_HEIGHT_M
@@ -36,14 +37,9 @@ def base_to_map(base_pose: np.ndarray, base_height_m: float = BASE_HEIGHT_M) -> 
     return t
 
 
-def is_level(t_map_optical: np.ndarray, tol: float = 1e-9) -> bool:
-    """Whether a camera's optical axis is horizontal and its image y axis points straight down."""
-    return abs(float(t_map_optical[2, 2])) <= tol and float(t_map_optical[2, 1]) <= -1.0 + tol
-
-
 def render_view(world: World, t_map_optical: np.ndarray, t_s: float, cam: CameraModel) -> Render:
     """Render from the 4x4 optical-frame pose: per image column for a level camera, else per pixel."""
-    if is_level(t_map_optical):
+    if is_level_camera(t_map_optical):
         heading = np.arctan2(t_map_optical[1, 2], t_map_optical[0, 2])
         cam_pose = np.array([t_map_optical[0, 3], t_map_optical[1, 3], heading])
         return render(world, cam_pose, float(t_map_optical[2, 3]), t_s, cam)
