@@ -32,9 +32,9 @@ def circle_spans(origin: np.ndarray, directions: np.ndarray, circles: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Entry and exit distances (R, C) of unit 2D rays through circles (C, 3) as cx, cy, r; inf where the
     ray misses or starts inside."""
-    oc = origin[None, None, :] - circles[None, :, :2]
-    b = np.einsum("rk,rck->rc", directions, np.broadcast_to(oc, (len(directions), *oc.shape[1:])))
-    c = np.sum(oc * oc, axis=-1) - circles[None, :, 2] ** 2
+    oc = origin[None, :] - circles[:, :2]  # (C, 2)
+    b = directions @ oc.T  # (R, C)
+    c = (np.sum(oc * oc, axis=-1) - circles[:, 2] ** 2)[None, :]
     disc = b * b - c
     root = np.sqrt(np.maximum(disc, 0.0))
     near, far = -b - root, -b + root
@@ -42,7 +42,7 @@ def circle_spans(origin: np.ndarray, directions: np.ndarray, circles: np.ndarray
     return np.where(ok, near, np.inf), np.where(ok, far, np.inf)
 
 
-def _bearing_spans(origin: np.ndarray, points: np.ndarray) -> np.ndarray:
+def _bearings(origin: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Bearings [rad] of points (..., 2) seen from `origin`."""
     d = points - origin
     return np.arctan2(d[..., 1], d[..., 0])
@@ -64,8 +64,8 @@ def _wedge(directions: np.ndarray) -> tuple[float, float]:
 
 def _segments_in_wedge(origin: np.ndarray, segments: np.ndarray, wedge: tuple[float, float]) -> np.ndarray:
     """Mask of segments (S, 2, 2) some part of which lies in the wedge of bearings seen from `origin`."""
-    a = _bearing_spans(origin, segments[:, 0, :])
-    b = _bearing_spans(origin, segments[:, 1, :])
+    a = _bearings(origin, segments[:, 0, :])
+    b = _bearings(origin, segments[:, 1, :])
     sweep = np.angle(np.exp(1j * (b - a)))  # a segment not through the origin subtends less than pi
     return _in_wedge(a + sweep / 2, np.abs(sweep) / 2, *wedge)
 
@@ -84,7 +84,7 @@ def _object_spans(origin: np.ndarray, directions: np.ndarray, world: World, t_s:
     dist = np.hypot(*(circles[:, :2] - origin).T)
     half = np.where(dist > circles[:, 2], np.arcsin(np.minimum(circles[:, 2] / np.maximum(dist, 1e-12), 1.0)),
                     np.pi)
-    circle_in = _in_wedge(_bearing_spans(origin, circles[:, :2]), half, *wedge)
+    circle_in = _in_wedge(_bearings(origin, circles[:, :2]), half, *wedge)
     circle_in &= dist - circles[:, 2] <= reach
     owners = np.concatenate([boxes[box_in], circle_owner[circle_in]])
     r = len(directions)
@@ -130,7 +130,7 @@ def render_tilted(world: World, t_map_optical: np.ndarray, t_s: float, cam: Came
             wi, wall_z = np.zeros(len(dz[sl]), dtype=np.int64), np.full(len(dz[sl]), np.inf)
         d = np.minimum(wall_z, np.minimum(floor_z[sl], ceil_z[sl]))
         lab = np.where(floor_z[sl] <= d, LABEL_FLOOR, np.where(ceil_z[sl] <= d, LABEL_CEILING, LABEL_WALL))
-        reach = float(np.max(np.minimum(wall_z, np.minimum(floor_z[sl], ceil_z[sl])) * horizontal[sl]))
+        reach = float(np.max(d * horizontal[sl]))  # the farthest any ray gets before a wall or the floor
         owners, t_in, t_out = _object_spans(origin, dirs[sl], world, t_s, wedge, reach)
         for col, j in enumerate(owners):
             z_in = t_in[:, col] / horizontal[sl]  # optical depth at the footprint's entry
