@@ -25,6 +25,10 @@ from graphmap.semantic.rectify import BORDER_PX, box_edges_mapped, with_boxes
 
 MAX_CANVAS = 4  # the level canvas reaches at most this many image widths (heights) either side of its axis
 MAX_LEVELLED_TILT_DEG = 75.0  # a camera looking more steeply down or up is left as it is
+# a detector's box edges are off by a few per cent of the box: a side this close to the real image's left or
+# right border (times the box width, plus BORDER_PX) may be cut by it. Taken as the object's own, the side's
+# inner end on the level canvas would cut deep into the object where the view's lean is large (near the sides)
+BOX_ERROR = 0.1
 _BORDER_SAMPLES = 64  # points per image edge mapped to size the canvas
 
 
@@ -130,8 +134,9 @@ class Leveller:
 
     def detections(self, detections: Detections) -> Detections:
         """Each box as the level box inscribed in its outline on the canvas (`rectify.inscribed_boxes`'
-        rule); a side the real image's left or right border cuts (within `BORDER_PX`) reaches as far as that
-        border does in the level view, and is flagged `cut` (the object goes on past it). A box the level
+        rule); a side the real image's left or right border cuts (within `BORDER_PX` and `BOX_ERROR` of the
+        box width) reaches as far as that border does in the level view, and is flagged `cut` (the object
+        goes on past it). A box the level
         camera cannot see at all (straight below it, from a camera turned far down) is dropped."""
         dets = detections.detections
         if not dets:
@@ -142,8 +147,9 @@ class Leveller:
         lo = np.column_stack([np.fmax.reduce(uv[2, :, :, 0], axis=1), np.fmax.reduce(uv[0, :, :, 1], axis=1)])
         hi = np.column_stack([np.fmin.reduce(uv[3, :, :, 0], axis=1), np.fmin.reduce(uv[1, :, :, 1], axis=1)])
         outer_l, outer_r = np.fmin.reduce(uv[2, :, :, 0], axis=1), np.fmax.reduce(uv[3, :, :, 0], axis=1)
-        cut_l = box[:, 0] - box[:, 2] / 2 <= BORDER_PX
-        cut_r = box[:, 0] + box[:, 2] / 2 >= self.info.width - 1.0 - BORDER_PX
+        margin = BORDER_PX + BOX_ERROR * box[:, 2]  # within the box's own error of the border: may go on
+        cut_l = box[:, 0] - box[:, 2] / 2 <= margin
+        cut_r = box[:, 0] + box[:, 2] / 2 >= self.info.width - 1.0 - margin
         lo[:, 0] = np.where(cut_l, outer_l, lo[:, 0])
         hi[:, 0] = np.where(cut_r, outer_r, hi[:, 0])
         size = np.array([self.level_info.width - 1.0, self.level_info.height - 1.0])
