@@ -101,3 +101,14 @@ def test_a_box_straight_below_the_level_camera_is_dropped():
     high = Detection("chair", 0.9, 160.0, 20.0, 20.0, 15.0)
     out = leveller.detections(Detections("/det", 0, "f", (low, high))).detections
     assert len(out) == 1 and np.isfinite([out[0].cx, out[0].cy, out[0].w, out[0].h]).all()
+
+
+def test_a_box_side_within_its_own_error_of_the_border_is_cut():
+    """A detector's box edge is off by a few per cent of the box: 3 px from the real border, a 40 px box
+    (margin 1.5 + 4 px) is taken as cut there; 8 px from it, it is the object's own side."""
+    leveller = Leveller(INFO, mounting(20.0))
+    near = Detection("chair", 0.9, 3.0 + 20.0, 120.0, 40.0, 80.0)
+    far = Detection("chair", 0.9, 8.0 + 20.0, 120.0, 40.0, 80.0)
+    right = Detection("chair", 0.9, CAM.width - 1.0 - 3.0 - 20.0, 120.0, 40.0, 80.0)
+    out = leveller.detections(Detections("/det", 0, "f", (near, far, right))).detections
+    assert [d.cut for d in out] == [(True, False), (False, False), (False, True)]
