@@ -12,6 +12,7 @@ from graphmap.errors import GraphmapError
 from graphmap.sim import Simulation, default_world, simulate, twin_rooms_world
 from graphmap.sim.office import corridor_loop_world, office_world
 from graphmap.sim.camera import render
+from graphmap.sim.views import render_view
 from graphmap.sim.raycast import cast
 from graphmap.sim.sensors import sensor_pose
 from graphmap.sim.trajectory import build_trajectory
@@ -312,8 +313,7 @@ def test_depth_at_object_centre_matches_true_distance(sim, frames):
 
 def test_render_labels_match_detection_visibility(sim):
     stamp = int(sim.camera_stamps[50])
-    cam_pose = sensor_pose(sim.true_pose(stamp), sim.mounting.camera_in_base)
-    r = render(sim.world, cam_pose, sim.mounting.camera_z, (stamp - sim.params.t0_ns) / NS, sim.params.camera)
+    r = render_view(sim.world, sim.map_to_optical(stamp), (stamp - sim.params.t0_ns) / NS, sim.params.camera)
     for j, n in r.visible_px.items():
         assert n == int((r.labels == j).sum()) and n <= r.full_px[j]
 

@@ -117,8 +117,8 @@ class Leveller:
             ok = (real[..., 2] > 1e-6) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
             col, row = np.where(ok, col, -1.0), np.where(ok, row, -1.0)
             # the sampled pixel's own ray (real optical depth 1), in the level frame: its depth there
-            centre = np.stack([(col + 0.5) / su - 0.5, (row + 0.5) / sv - 0.5, np.ones(col.shape)], -1)
-            factor = np.where(ok, (centre @ self.k_inv.T) @ self.r_level_optical[2], 0.0)
+            centre = np.stack([(col + 0.5) / su - 0.5, (row + 0.5) / sv - 0.5], -1)
+            factor = np.where(ok, self._level_rays(centre)[:, 2].reshape(col.shape), 0.0)
             self._depth_maps[(height, width)] = (col.astype(np.float32), row.astype(np.float32),
                                                  factor.astype(np.float32))
         return self._depth_maps[(height, width)]
@@ -136,8 +136,8 @@ class Leveller:
         """Each box as the level box inscribed in its outline on the canvas (`rectify.inscribed_boxes`'
         rule); a side the real image's left or right border cuts (within `BORDER_PX` and `BOX_ERROR` of the
         box width) reaches as far as that border does in the level view, and is flagged `cut` (the object
-        goes on past it). A box the level
-        camera cannot see at all (straight below it, from a camera turned far down) is dropped."""
+        goes on past it). A box the level camera cannot see at all (straight below it, from a camera turned
+        far down) is dropped."""
         dets = detections.detections
         if not dets:
             return detections

@@ -32,10 +32,6 @@ class Mounting:
         t = self.base_to_optical
         return np.array([t[0, 3], t[1, 3], np.arctan2(t[1, 2], t[0, 2])])
 
-    @property
-    def camera_z(self) -> float:
-        return BASE_HEIGHT_M + float(self.base_to_optical[2, 3])
-
 
 def _find(config: Config, parent: str, child: str) -> StaticTransform:
     for ext in config.extrinsics:
