@@ -21,7 +21,7 @@ import numpy as np
 
 from graphmap.geometry import is_level_camera
 from graphmap.records import CameraInfo, Depth, Detections
-from graphmap.semantic.rectify import BORDER_PX, box_edges_mapped, with_boxes
+from graphmap.semantic.rectify import BORDER_PX, box_edges_mapped, inner_bounds, with_boxes
 
 MAX_CANVAS = 4  # the level canvas reaches at most this many image widths (heights) either side of its axis
 MAX_LEVELLED_TILT_DEG = 75.0  # a camera looking more steeply down or up is left as it is
@@ -143,9 +143,7 @@ class Leveller:
             return detections
         box = np.array([(d.cx, d.cy, d.w, d.h) for d in dets], float)
         uv = box_edges_mapped(box, self.to_level)
-        # a point the level camera cannot see (NaN) bounds nothing (fmax / fmin skip it)
-        lo = np.column_stack([np.fmax.reduce(uv[2, :, :, 0], axis=1), np.fmax.reduce(uv[0, :, :, 1], axis=1)])
-        hi = np.column_stack([np.fmin.reduce(uv[3, :, :, 0], axis=1), np.fmin.reduce(uv[1, :, :, 1], axis=1)])
+        lo, hi = inner_bounds(uv)  # points the level camera cannot see (NaN) bound nothing
         outer_l, outer_r = np.fmin.reduce(uv[2, :, :, 0], axis=1), np.fmax.reduce(uv[3, :, :, 0], axis=1)
         margin = BORDER_PX + BOX_ERROR * box[:, 2]  # within the box's own error of the border: may go on
         cut_l = box[:, 0] - box[:, 2] / 2 <= margin

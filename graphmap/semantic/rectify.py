@@ -97,6 +97,15 @@ def box_edges_mapped(box: np.ndarray, to_target: Callable[[np.ndarray], np.ndarr
     return to_target(points).reshape(4, n, m, 2)
 
 
+def inner_bounds(uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Corners (n, 2) of the boxes inscribed in mapped box edges (`box_edges_mapped`): the left edge's
+    largest u, the top's largest v, the right's smallest u, the bottom's smallest v; a point the map cannot
+    place (NaN) bounds nothing."""
+    lo = np.column_stack([np.fmax.reduce(uv[2, :, :, 0], axis=1), np.fmax.reduce(uv[0, :, :, 1], axis=1)])
+    hi = np.column_stack([np.fmin.reduce(uv[3, :, :, 0], axis=1), np.fmin.reduce(uv[1, :, :, 1], axis=1)])
+    return lo, hi
+
+
 def inscribed_boxes(detections: Detections, to_target: Callable[[np.ndarray], np.ndarray],
                     size_in: tuple[float, float], size_out: tuple[float, float]) -> Detections:
     """Each box as the box inscribed in its outline mapped by `to_target` (pixels (n, 2) -> pixels (n, 2)):
@@ -109,9 +118,7 @@ def inscribed_boxes(detections: Detections, to_target: Callable[[np.ndarray], np
     if not dets:
         return detections
     box = np.array([(d.cx, d.cy, d.w, d.h) for d in dets], float)
-    uv = box_edges_mapped(box, to_target)
-    lo = np.column_stack([uv[2, :, :, 0].max(axis=1), uv[0, :, :, 1].max(axis=1)])
-    hi = np.column_stack([uv[3, :, :, 0].min(axis=1), uv[1, :, :, 1].min(axis=1)])
+    lo, hi = inner_bounds(box_edges_mapped(box, to_target))
     src, dst = np.array(size_in), np.array(size_out)
     lo = np.where(box[:, :2] - box[:, 2:] / 2 <= BORDER_PX, 0.0, np.clip(lo, 0.0, dst))
     hi = np.where(box[:, :2] + box[:, 2:] / 2 >= src - BORDER_PX, dst, np.clip(hi, 0.0, dst))
