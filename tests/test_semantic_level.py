@@ -112,3 +112,70 @@ def test_a_box_side_within_its_own_error_of_the_border_is_cut():
     right = Detection("chair", 0.9, CAM.width - 1.0 - 3.0 - 20.0, 120.0, 40.0, 80.0)
     out = leveller.detections(Detections("/det", 0, "f", (near, far, right))).detections
     assert [d.cut for d in out] == [(True, False), (False, False), (False, True)]
+
+
+def _reference_level_depth(leveller: Leveller, real: np.ndarray) -> np.ndarray:
+    """The level canvas' depth pixel by pixel: the nearest real depth pixel of each canvas pixel's ray, times
+    the level depth of that pixel's own ray (real optical depth 1)."""
+    info, lk = leveller.info, leveller.level_k
+    height, width = real.shape
+    su, sv = width / info.width, height / info.height
+    out = np.zeros((leveller.level_info.height, leveller.level_info.width), np.float32)
+    k = np.asarray(info.k, float)
+    for v in range(out.shape[0]):
+        for u in range(out.shape[1]):
+            ray = leveller.r_level_optical.T @ np.array([(u - lk[0, 2]) / lk[0, 0], (v - lk[1, 2]) / lk[1, 1], 1.0])
+            if ray[2] <= 1e-6:
+                continue
+            pix = k @ (ray / ray[2])
+            col, row = np.round((pix[0] + 0.5) * su - 0.5), np.round((pix[1] + 0.5) * sv - 0.5)
+            if not (0 <= col < width and 0 <= row < height) or not real[int(row), int(col)] > 0:
+                continue
+            centre = np.array([(col + 0.5) / su - 0.5, (row + 0.5) / sv - 0.5, 1.0])
+            factor = (leveller.r_level_optical @ (np.linalg.inv(k) @ centre))[2]
+            if np.isfinite(real[int(row), int(col)]) and factor > 0:
+                out[v, u] = real[int(row), int(col)] * factor
+    return out
+
+
+@pytest.mark.parametrize("pitch_deg, roll_deg, shape", [(3.0, -2.0, (60, 80)), (35.0, 0.0, (45, 80)),
+                                                        (-20.0, 5.0, (30, 40))])
+def test_the_level_depth_is_each_canvas_pixel_s_nearest_real_depth_converted(pitch_deg, roll_deg, shape):
+    """On a small camera, against a pixel-by-pixel reference: a depth image of another resolution than the
+    colour one, with holes (0), NaN and inf (no return: 0 on the canvas)."""
+    k = np.array([[70.0, 0.0, 39.2], [0.0, 71.0, 30.4], [0.0, 0.0, 1.0]])
+    info = CameraInfo("/ci", 0, "f", 80, 60, k, np.zeros(5))
+    leveller = Leveller(info, mounting(pitch_deg, yaw=0.3, roll_deg=roll_deg))
+    rng = np.random.default_rng(int(pitch_deg + 100))
+    real = rng.uniform(0.3, 6.0, shape).astype(np.float32)
+    real[rng.random(shape) < 0.1] = 0.0
+    real[rng.random(shape) < 0.03] = np.nan
+    real[rng.random(shape) < 0.03] = np.inf
+    level = leveller.depth(Depth("/d", 0, "f", real)).depth_m
+    assert level.dtype == np.float32 and np.isfinite(level).all()
+    expected = _reference_level_depth(leveller, real)
+    assert level.shape == expected.shape and (expected > 0).mean() > 0.5
+    np.testing.assert_allclose(level, expected, rtol=1e-6, atol=0.0)
+
+
+def test_canvas_rays_behind_the_real_camera_take_no_depth():
+    """A canvas reaching behind the real camera (widened here: a real one is the level box of the image's own
+    rays) meets the real image plane at the antipodes of its rays, whose pixels look behind the level camera:
+    those canvas pixels stay 0."""
+    from dataclasses import replace
+
+    k = np.array([[30.0, 0.0, 39.3], [0.0, 30.0, 29.6], [0.0, 0.0, 1.0]])  # no rounding ties
+    info = CameraInfo("/ci", 0, "f", 80, 60, k, np.zeros(5))
+    leveller = Leveller(info, mounting(60.0))
+    wide = 4 * leveller.level_info.height
+    leveller.level_k = leveller.level_k + np.array([[0.0, 0.0, 0.0], [0.0, 0.0, wide], [0.0, 0.0, 0.0]])
+    leveller.level_info = replace(leveller.level_info, height=leveller.level_info.height + 2 * wide,
+                                  k=leveller.level_k)
+    real = np.random.default_rng(3).uniform(0.5, 5.0, (60, 80)).astype(np.float32)
+    level = leveller.depth(Depth("/d", 0, "f", real)).depth_m
+    h = leveller._canvas_to_depth(60, 80)
+    behind = h[2, 1] * np.arange(level.shape[0])[:, None] + h[2, 0] * np.arange(level.shape[1]) + h[2, 2] <= 0
+    assert behind.any() and not level[behind].any()
+    expected = _reference_level_depth(leveller, real)  # the same but for a few near-ties of the rounding
+    assert (expected > 0).sum() > 10 * real.size
+    assert (np.abs(level - expected) > 1e-5 * expected).mean() < 1e-4

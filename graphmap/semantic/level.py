@@ -80,7 +80,6 @@ class Leveller:
         self.level_k = np.array([[fx, 0.0, c[0]], [0.0, fy, c[1]], [0.0, 0.0, 1.0]])
         self.level_info = replace(info, width=int(size[0]), height=int(size[1]), k=self.level_k,
                                   d=np.zeros_like(np.asarray(info.d, float)))
-        self._depth_maps: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def _level_rays(self, uv: np.ndarray) -> np.ndarray:
         """Real colour pixels (n, 2) -> their rays (n, 3) in the level optical frame (real optical z = 1)."""
@@ -96,41 +95,39 @@ class Leveller:
         p = np.where(ray[:, 2:3] > 1e-6, p, np.nan)
         return p * np.diag(self.level_k)[:2] + self.level_k[:2, 2]
 
-    def _maps_for(self, height: int, width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """For an aligned depth image of this size: per level canvas pixel the real depth pixel it takes
-        (columns, rows, whole numbers as float32 for `cv2.remap`; -1 where none) and the factor from its
-        optical depth to the level camera's."""
-        if (height, width) not in self._depth_maps:
-            info, lk = self.info, self.level_k
-            su, sv = width / info.width, height / info.height
-            uu, vv = np.meshgrid(np.arange(self.level_info.width, dtype=float),
-                                 np.arange(self.level_info.height, dtype=float))
-            level_ray = np.stack([(uu - lk[0, 2]) / lk[0, 0], (vv - lk[1, 2]) / lk[1, 1], np.ones_like(uu)],
-                                 -1)
-            real = level_ray @ self.r_level_optical  # = R^T r, row vectors
-            k = np.asarray(info.k, float)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                pix = real @ k.T
-                u, v = pix[..., 0] / pix[..., 2], pix[..., 1] / pix[..., 2]
-                col = np.round((u + 0.5) * su - 0.5)
-                row = np.round((v + 0.5) * sv - 0.5)
-            ok = (real[..., 2] > 1e-6) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
-            col, row = np.where(ok, col, -1.0), np.where(ok, row, -1.0)
-            # the sampled pixel's own ray (real optical depth 1), in the level frame: its depth there
-            centre = np.stack([(col + 0.5) / su - 0.5, (row + 0.5) / sv - 0.5], -1)
-            factor = np.where(ok, self._level_rays(centre)[:, 2].reshape(col.shape), 0.0)
-            self._depth_maps[(height, width)] = (col.astype(np.float32), row.astype(np.float32),
-                                                 factor.astype(np.float32))
-        return self._depth_maps[(height, width)]
+    def _canvas_to_depth(self, height: int, width: int) -> np.ndarray:
+        """3x3 homography from level canvas pixels to the pixels of an aligned depth image of this size (a
+        pure rotation about the optical centre: K_depth R^T K_level^-1)."""
+        su, sv = width / self.info.width, height / self.info.height
+        colour_to_depth = np.array([[su, 0.0, 0.5 * su - 0.5], [0.0, sv, 0.5 * sv - 0.5], [0.0, 0.0, 1.0]])
+        k = np.asarray(self.info.k, float)
+        return colour_to_depth @ k @ self.r_level_optical.T @ np.linalg.inv(self.level_k)
 
     def depth(self, depth: Depth) -> Depth:
         """The depth image on the level camera's canvas (colour resolution; 0 where the real image does not
-        reach), as the level camera's optical depth."""
-        img = np.nan_to_num(np.asarray(depth.depth_m, np.float32), nan=0.0, posinf=0.0, neginf=0.0)
-        col, row, factor = self._maps_for(*img.shape)
-        z = cv2.remap(img, col, row, interpolation=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                      borderValue=0.0)
-        return replace(depth, depth_m=np.where(z > 0, z * factor, 0.0).astype(np.float32))
+        reach), as the level camera's optical depth: each canvas pixel takes the nearest real depth pixel,
+        times the level depth of that pixel's ray (real optical depth 1)."""
+        img = np.asarray(depth.depth_m, np.float32)
+        height, width = img.shape
+        su, sv = width / self.info.width, height / self.info.height
+        # level depth per unit real depth, linear in the depth pixel (c, r): the ray's level z
+        r3 = self.r_level_optical[2] @ self.k_inv
+        fu, fv = r3[0] / su, r3[1] / sv
+        f0 = r3[2] + r3[0] * (0.5 / su - 0.5) + r3[1] * (0.5 / sv - 0.5)
+        factor = (np.arange(height, dtype=np.float32)[:, None] * np.float32(fv)
+                  + (np.arange(width, dtype=np.float32) * np.float32(fu) + np.float32(f0)))
+        h = self._canvas_to_depth(height, width)
+        size = (self.level_info.width, self.level_info.height)
+        # no return (0, NaN, inf), or a ray behind the level camera (factor <= 0): 0. A canvas ray behind the
+        # real camera meets the real image plane at its antipode's pixel, whose ray is behind the level
+        # camera: it too samples 0
+        src = img * factor
+        cv2.patchNaNs(src, 0.0)
+        cv2.threshold(src, 0.0, 0.0, cv2.THRESH_TOZERO, dst=src)
+        cv2.threshold(src, float(np.finfo(np.float32).max), 0.0, cv2.THRESH_TOZERO_INV, dst=src)
+        z = cv2.warpPerspective(src, h, size, flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                                borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+        return replace(depth, depth_m=z)
 
     def detections(self, detections: Detections) -> Detections:
         """Each box as the level box inscribed in its outline on the canvas (`rectify.inscribed_boxes`'
