@@ -141,6 +141,9 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
                               # farther apart than the class prior's length are two objects: a confirmed
                               # object takes only the nearer; the other feeds a candidate never merged into it
                               # (lone sightings beyond that length wait aside until a frame shows both)
+  body_attitude: true         # the camera turned by base_link's roll and pitch from the odometry at the image
+                              # stamp (a VIO's odom frame is gravity-aligned; a walking body sways); false: the
+                              # static transform alone
   revisit:                    # promotion over several visits (graphmap): hits of earlier visits count
     enabled: null             # null = by mode
     min_hits_per_visit: 5     # a candidate with this many hits is kept for keep_s (else candidate_expiry_s)

@@ -221,6 +221,9 @@ class Semantic(_Section):
     confusion_ratio: float = Field(ge=0)  # class vote; 0 = off (paper)
     footprint_merge: bool  # a candidate within its class prior's width of a same-class object is that object
     distinct_in_frame: bool  # same-class detections of a frame farther apart than the prior's length: two
+    # the camera turned by the body's roll and pitch from the odometry (a VIO's odom frame is gravity-
+    # aligned); false: by the static transform alone
+    body_attitude: bool = True
 
     def cutoff(self, class_id: str) -> float:
         """Confidence cutoff of one class (its override, else the global cutoff)."""

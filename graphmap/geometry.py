@@ -36,6 +36,30 @@ def yaw_from_quat(q: np.ndarray) -> float:
     return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
 
 
+def rpy_from_matrix(rot: np.ndarray) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) of a 3x3 rotation, the inverse of `quat_from_rpy`'s Rz(yaw) Ry(pitch) Rx(roll)."""
+    r = np.asarray(rot, float)
+    pitch = float(np.arcsin(np.clip(-r[2, 0], -1.0, 1.0)))
+    return float(np.arctan2(r[2, 1], r[2, 2])), pitch, float(np.arctan2(r[1, 0], r[0, 0]))
+
+
+def roll_pitch_from_quat(q: np.ndarray) -> tuple[float, float]:
+    """(roll, pitch) of a quaternion (x, y, z, w) in `quat_from_rpy`'s convention; (0, 0) for a quaternion
+    of zero length (no orientation given)."""
+    q = np.asarray(q, float)
+    if not np.linalg.norm(q) > 1e-9:
+        return 0.0, 0.0
+    roll, pitch, _ = rpy_from_matrix(quat_to_matrix(q))
+    return roll, pitch
+
+
+def tilt_matrix(roll: float, pitch: float) -> np.ndarray:
+    """4x4 rotation Ry(pitch) Rx(roll): a body frame in the gravity-aligned frame of the same heading."""
+    t = np.eye(4)
+    t[:3, :3] = quat_to_matrix(quat_from_rpy(roll, pitch, 0.0))
+    return t
+
+
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """3x3 rotation matrix of a quaternion (x, y, z, w); normalises first."""
     x, y, z, w = np.asarray(q, dtype=float) / np.linalg.norm(q)

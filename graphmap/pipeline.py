@@ -21,7 +21,8 @@ import yaml
 from graphmap import __version__
 from graphmap.config import Config
 from graphmap.errors import InputError
-from graphmap.geometry import se2_compose, se2_compose_jacobian, se2_inverse
+from graphmap.geometry import (quat_from_rpy, quat_to_matrix, rpy_from_matrix, se2_compose, se2_compose_jacobian,
+                               se2_inverse, tilt_matrix)
 from graphmap.graph import PoseGraph
 from graphmap.io.atomic import atomic_write_json, atomic_write_text
 from graphmap.io.g2o import Edge as G2oEdge
@@ -66,11 +67,13 @@ class OdometryIntegrator:
     stamps: list[int] = field(default_factory=list)
     poses: list[tuple[float, float, float]] = field(default_factory=list)
     covariances: list[np.ndarray | None] = field(default_factory=list)
+    attitudes: list[tuple[float, float]] = field(default_factory=list)  # (roll, pitch) of base_link
 
     def add(self, odom: Odometry) -> None:
         self.stamps.append(odom.stamp_ns)
         self.poses.append((odom.x, odom.y, odom.yaw))
         self.covariances.append(odom.covariance)
+        self.attitudes.append((odom.roll, odom.pitch))
 
     def covers(self, stamp_ns: int) -> bool:
         return bool(self.stamps) and self.stamps[-1] >= stamp_ns
@@ -85,6 +88,19 @@ class OdometryIntegrator:
         nearest = lo if abs(stamp_ns - self.stamps[lo]) <= abs(self.stamps[hi] - stamp_ns) else hi
         return pose, self.covariances[nearest]
 
+    def attitude_at(self, stamp_ns: int) -> tuple[float, float]:
+        """The base's (roll, pitch) at a stamp, interpolated linearly between the two messages around it
+        (clamped at the ends)."""
+        n = len(self.stamps)
+        if n == 0:
+            return 0.0, 0.0
+        hi = min(max(bisect.bisect_right(self.stamps, stamp_ns), 1), n - 1) if n > 1 else 0
+        lo = max(hi - 1, 0)
+        span = self.stamps[hi] - self.stamps[lo]
+        f = min(max((stamp_ns - self.stamps[lo]) / span, 0.0), 1.0) if span > 0 else 0.0
+        (r0, p0), (r1, p1) = self.attitudes[lo], self.attitudes[hi]
+        return r0 + f * (r1 - r0), p0 + f * (p1 - p0)
+
     def trajectory(self) -> Trajectory:
         return Trajectory(np.array(self.stamps, dtype=np.int64), np.array(self.poses, dtype=float).reshape(-1, 3))
 
@@ -92,15 +108,15 @@ class OdometryIntegrator:
 class BaseOdometry:
     """The odometry of base_link from the source's: a stream whose child frame is another body frame (a
     T265's `camera_pose_frame`) is moved onto base_link through the transform between them, P_base =
-    P_child * T_child_base, so its motions are the base's (a turn swings a sensor mounted ahead of the base
-    on an arc). Decided per child frame at its first message: without a transform then (a bag's
-    `base_footprint`, or a frame no TF names), the child is taken for base_link; `summary` says which. The
-    message's pose covariance moves with it (first order: a yaw uncertainty swings the base about the
-    sensor)."""
+    P_child * T_child_base (in 3D, so a sensor mounted pitched gives the base's heading and attitude), so
+    its motions are the base's (a turn swings a sensor mounted ahead of the base on an arc). Decided per
+    child frame at its first message: without a transform then (a bag's `base_footprint`, or a frame no TF
+    names), the child is taken for base_link; `summary` says which. The message's pose covariance moves with
+    it (first order, in the plane: a yaw uncertainty swings the base about the sensor)."""
 
     def __init__(self, tf: TfBuffer, base_link: str) -> None:
         self.tf, self.base_link = tf, base_link
-        self._offsets: dict[str, np.ndarray | None] = {}  # child -> pose of base_link in the child frame
+        self._offsets: dict[str, np.ndarray | None] = {}  # child -> 4x4 pose of base_link in the child frame
 
     def convert(self, odom: Odometry) -> Odometry:
         child = odom.child_frame_id
@@ -108,26 +124,26 @@ class BaseOdometry:
             return odom
         if child not in self._offsets:
             try:
-                base_child = planar_pose(self.tf.lookup(self.base_link, child, odom.stamp_ns))
-                self._offsets[child] = se2_inverse(base_child)
+                self._offsets[child] = np.linalg.inv(self.tf.lookup(self.base_link, child, odom.stamp_ns))
             except TfLookupError:
                 self._offsets[child] = None
-        offset = self._offsets[child]
-        if offset is None:
+        child_base = self._offsets[child]
+        if child_base is None:
             return odom
-        pose = np.array([odom.x, odom.y, odom.yaw])
-        x, y, yaw = se2_compose(pose, offset)
+        r_child = quat_to_matrix(quat_from_rpy(odom.roll, odom.pitch, odom.yaw))
+        roll, pitch, yaw = rpy_from_matrix(r_child @ child_base[:3, :3])
+        x, y = np.array([odom.x, odom.y]) + (r_child @ child_base[:3, 3])[:2]
         cov = odom.covariance
         if cov is not None:
-            jac = se2_compose_jacobian(pose, offset)
+            jac = se2_compose_jacobian(np.array([odom.x, odom.y, odom.yaw]), planar_pose(child_base))
             cov = jac @ np.asarray(cov, float) @ jac.T
-        return replace(odom, child_frame_id=self.base_link, x=float(x), y=float(y), yaw=float(yaw),
-                       covariance=cov)
+        return replace(odom, child_frame_id=self.base_link, x=float(x), y=float(y), yaw=yaw, roll=roll,
+                       pitch=pitch, covariance=cov)
 
     def summary(self) -> dict[str, Any]:
-        """For report.json: each child frame other than base_link and the base's pose in it (None: taken
-        for base_link, no transform)."""
-        return {child: None if off is None else [float(v) for v in off]
+        """For report.json: each child frame other than base_link and the base's planar pose in it (None:
+        taken for base_link, no transform)."""
+        return {child: None if off is None else [float(v) for v in planar_pose(off)]
                 for child, off in self._offsets.items()}
 
 
@@ -136,6 +152,9 @@ def planar_pose(matrix: np.ndarray) -> np.ndarray:
     return np.array([matrix[0, 3], matrix[1, 3], np.arctan2(matrix[1, 0], matrix[0, 0])])
 
 
+# a body rolled or pitched further than this (from the odometry) is taken for an odom frame that is not
+# gravity-aligned: a legged robot on a floor does not lean 30 deg
+MAX_BODY_TILT_RAD = float(np.deg2rad(30.0))
 STATE_FILE = "slam_state.npz"
 OBJECTS_FILE = "objects.json"
 
@@ -188,6 +207,9 @@ class CameraStage:
         self._leveller: tuple[tuple, Leveller] | None = None  # (intrinsics and mounting key, leveller)
         self.levelled_frames = 0
         self.tilt_deg: float | None = None  # the camera's optical axis below level (last frame), degrees
+        self.attitude_frames = 0  # frames whose camera was turned by the body's roll and pitch
+        self.attitude_ignored_frames = 0  # ... whose attitude was beyond MAX_BODY_TILT_RAD, not used
+        self.max_body_tilt_rad = 0.0
 
     def add_image(self, image: Image) -> None:
         if self.detector is None:
@@ -241,6 +263,7 @@ class CameraStage:
         except TfLookupError:
             return self.skip(topic, f"no transform {self.config.frames.base_link} <- {frame}")
         base_pose, keyframe, keyframe_pose = located
+        t_base_optical = self._with_body_attitude(t_base_optical, dets.stamp_ns)
         info, rectifier = self.info, self.rectifier()
         if rectifier is not None:  # a distorted camera, seen as its pinhole from here on
             dets, depth, info = rectifier.detections(dets), rectifier.depth(depth), rectifier.pinhole
@@ -253,6 +276,24 @@ class CameraStage:
             self.levelled_frames += 1
         self.mapper.add_frame(dets, depth, info, t_base_optical, base_pose, keyframe, keyframe_pose,
                               self.slam.latest_scan)
+
+    def _with_body_attitude(self, t_base_optical: np.ndarray, stamp_ns: int) -> np.ndarray:
+        """The camera in the gravity-aligned frame of base_link's heading at its origin: the static transform
+        turned by the base's roll and pitch from the odometry at the image stamp (`semantic.body_attitude`; a
+        VIO's odom frame is gravity-aligned). An attitude beyond `MAX_BODY_TILT_RAD` is taken for an odom
+        frame that is not, and not used (counted)."""
+        if not self.config.semantic.body_attitude:
+            return t_base_optical
+        roll, pitch = self.odometry.attitude_at(stamp_ns)
+        if roll == 0.0 and pitch == 0.0:
+            return t_base_optical
+        tilt = max(abs(roll), abs(pitch))
+        if not tilt <= MAX_BODY_TILT_RAD:
+            self.attitude_ignored_frames += 1
+            return t_base_optical
+        self.attitude_frames += 1
+        self.max_body_tilt_rad = max(self.max_body_tilt_rad, tilt)
+        return tilt_matrix(roll, pitch) @ t_base_optical
 
     def rectifier(self) -> Rectifier | None:
         """The current intrinsics' rectifier (built once per set of intrinsics); None for a pinhole camera or
@@ -279,6 +320,10 @@ class CameraStage:
         return {"distortion_model": None if info is None else info.distortion_model,
                 "distorted": distorted, "rectified_frames": self.rectified_frames,
                 "tilt_deg": self.tilt_deg, "levelled_frames": self.levelled_frames,
+                "body_attitude": {"enabled": self.config.semantic.body_attitude, "frames": self.attitude_frames,
+                                  "max_tilt_deg": float(np.degrees(self.max_body_tilt_rad)),
+                                  "ignored_frames": self.attitude_ignored_frames,
+                                  "limit_deg": float(np.degrees(MAX_BODY_TILT_RAD))},
                 "unsupported_model": distorted and info.distortion_model not in SUPPORTED}
 
     def reanchor_if_moved(self) -> None:

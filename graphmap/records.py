@@ -43,6 +43,8 @@ class Odometry:
     y: float
     yaw: float
     covariance: np.ndarray | None = None  # 3x3 over (x, y, yaw); None when the message has none
+    roll: float = 0.0  # the child frame's attitude in frame_id (a VIO's odom frame is gravity-aligned)
+    pitch: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

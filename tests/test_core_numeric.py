@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from graphmap.errors import InputError
-from graphmap.geometry import (quat_from_rpy, quat_to_matrix, se2_between, se2_compose, se2_compose_jacobian,
-                               yaw_from_quat)
+from graphmap.geometry import (quat_from_rpy, quat_to_matrix, roll_pitch_from_quat, rpy_from_matrix, se2_between,
+                               se2_compose, se2_compose_jacobian, tilt_matrix, yaw_from_quat)
 from graphmap.io.tum import format_stamp, parse_stamp, read_tum, write_tum
 from graphmap.stats import rate_stats
 from graphmap.trajectory import interpolate_poses
@@ -39,6 +39,10 @@ def test_quaternion_rpy_matches_rotation_matrices():
     rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
     np.testing.assert_allclose(quat_to_matrix(quat_from_rpy(r, p, y)), rz @ ry @ rx, atol=1e-12)
     assert yaw_from_quat(quat_from_rpy(0, 0, y)) == pytest.approx(y)
+    assert rpy_from_matrix(rz @ ry @ rx) == pytest.approx((r, p, y), abs=1e-12)
+    assert roll_pitch_from_quat(quat_from_rpy(r, p, y)) == pytest.approx((r, p), abs=1e-12)
+    assert roll_pitch_from_quat(np.zeros(4)) == (0.0, 0.0)  # no orientation given
+    np.testing.assert_allclose(tilt_matrix(r, p)[:3, :3], ry @ rx, atol=1e-12)
 
 
 def test_interpolation_takes_the_short_way_round_in_yaw():

@@ -43,7 +43,8 @@ def sample_records() -> list[Record]:
         f32 = lambda v: float(np.float32(v))  # noqa: E731 - LaserScan angles/limits are float32
         recs.append(Scan(T.scan, t, "laser", f32(-math.pi / 2), f32(math.pi / 89), f32(0.1), 30.0, ranges))
         cov = None if i == 0 else np.array([[0.1, 0.01, 0.0], [0.01, 0.2, 0.002], [0.0, 0.002, 0.05]]) * i
-        recs.append(Odometry(T.odom, t + 1, "odom", "base_link", 0.1 * i, -0.2 * i, 0.3 * i - 1.0, cov))
+        recs.append(Odometry(T.odom, t + 1, "odom", "base_link", 0.1 * i, -0.2 * i, 0.3 * i - 1.0, cov,
+                             roll=0.02 * i, pitch=-0.03 * i))  # a walking body's attitude
         recs.append(Transform(T.tf, t + 2, "odom", "base_link", np.array([0.1 * i, -0.2 * i, 0.0]), quat_from_yaw(0.3 * i)))
     recs += [
         Image(T.color_image, 1250 * MS, "camera_color_optical_frame", rng.integers(0, 256, (6, 8, 3), dtype=np.uint8)),

@@ -5,6 +5,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 from graphmap.cli import main
 from graphmap.config import load_config
 from graphmap.geometry import se2_compose
@@ -65,3 +66,41 @@ def test_odometry_of_a_sensor_frame_is_the_base_s_through_the_static_transform(s
     assert "child frame camera_pose_frame taken for base_link" in capsys.readouterr().out
     assert report["child_frames"] == {"camera_pose_frame": None}
     assert np.abs(taken[:, :2] - base[:, :2]).max() > 0.2
+
+
+def test_a_pitched_sensor_s_odometry_gives_the_base_s_heading_and_attitude():
+    """A T265 mounted turned down 20 deg and to the side: its 6-DoF odometry (gravity-aligned odom frame) of a
+    body that rolls and pitches is moved onto base_link in 3D: the base's x, y, yaw, roll and pitch (a planar
+    composition would swing the heading with the sensor's pitch when the body rolls)."""
+    from graphmap.geometry import quat_from_rpy, quat_to_matrix, rpy_from_matrix, se3, tilt_matrix
+    from graphmap.pipeline import BaseOdometry
+    from graphmap.tf_buffer import TfBuffer
+
+    tf = TfBuffer()
+    tf.add_static("base_link", "camera_pose_frame", [0.3, -0.05, 0.2], [0.0, np.deg2rad(20.0), 0.4])
+    convert = BaseOdometry(tf, "base_link")
+    base_child = se3(np.array([0.3, -0.05, 0.2]), quat_from_rpy(0.0, np.deg2rad(20.0), 0.4))
+    for x, y, yaw, roll, pitch in [(1.0, 2.0, 0.5, 0.04, -0.03), (-3.0, 0.5, -2.8, -0.05, 0.06)]:
+        odom_base = se3(np.array([x, y, 0.3]), quat_from_rpy(roll, pitch, yaw))
+        odom_child = odom_base @ base_child
+        r, p, w = rpy_from_matrix(odom_child[:3, :3])
+        got = convert.convert(Odometry("/odom", 1, "odom", "camera_pose_frame", float(odom_child[0, 3]),
+                                       float(odom_child[1, 3]), w, None, r, p))
+        assert got.child_frame_id == "base_link"
+        np.testing.assert_allclose([got.x, got.y, got.yaw, got.roll, got.pitch], [x, y, yaw, roll, pitch],
+                                   atol=1e-9)
+        np.testing.assert_allclose(tilt_matrix(got.roll, got.pitch)[:3, :3],
+                                   quat_to_matrix(quat_from_rpy(0.0, 0.0, -yaw)) @ odom_base[:3, :3], atol=1e-9)
+
+
+def test_the_body_attitude_is_interpolated_at_the_image_stamp():
+    from graphmap.pipeline import OdometryIntegrator
+
+    odometry = OdometryIntegrator()
+    assert odometry.attitude_at(5) == (0.0, 0.0)
+    for stamp, roll, pitch in [(100, 0.01, -0.02), (200, 0.03, 0.02), (400, -0.01, 0.0)]:
+        odometry.add(Odometry("/odom", stamp, "odom", "base_link", 0.0, 0.0, 0.0, None, roll, pitch))
+    assert odometry.attitude_at(150) == pytest.approx((0.02, 0.0))
+    assert odometry.attitude_at(300) == pytest.approx((0.01, 0.01))
+    assert odometry.attitude_at(50) == pytest.approx((0.01, -0.02))  # clamped at the ends
+    assert odometry.attitude_at(900) == pytest.approx((-0.01, 0.0))

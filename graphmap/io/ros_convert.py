@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from graphmap.geometry import quat_from_yaw, yaw_from_quat
+from graphmap.geometry import quat_from_rpy, roll_pitch_from_quat, yaw_from_quat
 from graphmap.records import (
     CameraInfo,
     Depth,
@@ -85,6 +85,8 @@ def covariance_xy_yaw(cov36: Any) -> np.ndarray | None:
 def odometry_from_msg(msg: Any, topic: str) -> Odometry:
     """nav_msgs/Odometry -> planar Odometry (x, y, yaw and the (x, y, yaw) covariance block)."""
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    quat = np.array([q.x, q.y, q.z, q.w], dtype=float)
+    roll, pitch = roll_pitch_from_quat(quat)
     return Odometry(
         topic=topic,
         stamp_ns=stamp_ns(msg.header),
@@ -92,8 +94,10 @@ def odometry_from_msg(msg: Any, topic: str) -> Odometry:
         child_frame_id=msg.child_frame_id,
         x=float(p.x),
         y=float(p.y),
-        yaw=yaw_from_quat(np.array([q.x, q.y, q.z, q.w], dtype=float)),
+        yaw=yaw_from_quat(quat),
         covariance=covariance_xy_yaw(msg.pose.covariance),
+        roll=roll,
+        pitch=pitch,
     )
 
 
@@ -260,7 +264,7 @@ def odometry_to_msg(ts: Any, r: Odometry) -> Any:
     if r.covariance is not None:
         cov[np.ix_(POSE_XY_YAW, POSE_XY_YAW)] = np.asarray(r.covariance, dtype=float).reshape(3, 3)
     pwc = _t(ts, "geometry_msgs/msg/PoseWithCovariance")(
-        pose=_pose(ts, (r.x, r.y, 0.0), quat_from_yaw(r.yaw)), covariance=cov.reshape(36)
+        pose=_pose(ts, (r.x, r.y, 0.0), quat_from_rpy(r.roll, r.pitch, r.yaw)), covariance=cov.reshape(36)
     )
     v3 = _t(ts, "geometry_msgs/msg/Vector3")
     twist = _t(ts, "geometry_msgs/msg/Twist")(linear=v3(x=0.0, y=0.0, z=0.0), angular=v3(x=0.0, y=0.0, z=0.0))
