@@ -2,7 +2,8 @@
 
     .venv/bin/python bench/semantic_sim.py [--seeds 1 2 3] [--duration 240] [--world default]
                                            [--lidar 360] [--boxes amodal] [--out /tmp/semantic_sim] [--jobs 2]
-                                           [--reuse] [--true-sizes] [--camera-pitch DEG]
+                                           [--reuse] [--true-sizes] [--camera-pitch DEG] [--body-sway DEG]
+                                           [--set KEY=VALUE ... --tag NAME]
 
 Per seed: `graphmap sim` (reused with --reuse when OUT/sim-WORLD-LIDAR[-modal]-SEED-DURATION exists), then
 `graphmap run` in each mode (paper; frozen = graphmap mode with the paper's frozen objects; graphmap) and
@@ -15,6 +16,9 @@ passes; then the final-map RMSE of the objects confirmed before the first loop c
 With --true-sizes (a diagnosis, not a mode: an oracle the sensors do not have), every class's size prior
 is the median true footprint of the world's objects of that class: what of the objects' error is their
 sizes' (the run directories and results file end in -truesizes).
+
+--set adds config overrides to every mode's (e.g. `semantic.body_attitude=false`); its run directories
+and results file end in -NAME (--tag).
 
 The run is in-process (the Pipeline of `graphmap run`); objects.json's "removed" list gives the linger times.
 """
@@ -44,23 +48,24 @@ MODE_SETTINGS = {"paper": ["semantic.mode=paper"],
                  "graphmap": ["semantic.mode=graphmap"]}
 
 
-def _variant(lidar: str, boxes: str, pitch_deg: float = 0.0) -> str:
+def _variant(lidar: str, boxes: str, pitch_deg: float = 0.0, sway_deg: float = 0.0) -> str:
     """The name part of a sensor variant: the LiDAR, '-modal' for modal detection boxes, '-pitchN' for a
-    camera turned down N deg."""
+    camera turned down N deg, '-swayN' for a body swaying up to N deg."""
     name = lidar if boxes == "amodal" else f"{lidar}-{boxes}"
-    return name if not pitch_deg else f"{name}-pitch{pitch_deg:g}"
+    name = name if not pitch_deg else f"{name}-pitch{pitch_deg:g}"
+    return name if not sway_deg else f"{name}-sway{sway_deg:g}"
 
 
 def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool, lidar: str,
-              boxes: str = "amodal", pitch_deg: float = 0.0) -> Path:
+              boxes: str = "amodal", pitch_deg: float = 0.0, sway_deg: float = 0.0) -> Path:
     import math
 
     from graphmap.config import load_config
     from graphmap.sim.detector import DetectorModel
-    from graphmap.sim.sensors import LIDARS, tilt_camera
+    from graphmap.sim.sensors import LIDARS, BodySway, tilt_camera
     from graphmap.sim.simulate import SimParams, simulate
 
-    sim_dir = out / f"sim-{world}-{_variant(lidar, boxes, pitch_deg)}-{seed}-{duration:g}"
+    sim_dir = out / f"sim-{world}-{_variant(lidar, boxes, pitch_deg, sway_deg)}-{seed}-{duration:g}"
     if reuse and (sim_dir / "sample.mcap").exists() and (sim_dir / "ground_truth.json").exists():
         return sim_dir
     if sim_dir.exists():
@@ -69,7 +74,8 @@ def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool, li
         shutil.rmtree(sim_dir)
     config = tilt_camera(load_config(), math.radians(pitch_deg)) if pitch_deg else None
     simulate(sim_dir, seed=seed, duration_s=duration, world=world, config=config,
-             params=SimParams(lidar=LIDARS[lidar], detector=DetectorModel(boxes=boxes)))
+             params=SimParams(lidar=LIDARS[lidar], detector=DetectorModel(boxes=boxes),
+                              sway=BodySway(amplitude_rad=math.radians(sway_deg))))
     return sim_dir
 
 
@@ -93,9 +99,10 @@ def true_size_priors(ground_truth: Path) -> list[str]:
     return out
 
 
-def _run(sim_dir: Path, run_dir: Path, mode: str, true_sizes: bool = False) -> dict[str, Any]:
+def _run(sim_dir: Path, run_dir: Path, mode: str, true_sizes: bool = False,
+         overrides: tuple[str, ...] = ()) -> dict[str, Any]:
     """`graphmap run` in one mode, in-process (the CLI's Pipeline); objects.json has the removed list.
-    `true_sizes`: with `true_size_priors` (a diagnosis)."""
+    `true_sizes`: with `true_size_priors` (a diagnosis); `overrides` on top of the mode's settings."""
     import shutil
 
     from graphmap.config import load_config
@@ -103,7 +110,7 @@ def _run(sim_dir: Path, run_dir: Path, mode: str, true_sizes: bool = False) -> d
     from graphmap.pipeline import Pipeline
 
     oracle = true_size_priors(sim_dir / "ground_truth.json") if true_sizes else []
-    cfg = load_config(overrides=MODE_SETTINGS[mode] + oracle)
+    cfg = load_config(overrides=MODE_SETTINGS[mode] + oracle + list(overrides))
     if run_dir.exists():
         shutil.rmtree(run_dir)
     source = open_source(sim_dir / "sample.mcap", cfg.topics, cfg.run.reorder_window_s)
@@ -142,13 +149,15 @@ def _median(values: list[float]) -> float | None:
 
 def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool,
              lidar: str = "360", modes: tuple[str, ...] = DEFAULT_MODES,
-             boxes: str = "amodal", true_sizes: bool = False, pitch_deg: float = 0.0) -> list[dict[str, Any]]:
-    sim_dir = _simulate(out, seed, duration, world, reuse, lidar, boxes, pitch_deg)
+             boxes: str = "amodal", true_sizes: bool = False, pitch_deg: float = 0.0, sway_deg: float = 0.0,
+             overrides: tuple[str, ...] = (), tag: str = "") -> list[dict[str, Any]]:
+    sim_dir = _simulate(out, seed, duration, world, reuse, lidar, boxes, pitch_deg, sway_deg)
     rows = []
     for mode in modes:
-        suffix = TRUE_SIZES_SUFFIX if true_sizes else ""
-        run_dir = out / f"run-{world}-{_variant(lidar, boxes, pitch_deg)}-{seed}-{duration:g}-{mode}{suffix}"
-        info = _run(sim_dir, run_dir, mode, true_sizes)
+        suffix = (TRUE_SIZES_SUFFIX if true_sizes else "") + (f"-{tag}" if tag else "")
+        variant = _variant(lidar, boxes, pitch_deg, sway_deg)
+        run_dir = out / f"run-{world}-{variant}-{seed}-{duration:g}-{mode}{suffix}"
+        info = _run(sim_dir, run_dir, mode, true_sizes, overrides)
         res = _evaluate(sim_dir, run_dir)
         early = before_closure(run_dir, res)
         o, dyn = res["static"]["overall"], res["dynamic"]
@@ -208,20 +217,28 @@ def main(argv: list[str] | None = None) -> int:
                     help="refined = frozen objects that are still refined (anchoring alone)")
     ap.add_argument("--camera-pitch", type=float, default=0.0, metavar="DEG",
                     help="simulated camera turned down this many degrees (graphmap sim --camera-pitch)")
+    ap.add_argument("--body-sway", type=float, default=0.0, metavar="DEG",
+                    help="simulated body rolling and pitching up to this many degrees (graphmap sim --body-sway)")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="a config override for every mode (needs --tag)")
+    ap.add_argument("--tag", default="", help="the runs' and results' name suffix for --set")
     ap.add_argument("--true-sizes", action="store_true",
                     help="diagnosis: each class's size prior is its true median size in the world")
     args = ap.parse_args(argv)
+    if args.overrides and not args.tag:
+        ap.error("--set needs --tag (the runs would overwrite the untagged ones)")
     args.out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
         futures = [pool.submit(one_seed, args.out, s, args.duration, args.world, args.reuse, args.lidar,
-                               tuple(args.modes), args.boxes, args.true_sizes, args.camera_pitch)
+                               tuple(args.modes), args.boxes, args.true_sizes, args.camera_pitch, args.body_sway,
+                               tuple(args.overrides), args.tag)
                    for s in args.seeds]
         for f in futures:
             rows += f.result()
     rows.sort(key=lambda r: (r["world"], r["seed"], MODES.index(r["mode"])))
-    suffix = TRUE_SIZES_SUFFIX if args.true_sizes else ""
-    variant = _variant(args.lidar, args.boxes, args.camera_pitch)
+    suffix = (TRUE_SIZES_SUFFIX if args.true_sizes else "") + (f"-{args.tag}" if args.tag else "")
+    variant = _variant(args.lidar, args.boxes, args.camera_pitch, args.body_sway)
     results = args.out / f"results-{args.world}-{variant}{suffix}.json"
     results.write_text(json.dumps(rows, indent=2))
     print(table(rows))

@@ -200,3 +200,30 @@ def integrate_odometry(true_poses: np.ndarray, stamps_ns: np.ndarray, model: Odo
 def sensor_pose(base_pose: np.ndarray, in_base: np.ndarray) -> np.ndarray:
     """Map pose of a sensor mounted at `in_base` (x, y, yaw) on a robot at `base_pose`."""
     return se2_compose(base_pose, in_base)
+
+
+# ------------------------------------------------------------------------------------ body sway
+
+
+@dataclass(frozen=True)
+class BodySway:
+    """A walking quadruped's body roll and pitch, as a T265 on it reports them: a gait oscillation (roll at
+    the step frequency, pitch at twice it) and a slow lean, peaking at `amplitude_rad` each; 0: a level
+    body. The camera turns with the body; the simulated LiDAR stays level (not modelled: a real one's scan
+    plane tilts with the body, 0.5 m up or down 10 m away at 3 deg). The odometry's attitude is off by a
+    per-run bias drawn with `attitude_bias_sigma_rad` (the VIO's gravity estimate)."""
+
+    amplitude_rad: float = 0.0
+    gait_hz: float = 1.8
+    lean_hz: tuple[float, float] = (0.11, 0.07)  # the slow lean's roll and pitch frequencies
+    attitude_bias_sigma_rad: float = 0.003
+
+    def attitude(self, t_s: np.ndarray | float, phases: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(roll, pitch) [rad] at times `t_s` for four phases [rad] (drawn per run)."""
+        t, a, w = np.asarray(t_s, float), self.amplitude_rad, 2.0 * np.pi
+        roll = a * (0.75 * np.sin(w * self.gait_hz * t + phases[0])
+                    + 0.25 * np.sin(w * self.lean_hz[0] * t + phases[1]))
+        pitch = a * (0.5 * np.sin(2.0 * w * self.gait_hz * t + phases[2])
+                     + 0.5 * np.sin(w * self.lean_hz[1] * t + phases[3]))
+        return roll, pitch
+

@@ -22,15 +22,15 @@ import numpy as np
 
 from graphmap.config import Config, load_config
 from graphmap.errors import GraphmapError
-from graphmap.geometry import quat_from_rpy, quat_from_yaw
+from graphmap.geometry import quat_from_rpy, tilt_matrix
 from graphmap.io.atomic import atomic_write_json, atomic_write_text
 from graphmap.io.tum import write_tum
 from graphmap.records import CameraInfo, Depth, Detections, Image, Odometry, Record, Scan, Transform
 from graphmap.sim.camera import CameraModel, colour_image, measured_depth
 from graphmap.sim.detector import DetectorModel, FrameTruth, detect
 from graphmap.sim.sensors import (
-    BASE_HEIGHT_M, NS, LidarModel, OdometryModel, add_range_noise, draw_odometry_errors, integrate_odometry,
-    laser_ranges_clean, mounting_from_config, sensor_pose, stream_stamps,
+    BASE_HEIGHT_M, NS, BodySway, LidarModel, OdometryModel, add_range_noise, draw_odometry_errors,
+    integrate_odometry, laser_ranges_clean, mounting_from_config, sensor_pose, stream_stamps,
 )
 from graphmap.sim.trajectory import MotionLimits, build_trajectory
 from graphmap.sim.views import render_view
@@ -39,6 +39,7 @@ from graphmap.sim.world import World, default_world, twin_rooms_world
 
 T0_NS = 1_700_000_000 * NS
 BAG_NAME = "sample.mcap"
+MAX_SWAY_RAD = float(np.deg2rad(15.0))  # the body's roll and pitch at most (a walking quadruped's: a few deg)
 MIN_FRAMES_IN_VIEW = 10  # an object in view fewer frames is "observable": false in the ground truth
 WORLDS = {"default": default_world, "twin_rooms": twin_rooms_world, "office": office_world,
           "corridor_loop": corridor_loop_world}
@@ -53,6 +54,7 @@ class SimParams:
     odometry: OdometryModel = OdometryModel()
     camera: CameraModel = CameraModel()
     detector: DetectorModel = DetectorModel()
+    sway: BodySway = BodySway()
     limits: MotionLimits = MotionLimits()
     trajectory_rate_hz: float = 200.0
     odom_offset_s: float = 0.003
@@ -113,6 +115,9 @@ class Simulation:
                  params: SimParams = SimParams()) -> None:
         if not duration_s > 0:
             raise GraphmapError(f"simulation duration must be positive, got {duration_s}")
+        if not 0.0 <= params.sway.amplitude_rad <= MAX_SWAY_RAD:
+            raise GraphmapError(f"body sway must be within 0 .. {np.rad2deg(MAX_SWAY_RAD):.0f} deg, got "
+                                f"{np.rad2deg(params.sway.amplitude_rad):g}")
         self.world, self.config, self.params = world, config, params
         self.duration_s, self.seed = duration_s, seed
         self.topics, self.frames = config.topics, config.frames
@@ -130,6 +135,10 @@ class Simulation:
         self.odometry_errors = draw_odometry_errors(p.odometry, odom_rng)
         self.odom_poses = integrate_odometry(self.true_odom_poses, self.odom_stamps, p.odometry,
                                              self.odometry_errors, odom_rng)
+        sway_rng = np.random.default_rng([seed, 5])
+        self.sway_phases = sway_rng.uniform(0.0, 2.0 * np.pi, 4)
+        self.attitude_bias = (sway_rng.normal(0.0, p.sway.attitude_bias_sigma_rad, 2)
+                              if p.sway.amplitude_rad > 0 else np.zeros(2))
 
     def seconds(self, stamp_ns: int | np.ndarray) -> float | np.ndarray:
         return (np.asarray(stamp_ns) - self.params.t0_ns) / NS
@@ -137,6 +146,13 @@ class Simulation:
     def true_pose(self, stamp_ns: int | np.ndarray) -> np.ndarray:
         """True base_link pose(s) (x, y, yaw) in the map at stamps."""
         return self.trajectory.pose_at(self.seconds(stamp_ns))
+
+    def true_attitude(self, stamp_ns: int) -> tuple[float, float]:
+        """True (roll, pitch) of base_link at a stamp (0, 0 for a level body)."""
+        if self.params.sway.amplitude_rad <= 0:
+            return 0.0, 0.0
+        roll, pitch = self.params.sway.attitude(float(self.seconds(stamp_ns)), self.sway_phases)
+        return float(roll), float(pitch)
 
     # ------------------------------------------------------------------ messages
 
@@ -154,10 +170,12 @@ class Simulation:
         """The i-th odometry message and its odom->base_link transform on /tf."""
         stamp = int(self.odom_stamps[i])
         x, y, yaw = (float(v) for v in self.odom_poses[i])
+        roll, pitch = np.array(self.true_attitude(stamp)) + self.attitude_bias
         cov = np.diag(self.params.odometry.covariance_diag)
-        odom = Odometry(self.topics.odom, stamp, self.frames.odom, self.frames.base_link, x, y, yaw, cov)
+        odom = Odometry(self.topics.odom, stamp, self.frames.odom, self.frames.base_link, x, y, yaw, cov,
+                        float(roll), float(pitch))
         tf = Transform(self.topics.tf, stamp, self.frames.odom, self.frames.base_link, np.array([x, y, 0.0]),
-                       quat_from_yaw(yaw))
+                       quat_from_rpy(float(roll), float(pitch), yaw))
         return odom, TfMessage(self.topics.tf, stamp, (tf,), False)
 
     def scan(self, i: int) -> Scan:
@@ -179,6 +197,9 @@ class Simulation:
         c, s = np.cos(yaw), np.sin(yaw)
         t[:2, :2] = [[c, -s], [s, c]]
         t[:3, 3] = (x, y, BASE_HEIGHT_M)
+        roll, pitch = self.true_attitude(stamp_ns)
+        if roll or pitch:
+            t = t @ tilt_matrix(roll, pitch)
         return t @ self.mounting.base_to_optical
 
     def camera_frame(self, i: int) -> CameraFrame:
@@ -271,6 +292,8 @@ def _ground_truth(sim: Simulation, counts: dict[str, int], truths: list[tuple[in
             "odometry": {**dataclasses.asdict(p.odometry), **dataclasses.asdict(sim.odometry_errors)},
             "camera": {**dataclasses.asdict(cam), "k": cam.k.tolist()},
             "detector": dataclasses.asdict(p.detector),
+            "body_sway": {**dataclasses.asdict(p.sway), "phases_rad": sim.sway_phases.tolist(),
+                          "attitude_bias_rad": sim.attitude_bias.tolist()},
             "motion_limits": dataclasses.asdict(p.limits),
         },
         "streams": {
