@@ -2,13 +2,14 @@
 image and boxes remapped.
 
     .venv/bin/python bench/rectify_speed.py [--frames 200] [--boxes 20] [--width 640 --height 480]
-                                            [--tilt DEG]
+                                            [--tilt DEG] [--sway DEG]
 
 A plumb_bob camera (k1 = -0.25, the simulator's intrinsics' focal length and size by default): the
 `semantic.rectify.Rectifier`'s one-off map build, then per frame the nearest-neighbour resampling of a
 float32 depth image and the undistortion of `--boxes` detection boxes. With `--tilt`, a pinhole camera turned
-down that many degrees through `semantic.level.Leveller` instead (maps built at the first depth image).
-Prints the medians [ms].
+down that many degrees through `semantic.level.Leveller` instead (its canvas built once); with `--sway`, a
+new Leveller every frame, the camera turned by a body attitude drawn within that many degrees (as the pipeline
+does for a swaying body), its build counted in the frame's depth time. Prints the medians [ms].
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import time
 
 import numpy as np
 
-from graphmap.geometry import quat_from_rpy, se3
+from graphmap.geometry import quat_from_rpy, se3, tilt_matrix
 from graphmap.records import CameraInfo, Depth, Detection, Detections
 from graphmap.semantic.level import Leveller
 from graphmap.semantic.rectify import Rectifier
@@ -33,17 +34,19 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=CameraModel().width)
     ap.add_argument("--height", type=int, default=CameraModel().height)
     ap.add_argument("--tilt", type=float, default=0.0, metavar="DEG", help="a pinhole camera turned down")
+    ap.add_argument("--sway", type=float, default=0.0, metavar="DEG",
+                    help="the body under it rolling and pitching up to this (a new level camera per frame)")
     args = ap.parse_args()
     w, h = args.width, args.height
     f = CameraModel().fx * w / CameraModel().width
     k = np.array([[f, 0.0, (w - 1) / 2], [0.0, f, (h - 1) / 2], [0.0, 0.0, 1.0]])
     info = CameraInfo("/camera_info", 0, "cam", w, h, k, np.array([-0.25, 0.08, 0.0005, -0.0005, 0.0]))
     t0 = time.perf_counter()
-    if args.tilt:
-        optical = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))
-        t_bo = se3(np.array([0.3, 0.0, 0.25]), quat_from_rpy(0.0, np.deg2rad(args.tilt), 0.0)) @ optical
-        rect = Leveller(CameraInfo("/camera_info", 0, "cam", w, h, k, np.zeros(5)), t_bo)
-        rect.depth(Depth("/depth", 0, "cam", np.ones((h, w), np.float32)))  # builds its maps
+    pinhole = CameraInfo("/camera_info", 0, "cam", w, h, k, np.zeros(5))
+    optical = se3(np.zeros(3), quat_from_rpy(-np.pi / 2, 0.0, -np.pi / 2))
+    t_bo = se3(np.array([0.3, 0.0, 0.25]), quat_from_rpy(0.0, np.deg2rad(args.tilt), 0.0)) @ optical
+    if args.tilt or args.sway:
+        rect = Leveller(pinhole, t_bo)
     else:
         rect = Rectifier(info)
     build_ms = 1e3 * (time.perf_counter() - t0)
@@ -55,15 +58,19 @@ def main() -> None:
         centre = rng.uniform(size / 2, [w, h] - size / 2)
         boxes = tuple(Detection("chair", 0.9, *c, *s) for c, s in zip(centre, size))
         dets = Detections("/detections", i, "cam", boxes)
+        attitude = np.deg2rad(args.sway) * rng.uniform(-1.0, 1.0, 2)
         t0 = time.perf_counter()
+        if args.sway:
+            rect = Leveller(pinhole, tilt_matrix(*attitude) @ t_bo)
         rect.depth(depth)
         t1 = time.perf_counter()
         rect.detections(dets)
         t2 = time.perf_counter()
         depth_ms.append(1e3 * (t1 - t0))
         boxes_ms.append(1e3 * (t2 - t1))
-    kind = f"turned down {args.tilt:g} deg, level canvas" if args.tilt else "plumb_bob"
-    print(f"{kind} {w}x{h}, {args.boxes} boxes, {args.frames} frames: maps built once in {build_ms:.1f} ms; "
+    kind = f"turned down {args.tilt:g} deg, level canvas" if args.tilt else "level" if args.sway else "plumb_bob"
+    kind += f", body swaying up to {args.sway:g} deg (a level camera per frame)" if args.sway else ""
+    print(f"{kind} {w}x{h}, {args.boxes} boxes, {args.frames} frames: built once in {build_ms:.1f} ms; "
           f"per frame depth {statistics.median(depth_ms):.2f} ms, boxes {statistics.median(boxes_ms):.2f} ms "
           "(medians)")
 
