@@ -111,8 +111,9 @@ class BaseOdometry:
     P_child * T_child_base (in 3D, so a sensor mounted pitched gives the base's heading and attitude), so
     its motions are the base's (a turn swings a sensor mounted ahead of the base on an arc). Decided per
     child frame at its first message: without a transform then (a bag's `base_footprint`, or a frame no TF
-    names), the child is taken for base_link; `summary` says which. The message's pose covariance moves with
-    it (first order, in the plane: a yaw uncertainty swings the base about the sensor)."""
+    names), the child is taken for base_link (but its roll and pitch are not: a sensor frame's include its
+    unknown mounting); `summary` says which. The message's pose covariance moves with it (first order, in
+    the plane: a yaw uncertainty swings the base about the sensor)."""
 
     def __init__(self, tf: TfBuffer, base_link: str) -> None:
         self.tf, self.base_link = tf, base_link
@@ -128,8 +129,8 @@ class BaseOdometry:
             except TfLookupError:
                 self._offsets[child] = None
         child_base = self._offsets[child]
-        if child_base is None:
-            return odom
+        if child_base is None:  # its position and heading are taken for base_link's; its attitude, of a
+            return replace(odom, roll=0.0, pitch=0.0)  # sensor mounted who knows how, is not the body's
         r_child = quat_to_matrix(quat_from_rpy(odom.roll, odom.pitch, odom.yaw))
         roll, pitch, yaw = rpy_from_matrix(r_child @ child_base[:3, :3])
         x, y = np.array([odom.x, odom.y]) + (r_child @ child_base[:3, 3])[:2]

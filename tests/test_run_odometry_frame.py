@@ -91,6 +91,9 @@ def test_a_pitched_sensor_s_odometry_gives_the_base_s_heading_and_attitude():
                                    atol=1e-9)
         np.testing.assert_allclose(tilt_matrix(got.roll, got.pitch)[:3, :3],
                                    quat_to_matrix(quat_from_rpy(0.0, 0.0, -yaw)) @ odom_base[:3, :3], atol=1e-9)
+    # a frame no TF names is taken for base_link, but its attitude (its unknown mounting's too) is not used
+    unknown = convert.convert(Odometry("/odom", 1, "odom", "t265_frame", 1.0, 2.0, 0.5, None, 0.1, 0.35))
+    assert (unknown.x, unknown.y, unknown.yaw, unknown.roll, unknown.pitch) == (1.0, 2.0, 0.5, 0.0, 0.0)
 
 
 def test_the_body_attitude_is_interpolated_at_the_image_stamp():
