@@ -435,7 +435,7 @@ class Pipeline:
     def run(self, source: Source, out_dir: Path, on_record: Callable[[Record], None] | None = None) -> RunResult:
         """Process the whole source; `on_record` is called after each record (progress display)."""
         cfg = self.config
-        topics = cfg.topics
+        topics = getattr(source, "topics", cfg.topics)  # a bag's, with image_transport topics it records
         require_topics(source, [topics.odom])
         wall_start = time.perf_counter()
         monitor, odometry = StreamMonitor(), OdometryIntegrator()
@@ -525,6 +525,7 @@ class Pipeline:
             "graphmap_version": __version__,
             "source": str(source.path),
             "topics": topics,
+            "topics_substituted": dict(getattr(source, "substituted_topics", {})),
             "records_read": int(sum(len(s) for s in monitor.stamps.values())),
             "records_skipped": int(source.skips.total()),
             "data_duration_s": duration,

@@ -55,13 +55,38 @@ def contract_types(topics: Topics) -> dict[str, tuple[str, str]]:
 
 ALSO_ACCEPTED: dict[str, frozenset[str]] = {
     "tf2_msgs/msg/TFMessage": frozenset({"tf/msg/tfMessage"}),  # old ROS 1 bags; same layout
+    "sensor_msgs/msg/Image": frozenset({rc.COMPRESSED_IMAGE}),  # image_transport's compressed images
 }
+_COMPRESSED_CONVERTERS: dict[str, Converter] = {
+    "image": lambda m, t: [rc.compressed_image_from_msg(m, t)],
+    "depth": lambda m, t: [rc.compressed_depth_from_msg(m, t)],
+}
+# image_transport's topics of a contract image topic: a bag recorded compressed has these instead
+TRANSPORT_SUFFIXES = {"image": "/compressed", "depth": "/compressedDepth"}
+
+
+def with_transport_topics(topics: Topics, present: dict[str, str]) -> tuple[Topics, dict[str, str]]:
+    """The contract topics with each absent colour or depth topic replaced by its image_transport sibling
+    (`TRANSPORT_SUFFIXES`) when the bag has that as a CompressedImage topic (`present`: topic -> type), and
+    {contract topic: topic used} for each one replaced."""
+    used: dict[str, str] = {}
+    for field, kind in (("color_image", "image"), ("depth_image", "depth")):
+        topic = getattr(topics, field)
+        sibling = topic.rstrip("/") + TRANSPORT_SUFFIXES[kind]
+        if topic not in present and present.get(sibling) == rc.COMPRESSED_IMAGE:
+            used[topic] = sibling
+    if not used:
+        return topics, used
+    update = {f: used.get(getattr(topics, f), getattr(topics, f)) for f in ("color_image", "depth_image")}
+    return topics.model_copy(update=update), used
 
 
 def _detail(kind: str, msg: Any) -> str:
     """Short description of one message of a contract topic."""
     if kind == "scan":
         return scan_detail(len(msg.ranges), float(msg.angle_min), float(msg.angle_increment))
+    if kind in ("image", "depth") and hasattr(msg, "format"):
+        return f"compressed, {msg.format}"
     if kind in ("image", "depth"):
         return f"{msg.width}x{msg.height} {msg.encoding}"
     if kind == "camera_info":
@@ -81,12 +106,13 @@ class BagSource:
 
     def __init__(self, path: Path, topics: Topics, reorder_window_s: float = 0.5) -> None:
         self.path = Path(path)
-        self.topics = topics
         self.window_ns = int(round(reorder_window_s * 1e9))
         self.skips = SkipCounter()
-        self._contract = contract_types(topics)
-        with self._open():
-            pass  # fail early on a missing or unreadable bag
+        with self._open() as reader:  # fail early on a missing or unreadable bag
+            present = {t: i.msgtype or "" for t, i in reader.topics.items()}
+        # a bag recorded through image_transport: its compressed colour and depth topics
+        self.topics, self.substituted_topics = with_transport_topics(topics, present)
+        self._contract = contract_types(self.topics)
 
     @contextmanager
     def _open(self) -> Iterator[AnyReader]:
@@ -198,8 +224,10 @@ class BagSource:
         except Exception:
             self.skips.add(topic, "deserialisation failed")
             return []
+        kind = self._contract[topic][1]
+        convert = _COMPRESSED_CONVERTERS[kind] if conn.msgtype == rc.COMPRESSED_IMAGE else _CONVERTERS[kind]
         try:
-            return _CONVERTERS[self._contract[topic][1]](msg, topic)
+            return convert(msg, topic)
         except rc.ConvertError as exc:
             self.skips.add(topic, str(exc))
         except Exception as exc:  # wrong sizes/fields in a foreign definition

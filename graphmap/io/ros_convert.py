@@ -7,6 +7,7 @@ is the skip reason a source counts. Writing takes a typestore (ROS 2 or ROS 1, s
 
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 import numpy as np
@@ -142,6 +143,70 @@ def image_from_msg(msg: Any, topic: str) -> Image:
     rgb = _pixels(msg, np.dtype(np.uint8), 3)
     rgb = np.ascontiguousarray(rgb[..., ::-1]) if enc == "bgr8" else rgb.copy()
     return Image(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=msg.header.frame_id, rgb=rgb)
+
+
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"  # image_transport's `compressed` and `compressedDepth`
+COMPRESSED_DEPTH_HEADER = struct.Struct("<iff")  # compressed_depth_image_transport: format, depthQuantA, B
+
+
+def _decode(data: Any, what: str) -> np.ndarray:
+    """An encoded image (jpeg, png, ...) through OpenCV, as stored (channels in the file's order)."""
+    import cv2
+
+    buf = np.frombuffer(bytes(data), np.uint8) if not isinstance(data, np.ndarray) else data.astype(np.uint8)
+    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
+    if img is None:
+        raise ConvertError(f"cannot decode the {what}")
+    return img
+
+
+def compressed_image_from_msg(msg: Any, topic: str) -> Image:
+    """sensor_msgs/CompressedImage (image_transport's `compressed`: jpeg or png, e.g. format "rgb8; jpeg
+    compressed bgr8") -> Image (RGB uint8). The stored channel order is bgr8 unless the format says rgb8."""
+    fmt = str(msg.format).lower()
+    if "compresseddepth" in fmt:
+        raise ConvertError(f"a compressedDepth image ({msg.format}) on the colour topic")
+    img = _decode(msg.data, f"compressed image ({msg.format or 'no format'})")
+    if img.dtype != np.uint8:
+        raise ConvertError(f"compressed image of {img.dtype} pixels (expected 8-bit colour)")
+    if img.ndim == 2:
+        img = np.repeat(img[:, :, None], 3, axis=2)
+    elif img.shape[2] == 4:
+        img = img[:, :, :3]
+    stored_rgb = fmt.split("compressed")[-1].strip().startswith("rgb")
+    rgb = np.ascontiguousarray(img if stored_rgb else img[:, :, ::-1])
+    return Image(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=msg.header.frame_id, rgb=rgb)
+
+
+def compressed_depth_from_msg(msg: Any, topic: str) -> Depth:
+    """sensor_msgs/CompressedImage of compressed_depth_image_transport ("16UC1; compressedDepth png": a
+    12-byte header, then a 16-bit png of millimetres; "32FC1; ...": of quantised inverse depth, depth =
+    A / (v - B) with A, B from the header, v = 0 no return) -> Depth in metres."""
+    fmt = str(msg.format).lower()
+    if "compresseddepth" not in fmt:
+        raise ConvertError(f"compressed depth format {msg.format!r}: expected image_transport's "
+                           "compressedDepth")
+    if "rvl" in fmt:
+        raise ConvertError(f"compressedDepth codec rvl ({msg.format}) is not supported, only png")
+    data = np.asarray(msg.data, np.uint8)
+    if data.size <= COMPRESSED_DEPTH_HEADER.size:
+        raise ConvertError(f"compressedDepth message of {data.size} bytes: no image after its header")
+    _, quant_a, quant_b = COMPRESSED_DEPTH_HEADER.unpack(data[:COMPRESSED_DEPTH_HEADER.size].tobytes())
+    img = _decode(data[COMPRESSED_DEPTH_HEADER.size:], f"compressedDepth png ({msg.format})")
+    if img.dtype != np.uint16 or img.ndim != 2:
+        channels = 1 if img.ndim == 2 else img.shape[2]
+        raise ConvertError(f"compressedDepth png of {img.dtype} pixels, {channels} channels (expected "
+                           "16-bit, one channel)")
+    if fmt.startswith("16uc1") or fmt.startswith("mono16"):
+        depth = img.astype(np.float32) / np.float32(1000.0)
+    elif fmt.startswith("32fc1"):
+        v = img.astype(np.float32)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            depth = np.where(v > 0, np.float32(quant_a) / (v - np.float32(quant_b)), 0.0).astype(np.float32)
+        depth[~np.isfinite(depth) | (depth < 0)] = 0.0
+    else:
+        raise ConvertError(f"compressedDepth of {msg.format.split(';')[0]!r} (expected 16UC1 or 32FC1)")
+    return Depth(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=msg.header.frame_id, depth_m=depth)
 
 
 def depth_from_msg(msg: Any, topic: str) -> Depth:
