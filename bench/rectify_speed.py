@@ -68,7 +68,8 @@ def main() -> None:
         t2 = time.perf_counter()
         depth_ms.append(1e3 * (t1 - t0))
         boxes_ms.append(1e3 * (t2 - t1))
-    kind = f"turned down {args.tilt:g} deg, level canvas" if args.tilt else "level" if args.sway else "plumb_bob"
+    kind = (f"turned down {args.tilt:g} deg, level canvas" if args.tilt
+            else "level" if args.sway else "plumb_bob")
     kind += f", body swaying up to {args.sway:g} deg (a level camera per frame)" if args.sway else ""
     print(f"{kind} {w}x{h}, {args.boxes} boxes, {args.frames} frames: built once in {build_ms:.1f} ms; "
           f"per frame depth {statistics.median(depth_ms):.2f} ms, boxes {statistics.median(boxes_ms):.2f} ms "

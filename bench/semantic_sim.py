@@ -218,7 +218,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--camera-pitch", type=float, default=0.0, metavar="DEG",
                     help="simulated camera turned down this many degrees (graphmap sim --camera-pitch)")
     ap.add_argument("--body-sway", type=float, default=0.0, metavar="DEG",
-                    help="simulated body rolling and pitching up to this many degrees (graphmap sim --body-sway)")
+                    help="simulated body rolling and pitching up to this many degrees "
+                         "(graphmap sim --body-sway)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="a config override for every mode (needs --tag)")
     ap.add_argument("--tag", default="", help="the runs' and results' name suffix for --set")
@@ -231,8 +232,8 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
         futures = [pool.submit(one_seed, args.out, s, args.duration, args.world, args.reuse, args.lidar,
-                               tuple(args.modes), args.boxes, args.true_sizes, args.camera_pitch, args.body_sway,
-                               tuple(args.overrides), args.tag)
+                               tuple(args.modes), args.boxes, args.true_sizes, args.camera_pitch,
+                               args.body_sway, tuple(args.overrides), args.tag)
                    for s in args.seeds]
         for f in futures:
             rows += f.result()

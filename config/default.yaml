@@ -10,6 +10,8 @@ topics:                       # input contract (ROS 2 names)
   camera_info: /camera/color/camera_info                    # sensor_msgs/msg/CameraInfo
   depth_image: /camera/aligned_depth_to_color/image_raw     # 16UC1 mm or 32FC1 m
   detections: /detections     # vision_msgs/msg/Detection2DArray (optional)
+  depth_unaligned: /camera/depth/image_rect_raw     # the depth camera's own depth, registered to colour where
+  depth_camera_info: /camera/depth/camera_info      # depth_image is absent (its intrinsics)
 
 frames:                       # REP-105
   map: map
@@ -141,9 +143,9 @@ semantic:                     # paper, Table I (+ graphmap-mode extensions below
                               # farther apart than the class prior's length are two objects: a confirmed
                               # object takes only the nearer; the other feeds a candidate never merged into it
                               # (lone sightings beyond that length wait aside until a frame shows both)
-  body_attitude: true         # the camera turned by base_link's roll and pitch from the odometry at the image
-                              # stamp (a VIO's odom frame is gravity-aligned; a walking body sways); false: the
-                              # static transform alone
+  body_attitude: true         # the camera turned by base_link's roll and pitch from the odometry at the
+                              # image stamp (a VIO's odom frame is gravity-aligned; a walking body sways);
+                              # false: the static transform alone
   revisit:                    # promotion over several visits (graphmap): hits of earlier visits count
     enabled: null             # null = by mode
     min_hits_per_visit: 5     # a candidate with this many hits is kept for keep_s (else candidate_expiry_s)

@@ -95,15 +95,16 @@ def _input_notes(rep: dict) -> list[str]:
                      "rectified")
     attitude = camera.get("body_attitude") or {}
     if attitude.get("frames"):
-        notes.append(f"camera: turned by the body's roll and pitch (up to {attitude['max_tilt_deg']:.1f} deg, "
-                     f"from the odometry) in {attitude['frames']} frames")
+        notes.append(f"camera: turned by the body's roll and pitch (up to {attitude['max_tilt_deg']:.1f} "
+                     f"deg, from the odometry) in {attitude['frames']} frames")
     if attitude.get("ignored_frames"):
-        notes.append(f"odometry: roll or pitch beyond {attitude['limit_deg']:g} deg in {attitude['ignored_frames']} "
-                     "frames, taken for an odom frame that is not gravity-aligned: not used for the camera")
+        notes.append(f"odometry: roll or pitch beyond {attitude['limit_deg']:g} deg in "
+                     f"{attitude['ignored_frames']} frames, taken for an odom frame that is not "
+                     "gravity-aligned: not used for the camera")
     if camera.get("levelled_frames"):
         tilt = camera["tilt_deg"]
-        notes.append(f"camera: turned {abs(tilt):.1f} deg {'down' if tilt > 0 else 'up'} (or rolled; last frame), "
-                     f"{camera['levelled_frames']} frames seen as the level camera")
+        notes.append(f"camera: turned {abs(tilt):.1f} deg {'down' if tilt > 0 else 'up'} (or rolled; last "
+                     f"frame), {camera['levelled_frames']} frames seen as the level camera")
     labels = rep.get("semantic", {}).get("class_labels", {})
     renamed = sorted(labels.get("renamed", {}).items(), key=lambda kv: -kv[1])
     if renamed:
@@ -142,14 +143,15 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_sim(args: argparse.Namespace) -> int:
     from graphmap.sim.detector import DetectorModel
     from graphmap.sim.sensors import LIDARS, BodySway, tilt_camera
-    from graphmap.sim.simulate import SimParams, simulate
+    from graphmap.sim.simulate import DEPTH_CAMERA, SimParams, simulate
 
     config = _config(args)
     if args.camera_pitch:
         config = tilt_camera(config, math.radians(args.camera_pitch))
     start = time.perf_counter()
     params = SimParams(lidar=LIDARS[args.lidar], detector=DetectorModel(boxes=args.boxes),
-                       sway=BodySway(amplitude_rad=math.radians(args.body_sway)))
+                       sway=BodySway(amplitude_rad=math.radians(args.body_sway)),
+                       depth_camera=DEPTH_CAMERA if args.depth == "unaligned" else None)
     result = simulate(args.out, seed=args.seed, duration_s=args.duration, config=config, world=args.world,
                       params=params)
     print(f"simulated {args.duration:g} s (seed {args.seed}, world {args.world}) in {time.perf_counter() - start:.1f} s")
@@ -297,6 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--body-sway", type=float, default=0.0, metavar="DEG",
                      help="the walking body rolls and pitches up to this many degrees (gait and lean; the "
                           "camera turns with it, the odometry reports it)")
+    sim.add_argument("--depth", default="aligned", choices=["aligned", "unaligned"],
+                     help="the depth stream: aligned to colour, or the depth camera's own (wider, 15 mm "
+                          "beside it) with its camera_info, as a RealSense without align_depth records")
     sim.add_argument("--boxes", default="amodal", choices=["amodal", "modal"],
                      help="detection boxes: the whole projected object (amodal) or its visible pixels "
                           "(modal, as a COCO-trained detector draws them)")

@@ -36,6 +36,10 @@ class Topics(_Section):
     camera_info: str
     depth_image: str
     detections: str
+    # a depth camera's own depth (read where `depth_image`, aligned to colour, is absent: registered to
+    # colour) and its intrinsics
+    depth_unaligned: str = "/camera/depth/image_rect_raw"
+    depth_camera_info: str = "/camera/depth/camera_info"
 
 
 class Frames(_Section):

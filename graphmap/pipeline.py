@@ -21,8 +21,8 @@ import yaml
 from graphmap import __version__
 from graphmap.config import Config
 from graphmap.errors import InputError
-from graphmap.geometry import (quat_from_rpy, quat_to_matrix, rpy_from_matrix, se2_compose, se2_compose_jacobian,
-                               se2_inverse, tilt_matrix)
+from graphmap.geometry import (quat_from_rpy, quat_to_matrix, rpy_from_matrix, se2_compose,
+                               se2_compose_jacobian, se2_inverse, tilt_matrix)
 from graphmap.graph import PoseGraph
 from graphmap.io.atomic import atomic_write_json, atomic_write_text
 from graphmap.io.g2o import Edge as G2oEdge
@@ -36,6 +36,7 @@ from graphmap.semantic.mapper import SemanticMapper
 from graphmap.semantic.objects import objects_to_json
 from graphmap.semantic.level import Leveller, needs_levelling
 from graphmap.semantic.rectify import SUPPORTED, Rectifier, is_distorted
+from graphmap.semantic.register import depth_rays, footprint_px, register_depth
 from graphmap.semantic.restored import RestoredObjects
 from graphmap.slam import Slam
 from graphmap.stats import rate_stats
@@ -208,6 +209,10 @@ class CameraStage:
         self._leveller: tuple[tuple, Leveller] | None = None  # (intrinsics and mounting key, leveller)
         self.levelled_frames = 0
         self.tilt_deg: float | None = None  # the camera's optical axis below level (last frame), degrees
+        self.depth_info: CameraInfo | None = None  # the depth camera's (unaligned depth)
+        self.register_unaligned = False  # the source has no aligned depth: register the depth camera's
+        self._depth_rays: tuple[tuple, np.ndarray] | None = None  # (depth intrinsics and size key, rays)
+        self.registered_frames = 0
         self.attitude_frames = 0  # frames whose camera was turned by the body's roll and pitch
         self.attitude_ignored_frames = 0  # ... whose attitude was beyond MAX_BODY_TILT_RAD, not used
         self.max_body_tilt_rad = 0.0
@@ -223,6 +228,28 @@ class CameraStage:
     def add_detections(self, detections: Detections) -> None:
         self.waiting.append(detections)
         self.flush()
+
+    def add_unaligned_depth(self, depth: Depth) -> None:
+        """A depth camera's own depth image, registered to the colour camera (`semantic.register`) where the
+        source has no aligned depth; needs both cameras' intrinsics and the transform between them."""
+        if not self.register_unaligned:
+            return
+        if self.info is None or self.depth_info is None:
+            return self.skip(depth.topic, "no camera_info of the colour or depth camera yet")
+        frame = depth.frame_id or self.depth_info.frame_id
+        try:
+            t_colour_depth = self.tf.lookup(self.info.frame_id, frame, depth.stamp_ns)
+        except TfLookupError:
+            return self.skip(depth.topic, f"no transform {self.info.frame_id} <- {frame}")
+        height, width = depth.depth_m.shape
+        key = (height, width, self.depth_info.width, self.depth_info.height, *np.ravel(self.depth_info.k),
+               *np.ravel(self.depth_info.d))
+        if self._depth_rays is None or self._depth_rays[0] != key:
+            self._depth_rays = (key, depth_rays(self.depth_info, height, width))
+        aligned = register_depth(depth.depth_m, self._depth_rays[1], t_colour_depth, self.info,
+                                 footprint_px(self.depth_info, width, self.info))
+        self.registered_frames += 1
+        self.add_depth(replace(depth, frame_id=self.info.frame_id, depth_m=aligned))
 
     def add_depth(self, depth: Depth) -> None:
         self.depths.append(depth)
@@ -321,7 +348,9 @@ class CameraStage:
         return {"distortion_model": None if info is None else info.distortion_model,
                 "distorted": distorted, "rectified_frames": self.rectified_frames,
                 "tilt_deg": self.tilt_deg, "levelled_frames": self.levelled_frames,
-                "body_attitude": {"enabled": self.config.semantic.body_attitude, "frames": self.attitude_frames,
+                "registered_depth_frames": self.registered_frames,
+                "body_attitude": {"enabled": self.config.semantic.body_attitude,
+                                  "frames": self.attitude_frames,
                                   "max_tilt_deg": float(np.degrees(self.max_body_tilt_rad)),
                                   "ignored_frames": self.attitude_ignored_frames,
                                   "limit_deg": float(np.degrees(MAX_BODY_TILT_RAD))},
@@ -452,6 +481,8 @@ class Pipeline:
 
             detector = Detector(Path(cfg.detector.model), cfg.detector)
         camera = CameraStage(cfg, slam, odometry, tf, mapper, source.skips.add, detector)
+        present = {s.topic for s in source.summary() if s.count > 0}
+        camera.register_unaligned = topics.depth_image not in present and topics.depth_unaligned in present
         timings: dict[str, float] = defaultdict(float)
 
         read_start = time.perf_counter()
@@ -472,6 +503,10 @@ class Pipeline:
                 camera.add_depth(record)
             elif isinstance(record, CameraInfo) and record.topic == topics.camera_info:
                 camera.info = record
+            elif isinstance(record, Depth) and record.topic == topics.depth_unaligned:
+                camera.add_unaligned_depth(record)
+            elif isinstance(record, CameraInfo) and record.topic == topics.depth_camera_info:
+                camera.depth_info = record
             elif isinstance(record, Image) and record.topic == topics.color_image:
                 camera.add_image(record)
             timings["slam_online"] += time.perf_counter() - t0

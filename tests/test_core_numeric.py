@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from graphmap.errors import InputError
-from graphmap.geometry import (quat_from_rpy, quat_to_matrix, roll_pitch_from_quat, rpy_from_matrix, se2_between,
-                               se2_compose, se2_compose_jacobian, tilt_matrix, yaw_from_quat)
+from graphmap.geometry import (quat_from_rpy, quat_to_matrix, roll_pitch_from_quat, rpy_from_matrix,
+                               se2_between, se2_compose, se2_compose_jacobian, tilt_matrix, yaw_from_quat)
 from graphmap.io.tum import format_stamp, parse_stamp, read_tum, write_tum
 from graphmap.stats import rate_stats
 from graphmap.trajectory import interpolate_poses

@@ -89,8 +89,8 @@ def test_a_pitched_sensor_s_odometry_gives_the_base_s_heading_and_attitude():
         assert got.child_frame_id == "base_link"
         np.testing.assert_allclose([got.x, got.y, got.yaw, got.roll, got.pitch], [x, y, yaw, roll, pitch],
                                    atol=1e-9)
-        np.testing.assert_allclose(tilt_matrix(got.roll, got.pitch)[:3, :3],
-                                   quat_to_matrix(quat_from_rpy(0.0, 0.0, -yaw)) @ odom_base[:3, :3], atol=1e-9)
+        unturned = quat_to_matrix(quat_from_rpy(0.0, 0.0, -yaw)) @ odom_base[:3, :3]
+        np.testing.assert_allclose(tilt_matrix(got.roll, got.pitch)[:3, :3], unturned, atol=1e-9)
     # a frame no TF names is taken for base_link, but its attitude (its unknown mounting's too) is not used
     unknown = convert.convert(Odometry("/odom", 1, "odom", "t265_frame", 1.0, 2.0, 0.5, None, 0.1, 0.35))
     assert (unknown.x, unknown.y, unknown.yaw, unknown.roll, unknown.pitch) == (1.0, 2.0, 0.5, 0.0, 0.0)

@@ -124,7 +124,8 @@ def _reference_level_depth(leveller: Leveller, real: np.ndarray) -> np.ndarray:
     k = np.asarray(info.k, float)
     for v in range(out.shape[0]):
         for u in range(out.shape[1]):
-            ray = leveller.r_level_optical.T @ np.array([(u - lk[0, 2]) / lk[0, 0], (v - lk[1, 2]) / lk[1, 1], 1.0])
+            level_ray = np.array([(u - lk[0, 2]) / lk[0, 0], (v - lk[1, 2]) / lk[1, 1], 1.0])
+            ray = leveller.r_level_optical.T @ level_ray
             if ray[2] <= 1e-6:
                 continue
             pix = k @ (ray / ray[2])

@@ -51,8 +51,8 @@ def test_the_camera_turns_with_the_body():
     frame = sim.camera_frame(i)
     turned = sim.map_to_optical(frame.info.stamp_ns)
     roll, pitch = sim.true_attitude(frame.info.stamp_ns)
-    unturned = turned @ np.linalg.inv(sim.mounting.base_to_optical) @ np.linalg.inv(tilt_matrix(roll, pitch)) \
-        @ sim.mounting.base_to_optical
+    base = turned @ np.linalg.inv(sim.mounting.base_to_optical)
+    unturned = base @ np.linalg.inv(tilt_matrix(roll, pitch)) @ sim.mounting.base_to_optical
     floor = frame.depth.depth_m[-10:]
     for pose, expect_on_floor in ((turned, True), (unturned, False)):
         rays = pixel_rays(pose, sim.params.camera)[-10:]
@@ -66,7 +66,8 @@ def swaying_sim(tmp_path_factory) -> Path:
     from graphmap.cli import main
 
     out = tmp_path_factory.mktemp("sway") / "sim"
-    assert main(["sim", "--out", str(out), "--duration", "20", "--seed", "6", "--body-sway", str(SWAY_DEG)]) == 0
+    args = ["--duration", "20", "--seed", "6", "--body-sway", str(SWAY_DEG)]
+    assert main(["sim", "--out", str(out), *args]) == 0
     return out
 
 

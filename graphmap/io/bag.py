@@ -49,6 +49,8 @@ def contract_types(topics: Topics) -> dict[str, tuple[str, str]]:
         topics.color_image: ("sensor_msgs/msg/Image", "image"),
         topics.camera_info: ("sensor_msgs/msg/CameraInfo", "camera_info"),
         topics.depth_image: ("sensor_msgs/msg/Image", "depth"),
+        topics.depth_unaligned: ("sensor_msgs/msg/Image", "depth"),
+        topics.depth_camera_info: ("sensor_msgs/msg/CameraInfo", "camera_info"),
         topics.detections: ("vision_msgs/msg/Detection2DArray", "detections"),
     }
 
@@ -70,14 +72,15 @@ def with_transport_topics(topics: Topics, present: dict[str, str]) -> tuple[Topi
     (`TRANSPORT_SUFFIXES`) when the bag has that as a CompressedImage topic (`present`: topic -> type), and
     {contract topic: topic used} for each one replaced."""
     used: dict[str, str] = {}
-    for field, kind in (("color_image", "image"), ("depth_image", "depth")):
+    fields = (("color_image", "image"), ("depth_image", "depth"), ("depth_unaligned", "depth"))
+    for field, kind in fields:
         topic = getattr(topics, field)
         sibling = topic.rstrip("/") + TRANSPORT_SUFFIXES[kind]
         if topic not in present and present.get(sibling) == rc.COMPRESSED_IMAGE:
             used[topic] = sibling
     if not used:
         return topics, used
-    update = {f: used.get(getattr(topics, f), getattr(topics, f)) for f in ("color_image", "depth_image")}
+    update = {f: used.get(getattr(topics, f), getattr(topics, f)) for f, _ in fields}
     return topics.model_copy(update=update), used
 
 

@@ -39,6 +39,9 @@ from graphmap.sim.world import World, default_world, twin_rooms_world
 
 T0_NS = 1_700_000_000 * NS
 BAG_NAME = "sample.mcap"
+DEPTH_CAMERA = CameraModel(hfov_deg=87.0)  # a D435's depth camera: the colour one's resolution, a wider view
+DEPTH_BASELINE_M = 0.015  # its optical centre to the left of the colour camera's (REP-103 +y of camera_link)
+DEPTH_FRAME = "camera_depth_optical_frame"
 MAX_SWAY_RAD = float(np.deg2rad(15.0))  # the body's roll and pitch at most (a walking quadruped's: a few deg)
 MIN_FRAMES_IN_VIEW = 10  # an object in view fewer frames is "observable": false in the ground truth
 WORLDS = {"default": default_world, "twin_rooms": twin_rooms_world, "office": office_world,
@@ -55,6 +58,10 @@ class SimParams:
     camera: CameraModel = CameraModel()
     detector: DetectorModel = DetectorModel()
     sway: BodySway = BodySway()
+    # the depth stream: None, aligned to colour (`topics.depth_image`, as the driver's align_depth); a
+    # camera model: the depth camera's own image (`topics.depth_unaligned`, the left infrared camera's view,
+    # DEPTH_BASELINE_M beside the colour camera) and its camera_info
+    depth_camera: CameraModel | None = None
     limits: MotionLimits = MotionLimits()
     trajectory_rate_hz: float = 200.0
     odom_offset_s: float = 0.003
@@ -86,6 +93,7 @@ class CameraFrame:
     depth: Depth
     detections: Detections
     truth: FrameTruth
+    depth_info: CameraInfo | None = None  # the depth camera's, when the depth is its own (unaligned)
 
 
 @dataclass(frozen=True)
@@ -164,6 +172,11 @@ class Simulation:
                       quat_from_rpy(*e.rpy), True)
             for e in self.mounting.extrinsics
         )
+        if self.params.depth_camera is not None:  # camera_link -> the depth camera's optical frame
+            optical = self.mounting.extrinsics[2]
+            tfs += (Transform(self.topics.tf_static, t0, optical.parent, DEPTH_FRAME,
+                              np.array(optical.xyz, float) + [0.0, DEPTH_BASELINE_M, 0.0],
+                              quat_from_rpy(*optical.rpy), True),)
         return TfMessage(self.topics.tf_static, t0, tfs, True)
 
     def odometry(self, i: int) -> tuple[Odometry, TfMessage]:
@@ -209,15 +222,27 @@ class Simulation:
         t_s = float(self.seconds(stamp))
         map_to_optical = self.map_to_optical(stamp)
         r = render_view(self.world, map_to_optical, t_s, cam)
-        depth = measured_depth(r, cam, np.random.default_rng([self.seed, 3, i]))
         dets, truth = detect(self.world, r, map_to_optical, t_s, cam, self.params.detector,
                              np.random.default_rng([self.seed, 4, i]))
+        depth_cam, depth_msg, depth_info = self.params.depth_camera, None, None
+        if depth_cam is None:
+            depth = measured_depth(r, cam, np.random.default_rng([self.seed, 3, i]))
+            depth_msg = Depth(self.topics.depth_image, stamp, frame, depth)
+        else:  # the depth camera's own view, beside the colour camera (same orientation)
+            beside = np.eye(4)
+            beside[0, 3] = -DEPTH_BASELINE_M  # optical x is to the right
+            rd = render_view(self.world, map_to_optical @ beside, t_s, depth_cam)
+            depth_msg = Depth(self.topics.depth_unaligned, stamp, DEPTH_FRAME,
+                              measured_depth(rd, depth_cam, np.random.default_rng([self.seed, 3, i])))
+            depth_info = CameraInfo(self.topics.depth_camera_info, stamp, DEPTH_FRAME, depth_cam.width,
+                                    depth_cam.height, depth_cam.k, np.zeros(5))
         return CameraFrame(
             CameraInfo(self.topics.camera_info, stamp, frame, cam.width, cam.height, cam.k, np.zeros(5)),
             Image(self.topics.color_image, stamp, frame, colour_image(self.world, r)),
-            Depth(self.topics.depth_image, stamp, frame, depth),
+            depth_msg,
             Detections(self.topics.detections, stamp, frame, dets),
             truth,
+            depth_info,
         )
 
     def events(self) -> list[tuple[int, int, int]]:
@@ -240,6 +265,8 @@ class Simulation:
                 if truths is not None:
                     truths.append((f.info.stamp_ns, f.truth))
                 yield from (f.info, f.image, f.depth, f.detections)
+                if f.depth_info is not None:
+                    yield f.depth_info
 
 
 # ---------------------------------------------------------------------- output
