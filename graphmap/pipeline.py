@@ -36,7 +36,7 @@ from graphmap.semantic.mapper import SemanticMapper
 from graphmap.semantic.objects import objects_to_json
 from graphmap.semantic.level import Leveller, needs_levelling
 from graphmap.semantic.rectify import SUPPORTED, Rectifier, is_distorted
-from graphmap.semantic.register import depth_rays, footprint_px, register_depth
+from graphmap.semantic.register import DepthRegistration
 from graphmap.semantic.restored import RestoredObjects
 from graphmap.slam import Slam
 from graphmap.stats import rate_stats
@@ -211,7 +211,7 @@ class CameraStage:
         self.tilt_deg: float | None = None  # the camera's optical axis below level (last frame), degrees
         self.depth_info: CameraInfo | None = None  # the depth camera's (unaligned depth)
         self.register_unaligned = False  # the source has no aligned depth: register the depth camera's
-        self._depth_rays: tuple[tuple, np.ndarray] | None = None  # (depth intrinsics and size key, rays)
+        self._registration = DepthRegistration()
         self.registered_frames = 0
         self.attitude_frames = 0  # frames whose camera was turned by the body's roll and pitch
         self.attitude_ignored_frames = 0  # ... whose attitude was beyond MAX_BODY_TILT_RAD, not used
@@ -241,15 +241,8 @@ class CameraStage:
             t_colour_depth = self.tf.lookup(self.info.frame_id, frame, depth.stamp_ns)
         except TfLookupError:
             return self.skip(depth.topic, f"no transform {self.info.frame_id} <- {frame}")
-        height, width = depth.depth_m.shape
-        key = (height, width, self.depth_info.width, self.depth_info.height, *np.ravel(self.depth_info.k),
-               *np.ravel(self.depth_info.d))
-        if self._depth_rays is None or self._depth_rays[0] != key:
-            self._depth_rays = (key, depth_rays(self.depth_info, height, width))
-        aligned = register_depth(depth.depth_m, self._depth_rays[1], t_colour_depth, self.info,
-                                 footprint_px(self.depth_info, width, self.info))
         self.registered_frames += 1
-        self.add_depth(replace(depth, frame_id=self.info.frame_id, depth_m=aligned))
+        self.add_depth(self._registration(depth, self.depth_info, self.info, t_colour_depth))
 
     def add_depth(self, depth: Depth) -> None:
         self.depths.append(depth)
@@ -473,14 +466,17 @@ class Pipeline:
             tf.add_static(ext.parent, ext.child, ext.xyz, ext.rpy)
         base_odometry = BaseOdometry(tf, cfg.frames.base_link)
         slam = Slam(cfg.slam)
-        scans = ScanStage(cfg, slam, odometry, tf, source.skips.add)
+        def skip(topic: str, reason: str) -> None:
+            source.skips.add(topic, reason)  # the counter of the pass being read: each pass has its own
+
+        scans = ScanStage(cfg, slam, odometry, tf, skip)
         mapper = SemanticMapper(cfg.semantic)
         detector = None
         if cfg.detector.model is not None:
             from graphmap.semantic.detector import Detector
 
             detector = Detector(Path(cfg.detector.model), cfg.detector)
-        camera = CameraStage(cfg, slam, odometry, tf, mapper, source.skips.add, detector)
+        camera = CameraStage(cfg, slam, odometry, tf, mapper, skip, detector)
         present = {s.topic for s in source.summary() if s.count > 0}
         camera.register_unaligned = topics.depth_image not in present and topics.depth_unaligned in present
         timings: dict[str, float] = defaultdict(float)

@@ -12,6 +12,13 @@ import pytest
 from graphmap.cli import main
 from graphmap.io.tum import parse_stamp, read_tum
 
+BEFORE_FIRST_KEYFRAME = {"/detections": {"frame before the first keyframe": 1}}
+
+
+def _skips(report: dict) -> dict:
+    """{topic: {reason: count}} of a run's skipped records."""
+    return {t: e["skipped"] for t, e in report["topics"].items() if e["skipped"]}
+
 
 def test_info_reports_intel_scans(intel_raw: Path, capsys):
     assert main(["info", str(intel_raw)]) == 0
@@ -86,7 +93,8 @@ def test_sim_then_info_and_run(tmp_path: Path, capsys):
     np.testing.assert_array_equal(odom_stamps, truth_stamps)  # one pose per /odom message, exact stamps
     assert report["topics"]["/camera/color/image_raw"]["rate_hz"] == pytest.approx(15.0, rel=0.02)
     assert report["topics"]["/scan"]["rate_hz"] == pytest.approx(10.0, rel=0.02)
-    assert report["records_skipped"] == 0
+    # skipped: only the camera frame before the first keyframe (the stages' skips are counted too)
+    assert report["records_skipped"] == 1 and _skips(report) == BEFORE_FIRST_KEYFRAME
     traj_stamps, _ = read_tum(run_dir / "trajectory.tum")
     assert len(traj_stamps) > len(odom_stamps)  # odometry stamps plus every scan stamp inside their span
     assert main(["sim", "--out", str(sim_dir)]) == 2  # never overwrites a run
@@ -102,7 +110,8 @@ def test_default_run_uses_the_built_in_sample(tmp_path: Path):
     latest = tmp_path / "runs" / "latest"
     assert latest.is_symlink()
     report = json.loads((latest / "report.json").read_text())
-    assert report["records_skipped"] == 0 and report["data_duration_s"] > 100
+    assert report["records_skipped"] == 1 and _skips(report) == BEFORE_FIRST_KEYFRAME
+    assert report["data_duration_s"] > 100
     stamps, poses = read_tum(latest / "odometry.tum")
     assert len(stamps) == report["topics"]["/odom"]["read"] > 5000
     assert "generating the built-in sample" in result.stderr

@@ -142,5 +142,5 @@ def test_a_bag_recorded_through_image_transport_maps_the_same_objects(sim_dir: P
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     assert report["topics_substituted"] == {T.color_image: colour, T.depth_image: depth}
     assert report["topics"][depth]["read"] == report["topics"][depth]["in_source"] > 200
-    assert report["records_skipped"] == 0
+    assert report["records_skipped"] == 1  # the camera frame before the first keyframe, as the raw bag's
     assert _objects(tmp_path / "run") == _objects(sim_run) and len(_objects(sim_run)) >= 5

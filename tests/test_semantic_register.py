@@ -88,7 +88,8 @@ def test_a_bag_without_aligned_depth_maps_the_objects_of_one_with_it(sim_run: Pa
     assert main(["sim", "--out", str(sim), "--duration", "20", "--seed", "6", "--depth", "unaligned"]) == 0
     assert main(["run", str(sim / "sample.mcap"), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
     report = json.loads((tmp_path / "run" / "report.json").read_text())
-    assert report["semantic"]["camera"]["registered_depth_frames"] > 250 and report["records_skipped"] == 0
+    assert report["semantic"]["camera"]["registered_depth_frames"] > 250
+    assert report["records_skipped"] == 1  # the camera frame before the first keyframe, as the aligned bag's
     aligned, registered = _static_eval(sim_run, sim_dir), _static_eval(tmp_path / "run", sim)
     assert {m["true_id"] for m in aligned["matches"]} <= {m["true_id"] for m in registered["matches"]}
     overall = registered["overall"]

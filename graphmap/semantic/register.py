@@ -14,11 +14,12 @@ side (behind an object's edge) stay without depth, as in the driver's aligned im
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import cv2
 import numpy as np
 
-from graphmap.records import CameraInfo
+from graphmap.records import CameraInfo, Depth
 from graphmap.semantic.rectify import FISHEYE, is_distorted
 
 
@@ -94,3 +95,23 @@ def register_depth(depth_m: np.ndarray, rays: np.ndarray, t_colour_depth: np.nda
             np.minimum.at(out, first + (dv * wide + du), zc)
     out = out.reshape(h + 2 * pad, wide)[pad:pad + h, pad:pad + w]
     return np.where(out < np.inf, out, np.float32(0.0))
+
+
+class DepthRegistration:
+    """Registers one depth camera's images to one colour camera (its rays built once per intrinsics and
+    image size)."""
+
+    def __init__(self) -> None:
+        self._rays: tuple[tuple, np.ndarray] | None = None  # (depth intrinsics and image size, rays)
+
+    def __call__(self, depth: Depth, depth_info: CameraInfo, colour: CameraInfo,
+                 t_colour_depth: np.ndarray) -> Depth:
+        """`depth` (the depth camera's) as aligned depth: on the colour camera's pixels, in its frame."""
+        height, width = depth.depth_m.shape
+        key = (height, width, depth_info.width, depth_info.height, *np.ravel(depth_info.k),
+               *np.ravel(depth_info.d))
+        if self._rays is None or self._rays[0] != key:
+            self._rays = (key, depth_rays(depth_info, height, width))
+        aligned = register_depth(depth.depth_m, self._rays[1], t_colour_depth, colour,
+                                 footprint_px(depth_info, width, colour))
+        return replace(depth, frame_id=colour.frame_id, depth_m=aligned)

@@ -264,9 +264,10 @@ class Simulation:
                 f = self.camera_frame(i)
                 if truths is not None:
                     truths.append((f.info.stamp_ns, f.truth))
-                yield from (f.info, f.image, f.depth, f.detections)
+                yield from (f.info, f.image)
                 if f.depth_info is not None:
                     yield f.depth_info
+                yield from (f.depth, f.detections)
 
 
 # ---------------------------------------------------------------------- output
