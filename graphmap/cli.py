@@ -81,8 +81,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def _input_notes(rep: dict) -> list[str]:
     """What the run did to inputs off the contract (report.json has the counts): odometry of another
     frame, compressed images, a distorted or tilted camera, class labels renamed or left as numeric ids."""
-    notes = [f"input: {topic} read from {used} (image_transport, compressed)"
-             for topic, used in rep.get("topics_substituted", {}).items()]
+    notes = [f"input: {topic} read from {used}" for topic, used in rep.get("topics_substituted", {}).items()]
     for child, offset in rep["odometry"].get("child_frames", {}).items():
         notes.append(f"odometry: child frame {child} moved onto base_link" if offset is not None else
                      f"odometry: child frame {child} taken for base_link (no transform between them)")

@@ -138,9 +138,49 @@ def test_a_bag_recorded_through_image_transport_maps_the_same_objects(sim_dir: P
     capsys.readouterr()
     assert main(["run", str(bag), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
     printed = capsys.readouterr().out
-    assert f"input: {T.depth_image} read from {depth} (image_transport, compressed)" in printed
+    assert f"input: {T.depth_image} read from {depth}" in printed
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     assert report["topics_substituted"] == {T.color_image: colour, T.depth_image: depth}
     assert report["topics"][depth]["read"] == report["topics"][depth]["in_source"] > 200
     assert report["records_skipped"] == 1  # the camera frame before the first keyframe, as the raw bag's
     assert _objects(tmp_path / "run") == _objects(sim_run) and len(_objects(sim_run)) >= 5
+
+
+def test_contract_topics_a_bag_lacks_are_read_from_their_transport_or_namespace():
+    """Only where one topic of an accepted type fits: an image_transport sibling first, then the same name
+    (or its sibling) under a namespace; two cameras' camera_info under two namespaces fit neither."""
+    from graphmap.io.bag import resolve_topics
+
+    present = {"/robot/scan": "sensor_msgs/msg/LaserScan", "/robot/odom": "nav_msgs/msg/Odometry",
+               "/tf": "tf2_msgs/msg/TFMessage", "/tf_static": "tf2_msgs/msg/TFMessage",
+               "/camera/camera/color/image_raw/compressed": COMPRESSED_IMAGE,
+               "/camera/aligned_depth_to_color/image_raw/compressedDepth": COMPRESSED_IMAGE,
+               "/camera/aligned_depth_to_color/image_raw/theora": "theora_image_transport/msg/Packet",
+               "/front/camera/color/camera_info": "sensor_msgs/msg/CameraInfo",
+               "/rear/camera/color/camera_info": "sensor_msgs/msg/CameraInfo",
+               "/my/detections": "std_msgs/msg/String"}  # not a Detection2DArray
+    topics, used = resolve_topics(T, present)
+    assert used == {T.scan: "/robot/scan", T.odom: "/robot/odom",
+                    T.color_image: "/camera/camera/color/image_raw/compressed",
+                    T.depth_image: "/camera/aligned_depth_to_color/image_raw/compressedDepth"}
+    assert topics.scan == "/robot/scan"
+    assert (topics.camera_info, topics.detections) == (T.camera_info, T.detections)  # none or several fit
+    assert resolve_topics(T, {T.scan: "sensor_msgs/msg/LaserScan", "/a/scan": "sensor_msgs/msg/LaserScan"}) \
+        == (T, {})  # the configured topic is there: nothing is looked for
+
+
+def test_a_bag_under_a_namespace_is_read(tmp_path: Path):
+    """Every record of a bag whose topics live under `/robot`, read as the contract's."""
+    image, depth = _frames()
+    with BagWriter(tmp_path / "b", "mcap", T) as w:
+        w.write_message("/robot" + T.color_image, COMPRESSED_IMAGE, image.stamp_ns,
+                        compressed_colour(w.ts, image, ".png"))
+        w.write_message("/robot" + T.depth_image + "/compressedDepth", COMPRESSED_IMAGE, depth.stamp_ns,
+                        compressed_depth(w.ts, depth))
+    src = open_source(tmp_path / "b", T)
+    got = list(src.records())
+    assert src.substituted_topics == {T.color_image: "/robot" + T.color_image,
+                                      T.depth_image: "/robot" + T.depth_image + "/compressedDepth"}
+    assert [type(r) for r in got] == [Image, Depth] and src.skips.total() == 0
+    np.testing.assert_array_equal(got[1].depth_m, depth.depth_m)
+

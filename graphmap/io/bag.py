@@ -39,20 +39,23 @@ _CONVERTERS: dict[str, Converter] = {
 }
 
 
+FIELD_TYPES: dict[str, tuple[str, str]] = {  # contract topic (Topics field) -> (message type, converter kind)
+    "scan": ("sensor_msgs/msg/LaserScan", "scan"),
+    "odom": ("nav_msgs/msg/Odometry", "odom"),
+    "tf": ("tf2_msgs/msg/TFMessage", "tf"),
+    "tf_static": ("tf2_msgs/msg/TFMessage", "tf_static"),
+    "color_image": ("sensor_msgs/msg/Image", "image"),
+    "camera_info": ("sensor_msgs/msg/CameraInfo", "camera_info"),
+    "depth_image": ("sensor_msgs/msg/Image", "depth"),
+    "depth_unaligned": ("sensor_msgs/msg/Image", "depth"),
+    "depth_camera_info": ("sensor_msgs/msg/CameraInfo", "camera_info"),
+    "detections": ("vision_msgs/msg/Detection2DArray", "detections"),
+}
+
+
 def contract_types(topics: Topics) -> dict[str, tuple[str, str]]:
     """Contract topic name -> (expected message type, converter kind)."""
-    return {
-        topics.scan: ("sensor_msgs/msg/LaserScan", "scan"),
-        topics.odom: ("nav_msgs/msg/Odometry", "odom"),
-        topics.tf: ("tf2_msgs/msg/TFMessage", "tf"),
-        topics.tf_static: ("tf2_msgs/msg/TFMessage", "tf_static"),
-        topics.color_image: ("sensor_msgs/msg/Image", "image"),
-        topics.camera_info: ("sensor_msgs/msg/CameraInfo", "camera_info"),
-        topics.depth_image: ("sensor_msgs/msg/Image", "depth"),
-        topics.depth_unaligned: ("sensor_msgs/msg/Image", "depth"),
-        topics.depth_camera_info: ("sensor_msgs/msg/CameraInfo", "camera_info"),
-        topics.detections: ("vision_msgs/msg/Detection2DArray", "detections"),
-    }
+    return {getattr(topics, field): types for field, types in FIELD_TYPES.items()}
 
 
 ALSO_ACCEPTED: dict[str, frozenset[str]] = {
@@ -67,20 +70,36 @@ _COMPRESSED_CONVERTERS: dict[str, Converter] = {
 TRANSPORT_SUFFIXES = {"image": "/compressed", "depth": "/compressedDepth"}
 
 
-def with_transport_topics(topics: Topics, present: dict[str, str]) -> tuple[Topics, dict[str, str]]:
-    """The contract topics with each absent colour or depth topic replaced by its image_transport sibling
-    (`TRANSPORT_SUFFIXES`) when the bag has that as a CompressedImage topic (`present`: topic -> type), and
-    {contract topic: topic used} for each one replaced."""
+def accepts(expected: str, msgtype: str) -> bool:
+    """Whether a topic of `msgtype` can be read where the contract expects `expected`."""
+    return msgtype == expected or msgtype in ALSO_ACCEPTED.get(expected, ())
+
+
+def resolve_topics(topics: Topics, present: dict[str, str]) -> tuple[Topics, dict[str, str]]:
+    """The contract topics, each the bag lacks (`present`: its topic -> type) read from where a bag recorded
+    otherwise has it: its image_transport sibling (`TRANSPORT_SUFFIXES`, a CompressedImage), else the same
+    name, or that sibling, under a namespace (`/camera/camera/color/image_raw` for `/camera/color/image_raw`,
+    as realsense-ros 4 names it; `/spot/scan` for `/scan`) -- only where exactly one topic of an accepted type
+    fits. Returns the topics and {contract topic: topic used} for each one replaced."""
     used: dict[str, str] = {}
-    fields = (("color_image", "image"), ("depth_image", "depth"), ("depth_unaligned", "depth"))
-    for field, kind in fields:
+    for field, (expected, kind) in FIELD_TYPES.items():
         topic = getattr(topics, field)
-        sibling = topic.rstrip("/") + TRANSPORT_SUFFIXES[kind]
-        if topic not in present and present.get(sibling) == rc.COMPRESSED_IMAGE:
-            used[topic] = sibling
+        if topic in present:
+            continue
+        sibling = topic.rstrip("/") + TRANSPORT_SUFFIXES[kind] if kind in TRANSPORT_SUFFIXES else None
+        names = [topic] + ([sibling] if sibling else [])
+        tiers = ([sibling] if sibling in present and present[sibling] == rc.COMPRESSED_IMAGE else [],
+                 [p for p in present if any(p.endswith(n) and p != n for n in names)])
+        for tier in tiers:
+            fits = sorted(p for p in tier if accepts(expected, present[p]) and p not in used.values())
+            if len(fits) == 1:
+                used[topic] = fits[0]
+                break
+            if fits:
+                break  # ambiguous: several fit, none is taken
     if not used:
         return topics, used
-    update = {f: used.get(getattr(topics, f), getattr(topics, f)) for f, _ in fields}
+    update = {f: used.get(getattr(topics, f), getattr(topics, f)) for f in FIELD_TYPES}
     return topics.model_copy(update=update), used
 
 
@@ -113,8 +132,8 @@ class BagSource:
         self.skips = SkipCounter()
         with self._open() as reader:  # fail early on a missing or unreadable bag
             present = {t: i.msgtype or "" for t, i in reader.topics.items()}
-        # a bag recorded through image_transport: its compressed colour and depth topics
-        self.topics, self.substituted_topics = with_transport_topics(topics, present)
+        # a bag recorded otherwise: image_transport's compressed images, topics under a namespace
+        self.topics, self.substituted_topics = resolve_topics(topics, present)
         self._contract = contract_types(self.topics)
 
     @contextmanager
@@ -137,7 +156,7 @@ class BagSource:
 
     def _wrong_type(self, conn: Any) -> str | None:
         expected = self._contract[conn.topic][0]
-        if conn.msgtype != expected and conn.msgtype not in ALSO_ACCEPTED.get(expected, ()):
+        if not accepts(expected, conn.msgtype):
             return f"unsupported message type {conn.msgtype} (expected {expected})"
         return None
 
