@@ -13,7 +13,7 @@ import pytest
 from graphmap.cli import main
 from graphmap.config import load_config
 from graphmap.io.bag_writer import BagWriter
-from graphmap.io.ros_convert import COMPRESSED_DEPTH_HEADER, COMPRESSED_IMAGE, header
+from graphmap.io.ros_convert import COMPRESSED_DEPTH_HEADER, COMPRESSED_IMAGE, encode_rvl, header
 from graphmap.io.source import open_source
 from graphmap.records import Depth, Image
 
@@ -51,6 +51,33 @@ def compressed_depth(ts, depth: Depth, encoding: str = "16UC1"):
     return ts.types[COMPRESSED_IMAGE](header=header(ts, depth.stamp_ns, depth.frame_id),
                                       format=f"{encoding}; compressedDepth png",
                                       data=np.frombuffer(data, np.uint8))
+
+
+def rvl_depth(ts, depth: Depth):
+    """compressed_depth_image_transport's rvl message of a depth image (16UC1 millimetres)."""
+    mm = np.round(np.asarray(depth.depth_m, np.float64) * 1000.0).astype(np.uint16)
+    rows, cols = mm.shape
+    size = np.array([cols, rows], "<i4").tobytes()
+    data = COMPRESSED_DEPTH_HEADER.pack(0, 0.0, 0.0) + size + encode_rvl(mm)
+    return ts.types[COMPRESSED_IMAGE](header=header(ts, depth.stamp_ns, depth.frame_id),
+                                      format="16UC1; compressedDepth rvl", data=np.frombuffer(data, np.uint8))
+
+
+def test_rvl_decodes_what_its_encoder_writes():
+    """A hand-made stream (pixels 0, 0, 5: runs of 2 zeros and 1 nonzero, zigzag(5) = 10 in two nibbles, one
+    padded word), which the encoder writes too; then images with holes, long runs and steps both ways."""
+    from graphmap.io.ros_convert import decode_rvl
+
+    hand = np.frombuffer(np.array([0x21A10000], "<u4").tobytes(), np.uint8)
+    assert decode_rvl(hand, 3).tolist() == [0, 0, 5]
+    assert encode_rvl(np.array([0, 0, 5], np.uint16)) == hand.tobytes()
+    rng = np.random.default_rng(2)
+    for shape in ((1, 1), (7, 9), (30, 40)):
+        mm = rng.integers(1, 65535, shape).astype(np.uint16)
+        mm[rng.random(shape) < 0.3] = 0
+        mm.reshape(-1)[: mm.size // 3] = 0  # a long run of holes
+        stream = np.frombuffer(encode_rvl(mm), np.uint8)
+        np.testing.assert_array_equal(decode_rvl(stream, mm.size).reshape(shape), mm)
 
 
 def write_compressed(src: Path, out: Path, colour_topic: str, depth_topic: str, codec: str = ".jpg",
@@ -92,9 +119,12 @@ def test_compressed_images_decode_on_the_contract_topics(tmp_path: Path, fmt: st
                                 (T.color_image, later_image, compressed_colour(w.ts, later_image)),
                                 (T.depth_image, later_depth, compressed_depth(w.ts, later_depth, "32FC1"))):
             w.write_message(topic, COMPRESSED_IMAGE, rec.stamp_ns, msg)
+        rvl_frame = _frames(1200 * MS)[1]
+        w.write_message(T.depth_image, COMPRESSED_IMAGE, rvl_frame.stamp_ns, rvl_depth(w.ts, rvl_frame))
     src = open_source(tmp_path / name, T)
     got = list(src.records())
-    assert src.skips.total() == 0 and [type(r) for r in got] == [Image, Depth, Image, Depth]
+    assert src.skips.total() == 0 and [type(r) for r in got] == [Image, Depth, Image, Depth, Depth]
+    np.testing.assert_array_equal(got[4].depth_m, depth.depth_m)  # rvl: lossless
     np.testing.assert_array_equal(got[0].rgb, image.rgb)
     np.testing.assert_array_equal(got[1].depth_m, depth.depth_m)
     assert got[1].depth_m.dtype == np.float32 and got[1].frame_id == depth.frame_id
@@ -114,8 +144,8 @@ def test_bad_compressed_images_are_skipped_and_counted(tmp_path: Path):
         bad = compressed_colour(w.ts, image)
         bad.data = bad.data[:40]  # truncated jpeg
         w.write_message(T.color_image, COMPRESSED_IMAGE, image.stamp_ns, bad)
-        rvl = compressed_depth(w.ts, depth)
-        rvl.format = "16UC1; compressedDepth rvl"
+        rvl = rvl_depth(w.ts, depth)
+        rvl.data = rvl.data[:40]  # truncated
         w.write_message(T.depth_image, COMPRESSED_IMAGE, depth.stamp_ns, rvl)
         plain = compressed_colour(w.ts, image, ".png")  # a colour png on the depth topic
         w.write_message(T.depth_image, COMPRESSED_IMAGE, depth.stamp_ns + 1, plain)
@@ -124,7 +154,7 @@ def test_bad_compressed_images_are_skipped_and_counted(tmp_path: Path):
     skips = src.skips.as_dict()
     assert list(skips[T.color_image]) == ["cannot decode the compressed image (rgb8; jpeg compressed bgr8)"]
     assert set(skips[T.depth_image]) == {
-        "compressedDepth codec rvl (16UC1; compressedDepth rvl) is not supported, only png",
+        "compressedDepth rvl: runs beyond the image or the data",
         "compressed depth format 'rgb8; png compressed bgr8': expected image_transport's compressedDepth"}
 
 
