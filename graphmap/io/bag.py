@@ -61,10 +61,12 @@ def contract_types(topics: Topics) -> dict[str, tuple[str, str]]:
 ALSO_ACCEPTED: dict[str, frozenset[str]] = {
     "tf2_msgs/msg/TFMessage": frozenset({"tf/msg/tfMessage"}),  # old ROS 1 bags; same layout
     "sensor_msgs/msg/Image": frozenset({rc.COMPRESSED_IMAGE}),  # image_transport's compressed images
+    "vision_msgs/msg/Detection2DArray": frozenset({rc.DARKNET_BOXES}),  # darknet_ros's YOLO boxes
 }
-_COMPRESSED_CONVERTERS: dict[str, Converter] = {
-    "image": lambda m, t: [rc.compressed_image_from_msg(m, t)],
-    "depth": lambda m, t: [rc.compressed_depth_from_msg(m, t)],
+_OTHER_CONVERTERS: dict[tuple[str, str], Converter] = {  # (kind, another accepted type) -> its converter
+    ("image", rc.COMPRESSED_IMAGE): lambda m, t: [rc.compressed_image_from_msg(m, t)],
+    ("depth", rc.COMPRESSED_IMAGE): lambda m, t: [rc.compressed_depth_from_msg(m, t)],
+    ("detections", rc.DARKNET_BOXES): lambda m, t: [rc.darknet_boxes_from_msg(m, t)],
 }
 # image_transport's topics of a contract image topic: a bag recorded compressed has these instead
 TRANSPORT_SUFFIXES = {"image": "/compressed", "depth": "/compressedDepth"}
@@ -118,6 +120,8 @@ def _detail(kind: str, msg: Any) -> str:
     if kind in ("tf", "tf_static"):
         pairs = [f"{t.header.frame_id}->{t.child_frame_id}" for t in msg.transforms]
         return f"{len(pairs)} transforms: " + ", ".join(pairs[:4]) + (", ..." if len(pairs) > 4 else "")
+    if kind == "detections" and hasattr(msg, "bounding_boxes"):
+        return f"darknet_ros boxes, {len(msg.bounding_boxes)} in the first message"
     if kind == "detections":
         return f"{len(msg.detections)} detections in the first message"
     return ""
@@ -247,7 +251,7 @@ class BagSource:
             self.skips.add(topic, "deserialisation failed")
             return []
         kind = self._contract[topic][1]
-        convert = _COMPRESSED_CONVERTERS[kind] if conn.msgtype == rc.COMPRESSED_IMAGE else _CONVERTERS[kind]
+        convert = _OTHER_CONVERTERS.get((kind, conn.msgtype), _CONVERTERS[kind])
         try:
             return convert(msg, topic)
         except rc.ConvertError as exc:

@@ -358,6 +358,26 @@ def detections_from_msg(msg: Any, topic: str) -> Detections:
     return Detections(topic=topic, stamp_ns=stamp_ns(hdr), frame_id=hdr.frame_id, detections=tuple(out))
 
 
+DARKNET_BOXES = "darknet_ros_msgs/msg/BoundingBoxes"
+
+
+def darknet_boxes_from_msg(msg: Any, topic: str) -> Detections:
+    """darknet_ros_msgs/BoundingBoxes -> Detections: each box's pixel edges (xmin, ymin, xmax, ymax), `Class`
+    and `probability`; stamped with `image_header` (the image the boxes are of: darknet_ros stamps `header`
+    when it publishes), `header` where that is unset."""
+    image = msg.image_header
+    hdr = image if stamp_ns(image) > 0 else msg.header
+    out = []
+    for box in msg.bounding_boxes:
+        x0, y0, x1, y1 = (float(v) for v in (box.xmin, box.ymin, box.xmax, box.ymax))
+        if x1 <= x0 or y1 <= y0:
+            continue
+        out.append(Detection(str(box.Class), float(box.probability), (x0 + x1) / 2, (y0 + y1) / 2, x1 - x0,
+                             y1 - y0))
+    return Detections(topic=topic, stamp_ns=stamp_ns(hdr), frame_id=hdr.frame_id or msg.header.frame_id,
+                      detections=tuple(out))
+
+
 # ---------------------------------------------------------------- record -> message
 
 

@@ -1,4 +1,5 @@
-"""Typestores for ROS 2 (Jazzy) and ROS 1 (Noetic), both with vision_msgs (and tf2_msgs) registered.
+"""Typestores for ROS 2 (Jazzy) and ROS 1 (Noetic), both with vision_msgs, darknet_ros_msgs (and tf2_msgs)
+registered.
 
 vision_msgs is not built into rosbags; its messages are registered from `.msg` text using the
 vision_msgs 4.x (ROS 2 Humble+) layout. The ROS 1 store gets the same layout, so a ROS 1 bag written
@@ -29,6 +30,17 @@ VISION_MSGS: dict[str, str] = {
 }
 
 
+# darknet_ros's boxes (a common ROS 1 YOLO node), read on the detections topic
+DARKNET_MSGS: dict[str, str] = {
+    "darknet_ros_msgs/msg/BoundingBox": (
+        "float64 probability\nint64 xmin\nint64 ymin\nint64 xmax\nint64 ymax\nint16 id\nstring Class\n"
+    ),
+    "darknet_ros_msgs/msg/BoundingBoxes": (
+        "std_msgs/Header header\nstd_msgs/Header image_header\n"
+        "darknet_ros_msgs/BoundingBox[] bounding_boxes\n"
+    ),
+}
+
 TF2_MSGS: dict[str, str] = {
     "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
 }
@@ -38,7 +50,7 @@ TF2_MSGS: dict[str, str] = {
 def _with_vision(store: Stores) -> Typestore:
     ts = get_typestore(store)
     types = {}
-    for name, text in {**VISION_MSGS, **TF2_MSGS}.items():
+    for name, text in {**VISION_MSGS, **DARKNET_MSGS, **TF2_MSGS}.items():
         if name not in ts.types:
             types.update(get_types_from_msg(text, name))
     ts.register(types)
