@@ -16,7 +16,8 @@ from types import SimpleNamespace
 import cv2
 import numpy as np
 
-from graphmap.io.ros_convert import COMPRESSED_DEPTH_HEADER, compressed_depth_from_msg, encode_rvl
+from graphmap.io.ros_convert import COMPRESSED_DEPTH_HEADER, compressed_depth_from_msg
+from graphmap.io.rvl import encode_rvl
 
 
 def main() -> None:

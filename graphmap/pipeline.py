@@ -28,7 +28,7 @@ from graphmap.io.atomic import atomic_write_json, atomic_write_text
 from graphmap.io.g2o import Edge as G2oEdge
 from graphmap.io.g2o import PoseGraphData, write_g2o
 from graphmap.io.map_files import write_map_png, write_map_server
-from graphmap.io.source import Source, require_topics
+from graphmap.io.source import Source, TopicSummary, require_topics
 from graphmap.io.tum import write_tum
 from graphmap.occupancy import OccupancyParams, render_occupancy, scan_rays
 from graphmap.records import RECORD_KINDS, CameraInfo, Depth, Detections, Image, Odometry, Record, Scan, Transform
@@ -458,7 +458,8 @@ class Pipeline:
         """Process the whole source; `on_record` is called after each record (progress display)."""
         cfg = self.config
         topics = getattr(source, "topics", cfg.topics)  # a bag's, with image_transport topics it records
-        require_topics(source, [topics.odom])
+        summary = source.summary()  # the bag's index: read once
+        require_topics(source, [topics.odom], summary)
         wall_start = time.perf_counter()
         monitor, odometry = StreamMonitor(), OdometryIntegrator()
         tf = TfBuffer(cache_duration_ns=None)
@@ -477,7 +478,7 @@ class Pipeline:
 
             detector = Detector(Path(cfg.detector.model), cfg.detector)
         camera = CameraStage(cfg, slam, odometry, tf, mapper, skip, detector)
-        present = {s.topic for s in source.summary() if s.count > 0}
+        present = {s.topic for s in summary if s.count > 0}
         camera.register_unaligned = topics.depth_image not in present and topics.depth_unaligned in present
         timings: dict[str, float] = defaultdict(float)
 
@@ -522,7 +523,7 @@ class Pipeline:
         write_tum(out_dir / "odometry.tum", odom_traj.stamps_ns, odom_traj.poses)
         wall = time.perf_counter() - wall_start
 
-        report = self._report(source, monitor, odom_traj, out.trajectory, slam, dict(timings), wall)
+        report = self._report(source, summary, monitor, odom_traj, out.trajectory, slam, dict(timings), wall)
         report["odometry"]["child_frames"] = base_odometry.summary()
         report["semantic"] = {**asdict(mapper.stats), "class_labels": mapper.vocabulary.summary(),
                               "camera": camera.camera_summary(), "objects": len(mapper.objects()),
@@ -533,9 +534,9 @@ class Pipeline:
         atomic_write_json(out_dir / "report.json", report)
         return RunResult(out_dir, odom_traj, out.trajectory, out.keyframes, report)
 
-    def _report(self, source: Source, monitor: StreamMonitor, odom: Trajectory, trajectory: Trajectory,
-                slam: Slam, timings: dict[str, float], wall: float) -> dict[str, Any]:
-        summaries = {s.topic: s for s in source.summary()}
+    def _report(self, source: Source, summary: list[TopicSummary], monitor: StreamMonitor, odom: Trajectory,
+                trajectory: Trajectory, slam: Slam, timings: dict[str, float], wall: float) -> dict[str, Any]:
+        summaries = {s.topic: s for s in summary}
         skips = source.skips.as_dict()
         topics: dict[str, Any] = {}
         for topic in sorted(set(summaries) | set(monitor.stamps) | set(skips)):

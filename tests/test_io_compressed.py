@@ -13,7 +13,8 @@ import pytest
 from graphmap.cli import main
 from graphmap.config import load_config
 from graphmap.io.bag_writer import BagWriter
-from graphmap.io.ros_convert import COMPRESSED_DEPTH_HEADER, COMPRESSED_IMAGE, encode_rvl, header
+from graphmap.io.ros_convert import COMPRESSED_DEPTH_HEADER, COMPRESSED_IMAGE, header
+from graphmap.io.rvl import encode_rvl
 from graphmap.io.source import open_source
 from graphmap.records import Depth, Image
 
@@ -66,7 +67,7 @@ def rvl_depth(ts, depth: Depth):
 def test_rvl_decodes_what_its_encoder_writes():
     """A hand-made stream (pixels 0, 0, 5: runs of 2 zeros and 1 nonzero, zigzag(5) = 10 in two nibbles, one
     padded word), which the encoder writes too; then images with holes, long runs and steps both ways."""
-    from graphmap.io.ros_convert import decode_rvl
+    from graphmap.io.rvl import decode_rvl
 
     hand = np.frombuffer(np.array([0x21A10000], "<u4").tobytes(), np.uint8)
     assert decode_rvl(hand, 3).tolist() == [0, 0, 5]

@@ -112,9 +112,10 @@ def open_source(path: Path, topics: Topics, reorder_window_s: float = 0.5) -> So
     return BagSource(path, topics, reorder_window_s)
 
 
-def require_topics(source: Source, topics: list[str]) -> None:
-    """InputError naming the file, the first absent topic (with its expected type) and the topics present."""
-    present = {s.topic: s for s in source.summary() if s.count > 0}
+def require_topics(source: Source, topics: list[str], summary: list[TopicSummary] | None = None) -> None:
+    """InputError naming the file, the first absent topic (with its expected type) and the topics present
+    (`summary`: the source's, if already read)."""
+    present = {s.topic: s for s in (source.summary() if summary is None else summary) if s.count > 0}
     expected = _expected_types(source)
     for topic in topics:
         if topic not in present:

@@ -27,6 +27,11 @@ class Mounting:
     extrinsics: tuple[StaticTransform, ...]
 
     @property
+    def optical_extrinsic(self) -> StaticTransform:
+        """camera_link -> the camera's optical frame (the last of `extrinsics`)."""
+        return self.extrinsics[2]
+
+    @property
     def camera_in_base(self) -> np.ndarray:
         """Planar pose (x, y, yaw) of the camera in base_link; yaw = optical axis heading."""
         t = self.base_to_optical

@@ -173,7 +173,7 @@ class Simulation:
             for e in self.mounting.extrinsics
         )
         if self.params.depth_camera is not None:  # camera_link -> the depth camera's optical frame
-            optical = self.mounting.extrinsics[2]
+            optical = self.mounting.optical_extrinsic
             tfs += (Transform(self.topics.tf_static, t0, optical.parent, DEPTH_FRAME,
                               np.array(optical.xyz, float) + [0.0, DEPTH_BASELINE_M, 0.0],
                               quat_from_rpy(*optical.rpy), True),)
