@@ -86,6 +86,8 @@ def test_a_bag_without_aligned_depth_maps_the_objects_of_one_with_it(sim_run: Pa
 
     sim = tmp_path / "sim"
     assert main(["sim", "--out", str(sim), "--duration", "20", "--seed", "6", "--depth", "unaligned"]) == 0
+    camera = json.loads((sim / "ground_truth.json").read_text())["sensors"]["depth_camera"]
+    assert camera["hfov_deg"] == DEPTH_CAMERA.hfov_deg and camera["baseline_m"] == DEPTH_BASELINE_M
     assert main(["run", str(sim / "sample.mcap"), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     assert report["semantic"]["camera"]["registered_depth_frames"] > 250

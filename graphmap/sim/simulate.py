@@ -224,7 +224,7 @@ class Simulation:
         r = render_view(self.world, map_to_optical, t_s, cam)
         dets, truth = detect(self.world, r, map_to_optical, t_s, cam, self.params.detector,
                              np.random.default_rng([self.seed, 4, i]))
-        depth_cam, depth_msg, depth_info = self.params.depth_camera, None, None
+        depth_cam, depth_info = self.params.depth_camera, None
         if depth_cam is None:
             depth = measured_depth(r, cam, np.random.default_rng([self.seed, 3, i]))
             depth_msg = Depth(self.topics.depth_image, stamp, frame, depth)
@@ -322,6 +322,9 @@ def _ground_truth(sim: Simulation, counts: dict[str, int], truths: list[tuple[in
             "detector": dataclasses.asdict(p.detector),
             "body_sway": {**dataclasses.asdict(p.sway), "phases_rad": sim.sway_phases.tolist(),
                           "attitude_bias_rad": sim.attitude_bias.tolist()},
+            "depth_camera": None if p.depth_camera is None else {  # None: depth aligned to colour
+                **dataclasses.asdict(p.depth_camera), "k": p.depth_camera.k.tolist(),
+                "baseline_m": DEPTH_BASELINE_M, "frame": DEPTH_FRAME},
             "motion_limits": dataclasses.asdict(p.limits),
         },
         "streams": {
