@@ -53,6 +53,12 @@ def roll_pitch_from_quat(q: np.ndarray) -> tuple[float, float]:
     return roll, pitch
 
 
+def pixel_scaling(su: float, sv: float) -> np.ndarray:
+    """3x3 map from an image's pixels to those of the same view resized by (su, sv), pixel centres kept
+    (u' = (u + 0.5) su - 0.5): times K, the resized image's intrinsics."""
+    return np.array([[su, 0.0, 0.5 * su - 0.5], [0.0, sv, 0.5 * sv - 0.5], [0.0, 0.0, 1.0]])
+
+
 def tilt_matrix(roll: float, pitch: float) -> np.ndarray:
     """4x4 rotation Ry(pitch) Rx(roll): a body frame in the gravity-aligned frame of the same heading."""
     t = np.eye(4)

@@ -19,7 +19,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from graphmap.geometry import is_level_camera
+from graphmap.geometry import is_level_camera, pixel_scaling
 from graphmap.records import CameraInfo, Depth, Detections
 from graphmap.semantic.rectify import BORDER_PX, box_edges_mapped, inner_bounds, with_boxes
 
@@ -98,8 +98,7 @@ class Leveller:
     def _canvas_to_depth(self, height: int, width: int) -> np.ndarray:
         """3x3 homography from level canvas pixels to the pixels of an aligned depth image of this size (a
         pure rotation about the optical centre: K_depth R^T K_level^-1)."""
-        su, sv = width / self.info.width, height / self.info.height
-        colour_to_depth = np.array([[su, 0.0, 0.5 * su - 0.5], [0.0, sv, 0.5 * sv - 0.5], [0.0, 0.0, 1.0]])
+        colour_to_depth = pixel_scaling(width / self.info.width, height / self.info.height)
         k = np.asarray(self.info.k, float)
         return colour_to_depth @ k @ self.r_level_optical.T @ np.linalg.inv(self.level_k)
 

@@ -19,6 +19,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
+from graphmap.geometry import pixel_scaling
 from graphmap.records import CameraInfo, Depth
 from graphmap.semantic.rectify import FISHEYE, is_distorted
 
@@ -27,12 +28,7 @@ def depth_rays(info: CameraInfo, height: int, width: int) -> np.ndarray:
     """(2, height, width) float32: the x, y of a depth image's pixel rays at optical depth 1 (its intrinsics
     scaled to the image's size, pixel centres as u' = (u + 0.5) s - 0.5; undistorted when it reports
     distortion)."""
-    k = np.asarray(info.k, float).copy()
-    su, sv = width / info.width, height / info.height
-    k[0] *= su
-    k[1] *= sv
-    k[0, 2] += 0.5 * su - 0.5
-    k[1, 2] += 0.5 * sv - 0.5
+    k = pixel_scaling(width / info.width, height / info.height) @ np.asarray(info.k, float)
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)
     if is_distorted(info):
         pts = np.stack([u.ravel(), v.ravel()], -1).reshape(-1, 1, 2)

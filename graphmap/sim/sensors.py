@@ -8,7 +8,7 @@ import numpy as np
 
 from graphmap.config import Config, StaticTransform
 from graphmap.errors import GraphmapError
-from graphmap.geometry import quat_from_rpy, se2_between, se2_compose, se3, wrap_angle
+from graphmap.geometry import quat_from_rpy, rpy_from_matrix, se2_between, se2_compose, se3, wrap_angle
 from graphmap.sim.raycast import cast, unit_directions
 from graphmap.sim.world import World
 
@@ -56,9 +56,7 @@ def tilt_camera(config: Config, pitch_rad: float) -> Config:
     link = _find(config, f.base_link, f.camera_link)
     rot = _matrix(link)[:3, :3] @ _matrix(StaticTransform(parent="", child="", xyz=[0.0, 0.0, 0.0],
                                                          rpy=[0.0, pitch_rad, 0.0]))[:3, :3]
-    rpy = [float(np.arctan2(rot[2, 1], rot[2, 2])), float(np.arcsin(-np.clip(rot[2, 0], -1.0, 1.0))),
-           float(np.arctan2(rot[1, 0], rot[0, 0]))]
-    tilted = link.model_copy(update={"rpy": rpy})
+    tilted = link.model_copy(update={"rpy": list(rpy_from_matrix(rot))})
     return config.model_copy(update={"extrinsics": [tilted if e is link else e for e in config.extrinsics]})
 
 
