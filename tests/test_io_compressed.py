@@ -110,8 +110,8 @@ def _frames(stamp: int = 1000 * MS) -> tuple[Image, Depth]:
 
 @pytest.mark.parametrize("fmt, name", [("mcap", "b"), ("ros1", "b.bag")])
 def test_compressed_images_decode_on_the_contract_topics(tmp_path: Path, fmt: str, name: str):
-    """png colour and 16UC1 depth exactly; 32FC1 depth within its quantisation; jpeg colour within its
-    loss."""
+    """png colour, and 16UC1 depth in png or rvl, exactly; 32FC1 depth within its quantisation; jpeg colour
+    within its loss."""
     image, depth = _frames()
     later_image, later_depth = _frames(1100 * MS)
     with BagWriter(tmp_path / name, fmt, T) as w:
