@@ -21,7 +21,7 @@ import numpy as np
 
 from graphmap.geometry import pixel_scaling
 from graphmap.records import CameraInfo, Depth
-from graphmap.semantic.rectify import FISHEYE, is_distorted
+from graphmap.semantic.rectify import FISHEYE, is_distorted, undistort_pixels
 
 
 def depth_rays(info: CameraInfo, height: int, width: int) -> np.ndarray:
@@ -30,17 +30,10 @@ def depth_rays(info: CameraInfo, height: int, width: int) -> np.ndarray:
     distortion)."""
     k = pixel_scaling(width / info.width, height / info.height) @ np.asarray(info.k, float)
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)
-    if is_distorted(info):
-        pts = np.stack([u.ravel(), v.ravel()], -1).reshape(-1, 1, 2)
-        d = np.asarray(info.d, float)
-        if info.distortion_model in FISHEYE:
-            xy = cv2.fisheye.undistortPoints(pts, k, d[:4].reshape(4, 1))
-        else:
-            xy = cv2.undistortPoints(pts, k, d)
-        x, y = xy.reshape(height, width, 2).transpose(2, 0, 1)
-    else:
-        x, y = (u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1]
-    return np.stack([x, y]).astype(np.float32)
+    if is_distorted(info):  # where the pinhole camera of the same (scaled) K sees each pixel
+        uv = undistort_pixels(np.stack([u.ravel(), v.ravel()], -1), replace(info, k=k))
+        u, v = uv[:, 0].reshape(height, width), uv[:, 1].reshape(height, width)
+    return np.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1]]).astype(np.float32)
 
 
 def footprint_px(depth_info: CameraInfo, depth_width: int, colour_info: CameraInfo) -> int:
