@@ -113,7 +113,8 @@ def _run(sim_dir: Path, run_dir: Path, mode: str, true_sizes: bool = False,
     cfg = load_config(overrides=MODE_SETTINGS[mode] + oracle + list(overrides))
     if run_dir.exists():
         shutil.rmtree(run_dir)
-    source = open_source(sim_dir / "sample.mcap", cfg.topics, cfg.run.reorder_window_s)
+    source = open_source(sim_dir / "sample.mcap", cfg.topics, cfg.run.reorder_window_s,
+                         cfg.run.max_reorder_window_s)
     t0 = time.perf_counter()
     result = Pipeline(cfg).run(source, run_dir)
     return {"wall_s": time.perf_counter() - t0, "semantic": result.report.get("semantic", {})}

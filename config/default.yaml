@@ -225,5 +225,6 @@ slam:                         # SLAM Toolbox-like defaults
 
 run:
   progress: true              # progress bar when stderr is a terminal
-  reorder_window_s: 0.5       # bag records are re-sorted by header stamp within this window
+  reorder_window_s: 0.5       # bag records are re-sorted by header stamp within this window, or longer
+  max_reorder_window_s: 5.0   # ... where a topic is logged later behind its stamps (io/bag.py), up to this
   gap_factor: 3.0             # a gap is a period longer than gap_factor x the median period

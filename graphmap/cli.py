@@ -56,7 +56,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         source_path = ensure_sample(config, log=lambda m: print(m, file=sys.stderr))
     else:
         source_path = args.source
-    source = open_source(source_path, config.topics, config.run.reorder_window_s)
+    source = open_source(source_path, config.topics, config.run.reorder_window_s,
+                         config.run.max_reorder_window_s)
     out_dir = args.out if args.out is not None else _default_run_dir()
     total = sum(s.count for s in source.summary())
     show = config.run.progress and not args.no_progress and sys.stderr.isatty()
@@ -120,7 +121,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     from graphmap.io.source import open_source
 
     config = _config(args)
-    source = open_source(args.source, config.topics, config.run.reorder_window_s)
+    source = open_source(args.source, config.topics, config.run.reorder_window_s,
+                         config.run.max_reorder_window_s)
     summaries = source.summary()
     stamps = [(s.first_ns, s.last_ns) for s in summaries if s.first_ns is not None]
     print(f"source:   {source.path}")

@@ -16,6 +16,7 @@ from pydantic import (BaseModel, ConfigDict, Field, ValidationError, ValidationI
                       model_validator)
 
 from graphmap.errors import ConfigError
+from graphmap.records import frame_name
 from graphmap.semantic.classes import canonical_class, index_names, tidy_class_name
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "config" / "default.yaml"
@@ -52,6 +53,11 @@ class Frames(_Section):
     camera_link: str
     camera_optical: str
 
+    @field_validator("*")
+    @classmethod
+    def _tf2_name(cls, value: str) -> str:
+        return frame_name(value)
+
 
 class StaticTransform(_Section):
     """Pose of `child` in `parent`: translation [m] and roll/pitch/yaw [rad]."""
@@ -60,6 +66,11 @@ class StaticTransform(_Section):
     child: str
     xyz: list[float] = Field(min_length=3, max_length=3)
     rpy: list[float] = Field(min_length=3, max_length=3)
+
+    @field_validator("parent", "child")
+    @classmethod
+    def _tf2_name(cls, value: str) -> str:
+        return frame_name(value)
 
 
 class Promotion(_Section):
@@ -428,6 +439,7 @@ class Run(_Section):
 
     progress: bool
     reorder_window_s: float = Field(ge=0)
+    max_reorder_window_s: float = Field(ge=0)
     gap_factor: float = Field(gt=1)
 
 

@@ -149,6 +149,32 @@ class BaseOdometry:
                 for child, off in self._offsets.items()}
 
 
+class TfOdometry:
+    """Odometry from /tf where the source has no odometry topic (a robot that publishes its odometry only as
+    the transform odom -> base_link): each dynamic transform out of the odom frame is an odometry message of
+    its child, without covariance. The first child seen is kept (another would interleave two bodies)."""
+
+    def __init__(self, odom_frame: str) -> None:
+        self.odom_frame, self.child = odom_frame, None
+        self.count = 0
+
+    def convert(self, transform: Transform) -> Odometry | None:
+        if transform.static or transform.parent != self.odom_frame:
+            return None
+        if self.child is None:
+            self.child = transform.child
+        if transform.child != self.child:
+            return None
+        self.count += 1
+        roll, pitch, yaw = rpy_from_matrix(quat_to_matrix(transform.rotation))
+        x, y = (float(v) for v in transform.translation[:2])
+        return Odometry(transform.topic, transform.stamp_ns, transform.parent, transform.child, x, y, yaw,
+                        roll=roll, pitch=pitch)
+
+    def summary(self) -> dict[str, Any]:
+        return {"topic": None, "transform": f"{self.odom_frame} -> {self.child}", "messages": self.count}
+
+
 def planar_pose(matrix: np.ndarray) -> np.ndarray:
     """(x, y, yaw) of a 4x4 transform (z, roll and pitch dropped)."""
     return np.array([matrix[0, 3], matrix[1, 3], np.arctan2(matrix[1, 0], matrix[0, 0])])
@@ -157,6 +183,7 @@ def planar_pose(matrix: np.ndarray) -> np.ndarray:
 # a body rolled or pitched further than this (from the odometry) is taken for an odom frame that is not
 # gravity-aligned: a legged robot on a floor does not lean 30 deg
 MAX_BODY_TILT_RAD = float(np.deg2rad(30.0))
+HALF_TURN_ABOUT_X = np.diag([1.0, -1.0, -1.0, 1.0])
 STATE_FILE = "slam_state.npz"
 OBJECTS_FILE = "objects.json"
 
@@ -168,6 +195,7 @@ class ScanStage:
                  skip: Callable[[str, str], None]) -> None:
         self.config, self.slam, self.odometry, self.tf, self.skip = config, slam, odometry, tf, skip
         self.waiting: deque[Scan] = deque()
+        self.upside_down = 0  # scans of a LiDAR mounted upside down (mirrored onto the upright frame)
 
     def add(self, scan: Scan) -> None:
         self.waiting.append(scan)
@@ -180,10 +208,15 @@ class ScanStage:
                 self.skip(scan.topic, "scan before the first odometry message")
                 continue
             try:
-                laser = planar_pose(self.tf.lookup(self.config.frames.base_link, scan.frame_id, scan.stamp_ns))
+                laser_in_base = self.tf.lookup(self.config.frames.base_link, scan.frame_id, scan.stamp_ns)
             except TfLookupError:
                 self.skip(scan.topic, f"no transform {self.config.frames.base_link} <- {scan.frame_id}")
                 continue
+            scan = scan.ascending()
+            if laser_in_base[2, 2] < 0:  # mounted upside down: its scan is an upright frame's, mirrored
+                laser_in_base, scan = laser_in_base @ HALF_TURN_ABOUT_X, scan.mirrored()
+                self.upside_down += 1
+            laser = planar_pose(laser_in_base)
             odom, cov = self.odometry.at(scan.stamp_ns)
             self.slam.process_scan(scan, odom, cov, laser)
 
@@ -459,7 +492,11 @@ class Pipeline:
         cfg = self.config
         topics = getattr(source, "topics", cfg.topics)  # a bag's, with image_transport topics it records
         summary = source.summary()  # the bag's index: read once
-        require_topics(source, [topics.odom], summary)
+        present = {s.topic for s in summary if s.count > 0}
+        # no odometry topic: the transform odom -> base_link on /tf is the odometry
+        from_tf = topics.odom not in present and topics.tf in present
+        tf_odometry = TfOdometry(cfg.frames.odom) if from_tf else None
+        require_topics(source, [topics.tf if tf_odometry else topics.odom], summary)
         wall_start = time.perf_counter()
         monitor, odometry = StreamMonitor(), OdometryIntegrator()
         tf = TfBuffer(cache_duration_ns=None)
@@ -478,7 +515,6 @@ class Pipeline:
 
             detector = Detector(Path(cfg.detector.model), cfg.detector)
         camera = CameraStage(cfg, slam, odometry, tf, mapper, skip, detector)
-        present = {s.topic for s in summary if s.count > 0}
         camera.register_unaligned = topics.depth_image not in present and topics.depth_unaligned in present
         timings: dict[str, float] = defaultdict(float)
 
@@ -486,8 +522,12 @@ class Pipeline:
         for record in source.records():
             t0 = time.perf_counter()
             monitor.add(record)
-            if isinstance(record, Odometry) and record.topic == topics.odom:
-                odometry.add(base_odometry.convert(record))
+            as_odometry = (tf_odometry.convert(record) if tf_odometry is not None
+                           and isinstance(record, Transform) and record.topic == topics.tf else None)
+            if as_odometry is not None or isinstance(record, Odometry) and record.topic == topics.odom:
+                if as_odometry is not None:
+                    tf.add(record)
+                odometry.add(base_odometry.convert(as_odometry or record))
                 scans.flush()
                 camera.flush()
             elif isinstance(record, Scan) and record.topic == topics.scan:
@@ -513,6 +553,9 @@ class Pipeline:
         camera.flush(final=True)
         timings["read"] = time.perf_counter() - read_start - timings["slam_online"]
         odom_traj = odometry.trajectory()
+        if len(odom_traj) == 0 and tf_odometry is not None:
+            raise InputError(f"{source.path}: no topic {topics.odom}, and {topics.tf} has no transform out "
+                             f"of frame {cfg.frames.odom!r} to take for odometry")
         if len(odom_traj) == 0:
             raise InputError(f"{source.path}: topic {topics.odom} has no readable odometry message")
 
@@ -525,6 +568,8 @@ class Pipeline:
 
         report = self._report(source, summary, monitor, odom_traj, out.trajectory, slam, dict(timings), wall)
         report["odometry"]["child_frames"] = base_odometry.summary()
+        report["slam"]["upside_down_scans"] = scans.upside_down
+        report["odometry"]["source"] = tf_odometry.summary() if tf_odometry else {"topic": topics.odom}
         report["semantic"] = {**asdict(mapper.stats), "class_labels": mapper.vocabulary.summary(),
                               "camera": camera.camera_summary(), "objects": len(mapper.objects()),
                               "anchoring": cfg.semantic.anchoring, "mode": cfg.semantic.mode,
@@ -558,6 +603,8 @@ class Pipeline:
             "source": str(source.path),
             "topics": topics,
             "topics_substituted": dict(getattr(source, "substituted_topics", {})),
+            "reorder": ({"window_s": source.window_ns / 1e9, "log_lag_s": source.log_lags}
+                        if hasattr(source, "log_lags") else None),
             "records_read": int(sum(len(s) for s in monitor.stamps.values())),
             "records_skipped": int(source.skips.total()),
             "data_duration_s": duration,

@@ -2,14 +2,20 @@
 
 Stamps are int nanoseconds (sensor time: the message header stamp). Poses are
 (x, y, yaw) in metres and radians; 3D rotations are unit quaternions (x, y, z, w).
-Each record names the topic it came from so a stream can be routed and counted.
+Each record names the topic it came from so a stream can be routed and counted. Frame ids are tf2's
+names (`frame_name`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+
+
+def frame_name(frame_id: str) -> str:
+    """tf2's name of a frame: without ROS 1 tf's leading '/' (`/base_link`), which tf2 drops too."""
+    return frame_id.lstrip("/")
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,6 +35,23 @@ class Scan:
     def angles(self) -> np.ndarray:
         """Beam angles [rad] in the scan frame."""
         return self.angle_min + self.angle_increment * np.arange(len(self.ranges))
+
+    @property
+    def angle_max(self) -> float:
+        """Angle [rad] of the last beam."""
+        return self.angle_min + self.angle_increment * max(len(self.ranges) - 1, 0)
+
+    def ascending(self) -> Scan:
+        """The same beams in counter-clockwise order (a scan with a negative increment, reversed)."""
+        if self.angle_increment >= 0:
+            return self
+        return replace(self, angle_min=self.angle_max, angle_increment=-self.angle_increment,
+                       ranges=self.ranges[::-1].copy())
+
+    def mirrored(self) -> Scan:
+        """The scan as the frame turned half a turn about its x axis sees it (beam at angle a -> -a): an
+        upside-down LiDAR's scan, as the upright frame sees it."""
+        return replace(self, angle_min=-self.angle_max, ranges=self.ranges[::-1].copy())
 
 
 @dataclass(frozen=True, slots=True)

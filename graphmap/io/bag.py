@@ -1,10 +1,13 @@
 """`BagSource`: records from a ROS 1 `.bag`, a ROS 2 bag directory, or a bare `.mcap` / `.db3` file.
 
 Only the contract topics (configured names) are converted. Records leave a reorder heap in header-stamp
-order once the bag's log time has moved `reorder_window_s` past their stamp; a record older than the
+order once the bag's log time has moved the reorder window past their stamp; a record older than the
 last one emitted is skipped as "out-of-order stamp" (a late static transform is re-stamped to the last
-emitted stamp instead, since it holds at any time). Bad messages are counted skips; an unreadable or
-truncated bag is one InputError naming the file.
+emitted stamp instead, since it holds at any time). The window is `reorder_window_s`, or longer where a
+topic is logged later behind its stamps (a detector's boxes, stamped with their image, published when
+inference ends; a computer whose clock runs behind): its lag over the bag's first messages (`log_lags`),
+up to `max_reorder_window_s`. Bad messages are counted skips; an unreadable or truncated bag is one
+InputError naming the file.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rosbags.highlevel import AnyReader
 
 from graphmap.config import Topics
@@ -130,15 +134,49 @@ def _detail(kind: str, msg: Any) -> str:
 class BagSource:
     """A rosbag read through rosbags' AnyReader (see module docstring)."""
 
-    def __init__(self, path: Path, topics: Topics, reorder_window_s: float = 0.5) -> None:
+    LAG_SAMPLE = 100  # messages per topic whose log-time lag is measured ...
+    LAG_SPAN_NS = 30 * 1_000_000_000  # ... within the bag's first 30 s
+    LAG_MIN_SAMPLE = 20  # a topic with fewer messages there gives no lag (a stray late message is skipped)
+    LAG_QUANTILE = 0.95
+    LAG_MARGIN_NS = 200_000_000
+
+    def __init__(self, path: Path, topics: Topics, reorder_window_s: float = 0.5,
+                 max_reorder_window_s: float = 5.0) -> None:
         self.path = Path(path)
-        self.window_ns = int(round(reorder_window_s * 1e9))
         self.skips = SkipCounter()
         with self._open() as reader:  # fail early on a missing or unreadable bag
             present = {t: i.msgtype or "" for t, i in reader.topics.items()}
-        # a bag recorded otherwise: image_transport's compressed images, topics under a namespace
-        self.topics, self.substituted_topics = resolve_topics(topics, present)
-        self._contract = contract_types(self.topics)
+            # a bag recorded otherwise: image_transport's compressed images, topics under a namespace
+            self.topics, self.substituted_topics = resolve_topics(topics, present)
+            self._contract = contract_types(self.topics)
+            self.log_lags = self._log_lags(reader)
+        lag = max(self.log_lags.values(), default=0.0)
+        window = max(reorder_window_s, min(lag + self.LAG_MARGIN_NS / 1e9, max_reorder_window_s))
+        self.window_ns = int(round(window * 1e9))
+
+    def _log_lags(self, reader: AnyReader) -> dict[str, float]:
+        """Per contract topic (not /tf_static), how far [s] its log time runs behind its header stamps: the
+        `LAG_QUANTILE` of its first messages' lags (none below zero)."""
+        conns = [c for c in reader.connections
+                 if c.topic in self._contract and c.topic != self.topics.tf_static]
+        if not conns:
+            return {}
+        lags: dict[str, list[int]] = {c.topic: [] for c in conns}
+        counted = dict.fromkeys(lags, 0)
+        try:
+            stop = reader.start_time + self.LAG_SPAN_NS
+            for conn, log_ns, raw in reader.messages(connections=conns, stop=stop):
+                if counted[conn.topic] >= self.LAG_SAMPLE:
+                    if min(counted.values()) >= self.LAG_SAMPLE:
+                        break
+                    continue
+                counted[conn.topic] += 1
+                lags[conn.topic].extend(log_ns - r.stamp_ns for r in self._convert(reader, conn, raw))
+        except Exception as exc:
+            raise InputError(f"{self.path}: bag is truncated or corrupt ({_oneline(exc)})") from None
+        self.skips = SkipCounter()  # the sample's skips are counted when the records are read
+        return {t: max(float(np.quantile(v, self.LAG_QUANTILE)) / 1e9, 0.0) for t, v in sorted(lags.items())
+                if counted[t] >= self.LAG_MIN_SAMPLE and v}
 
     @contextmanager
     def _open(self) -> Iterator[AnyReader]:

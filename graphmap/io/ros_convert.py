@@ -24,6 +24,7 @@ from graphmap.records import (
     Record,
     Scan,
     Transform,
+    frame_name,
 )
 
 NS = 1_000_000_000
@@ -65,7 +66,7 @@ def scan_from_msg(msg: Any, topic: str) -> Scan:
     return Scan(
         topic=topic,
         stamp_ns=stamp_ns(msg.header),
-        frame_id=msg.header.frame_id,
+        frame_id=frame_name(msg.header.frame_id),
         angle_min=float(msg.angle_min),
         angle_increment=float(msg.angle_increment),
         range_min=float(msg.range_min),
@@ -92,8 +93,8 @@ def odometry_from_msg(msg: Any, topic: str) -> Odometry:
     return Odometry(
         topic=topic,
         stamp_ns=stamp_ns(msg.header),
-        frame_id=msg.header.frame_id,
-        child_frame_id=msg.child_frame_id,
+        frame_id=frame_name(msg.header.frame_id),
+        child_frame_id=frame_name(msg.child_frame_id),
         x=float(p.x),
         y=float(p.y),
         yaw=yaw_from_quat(quat),
@@ -112,8 +113,8 @@ def transforms_from_msg(msg: Any, topic: str, static: bool) -> list[Transform]:
             Transform(
                 topic=topic,
                 stamp_ns=stamp_ns(ts.header),
-                parent=ts.header.frame_id,
-                child=ts.child_frame_id,
+                parent=frame_name(ts.header.frame_id),
+                child=frame_name(ts.child_frame_id),
                 translation=np.array([t.x, t.y, t.z], dtype=float),
                 rotation=np.array([r.x, r.y, r.z, r.w], dtype=float),
                 static=static,
@@ -143,7 +144,8 @@ def image_from_msg(msg: Any, topic: str) -> Image:
         raise ConvertError(f"unsupported encoding {msg.encoding}")
     rgb = _pixels(msg, np.dtype(np.uint8), 3)
     rgb = np.ascontiguousarray(rgb[..., ::-1]) if enc == "bgr8" else rgb.copy()
-    return Image(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=msg.header.frame_id, rgb=rgb)
+    return Image(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=frame_name(msg.header.frame_id),
+                 rgb=rgb)
 
 
 COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"  # image_transport's `compressed` and `compressedDepth`
@@ -176,7 +178,8 @@ def compressed_image_from_msg(msg: Any, topic: str) -> Image:
         img = img[:, :, :3]
     stored_rgb = fmt.split("compressed")[-1].strip().startswith("rgb")
     rgb = np.ascontiguousarray(img if stored_rgb else img[:, :, ::-1])
-    return Image(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=msg.header.frame_id, rgb=rgb)
+    return Image(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=frame_name(msg.header.frame_id),
+                 rgb=rgb)
 
 
 def compressed_depth_from_msg(msg: Any, topic: str) -> Depth:
@@ -218,7 +221,8 @@ def compressed_depth_from_msg(msg: Any, topic: str) -> Depth:
         depth[~np.isfinite(depth) | (depth < 0)] = 0.0
     else:
         raise ConvertError(f"compressedDepth of {msg.format.split(';')[0]!r} (expected 16UC1 or 32FC1)")
-    return Depth(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=msg.header.frame_id, depth_m=depth)
+    return Depth(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=frame_name(msg.header.frame_id),
+                 depth_m=depth)
 
 
 def depth_from_msg(msg: Any, topic: str) -> Depth:
@@ -232,7 +236,8 @@ def depth_from_msg(msg: Any, topic: str) -> Depth:
         depth[~np.isfinite(depth) | (depth < 0)] = 0.0
     else:
         raise ConvertError(f"unsupported encoding {msg.encoding}")
-    return Depth(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=msg.header.frame_id, depth_m=depth)
+    return Depth(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=frame_name(msg.header.frame_id),
+                 depth_m=depth)
 
 
 def camera_info_from_msg(msg: Any, topic: str) -> CameraInfo:
@@ -250,7 +255,7 @@ def camera_info_from_msg(msg: Any, topic: str) -> CameraInfo:
     return CameraInfo(
         topic=topic,
         stamp_ns=stamp_ns(msg.header),
-        frame_id=msg.header.frame_id,
+        frame_id=frame_name(msg.header.frame_id),
         width=int(msg.width),
         height=int(msg.height),
         k=k.reshape(3, 3).copy(),
@@ -286,7 +291,8 @@ def detections_from_msg(msg: Any, topic: str) -> Detections:
         size_x, size_y = float(det.bbox.size_x), float(det.bbox.size_y)
         out.append(Detection(cls, score, float(pos.x), float(pos.y), size_x, size_y))
     hdr = msg.header
-    return Detections(topic=topic, stamp_ns=stamp_ns(hdr), frame_id=hdr.frame_id, detections=tuple(out))
+    return Detections(topic=topic, stamp_ns=stamp_ns(hdr), frame_id=frame_name(hdr.frame_id),
+                      detections=tuple(out))
 
 
 DARKNET_BOXES = "darknet_ros_msgs/msg/BoundingBoxes"
@@ -305,8 +311,8 @@ def darknet_boxes_from_msg(msg: Any, topic: str) -> Detections:
             continue
         out.append(Detection(str(box.Class), float(box.probability), (x0 + x1) / 2, (y0 + y1) / 2, x1 - x0,
                              y1 - y0))
-    return Detections(topic=topic, stamp_ns=stamp_ns(hdr), frame_id=hdr.frame_id or msg.header.frame_id,
-                      detections=tuple(out))
+    frame = frame_name(hdr.frame_id or msg.header.frame_id)
+    return Detections(topic=topic, stamp_ns=stamp_ns(hdr), frame_id=frame, detections=tuple(out))
 
 
 # ---------------------------------------------------------------- record -> message

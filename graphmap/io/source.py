@@ -92,7 +92,8 @@ def _kind(path: Path) -> str | None:
     return None
 
 
-def open_source(path: Path, topics: Topics, reorder_window_s: float = 0.5) -> Source:
+def open_source(path: Path, topics: Topics, reorder_window_s: float = 0.5,
+                max_reorder_window_s: float = 5.0) -> Source:
     """Open a CARMEN log (.clf/.log/.txt, optionally .gz) or a bag (ROS 1 .bag, ROS 2 dir, .mcap, .db3)."""
     path = Path(path)
     kind = _kind(path)
@@ -109,7 +110,7 @@ def open_source(path: Path, topics: Topics, reorder_window_s: float = 0.5) -> So
         return CarmenSource(path, topics)
     from graphmap.io.bag import BagSource
 
-    return BagSource(path, topics, reorder_window_s)
+    return BagSource(path, topics, reorder_window_s, max_reorder_window_s)
 
 
 def require_topics(source: Source, topics: list[str], summary: list[TopicSummary] | None = None) -> None:
