@@ -603,7 +603,8 @@ class Pipeline:
             "source": str(source.path),
             "topics": topics,
             "topics_substituted": dict(getattr(source, "substituted_topics", {})),
-            "reorder": ({"window_s": source.window_ns / 1e9, "log_lag_s": source.log_lags}
+            "reorder": ({"window_s": source.window_ns / 1e9, "log_lag_s": source.log_lags,
+                         "clock_offset_s": source.clock_offset_ns / 1e9}
                         if hasattr(source, "log_lags") else None),
             "records_read": int(sum(len(s) for s in monitor.stamps.values())),
             "records_skipped": int(source.skips.total()),

@@ -205,29 +205,36 @@ def test_bad_messages_are_counted(tmp_path: Path, fmt: str, name: str) -> None:
     assert summary["/chatter"].count == 1 and summary["/chatter"].msgtype == "std_msgs/msg/String"
 
 
-@pytest.mark.parametrize("lag_ms, max_window_s, window_ms, skipped",
-                         [(800, 5.0, 1000, 0), (800, 0.5, 500, 30), (7000, 5.0, 5000, 29)])
+@pytest.mark.parametrize("lag_ms, max_window_s, window_ms, skipped, clock_s",
+                         [(800, 5.0, 1000, 0, 0), (800, 0.5, 500, 30, 0), (7000, 5.0, 5000, 29, 0),
+                          (800, 5.0, 1000, 0, 1.7e9)])
 def test_a_topic_logged_behind_its_stamps_widens_the_reorder_window(
-        tmp_path: Path, lag_ms: int, max_window_s: float, window_ms: int, skipped: int) -> None:
+        tmp_path: Path, lag_ms: int, max_window_s: float, window_ms: int, skipped: int,
+        clock_s: float) -> None:
     """Detections stamped with their image and logged when a slow detector publishes them (0.8 s later):
     the window grows to their lag, so they come in stamp order among the scans; beyond the window's
     limit they are late, skipped and counted, as is a lag longer than the limit (but its first message, which
-    comes before the scans it is older than are emitted)."""
+    comes before the scans it is older than are emitted). A bag logged by another clock (the wall clock's
+    2023 for stamps from a simulation's zero) has every topic that far behind: lags count from there."""
     path = tmp_path / "late"
+    clock = int(clock_s * 1e9)
     with BagWriter(path, "mcap", T) as w:
         for k in range(40):
             stamp = 1000 * MS + k * 100 * MS
-            w.write(Scan(T.scan, stamp, "laser", 0.0, 0.1, 0.1, 10.0, np.ones(4, np.float32)))
+            scan = Scan(T.scan, stamp, "laser", 0.0, 0.1, 0.1, 10.0, np.ones(4, np.float32))
+            w._write_msg(T.scan, "sensor_msgs/msg/LaserScan", stamp + clock, rc.scan_to_msg(w.ts, scan))
             if k < 30:
                 dets = Detections(T.detections, stamp, "cam", (Detection("chair", 0.9, 5, 5, 2, 2),))
                 msgtype, msg = rc.record_to_msg(w.ts, dets)
-                w._write_msg(T.detections, msgtype, stamp + lag_ms * MS, msg)
+                w._write_msg(T.detections, msgtype, stamp + lag_ms * MS + clock, msg)
     src = open_source(path, T, 0.5, max_window_s)
     got = list(src.records())
+    assert src.clock_offset_ns == clock
     assert src.log_lags == {T.detections: pytest.approx(lag_ms / 1000), T.scan: 0.0}
     assert src.window_ns == window_ms * MS  # the lag and a 0.2 s margin, within the limits
     assert [r.stamp_ns for r in got] == sorted(r.stamp_ns for r in got)
     assert sum(isinstance(r, Detections) for r in got) == 30 - skipped
+    assert sum(isinstance(r, Scan) for r in got) == 40
     assert src.skips.as_dict().get(T.detections, {}) == ({"out-of-order stamp": skipped} if skipped else {})
 
 

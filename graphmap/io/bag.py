@@ -1,13 +1,15 @@
 """`BagSource`: records from a ROS 1 `.bag`, a ROS 2 bag directory, or a bare `.mcap` / `.db3` file.
 
 Only the contract topics (configured names) are converted. Records leave a reorder heap in header-stamp
-order once the bag's log time has moved the reorder window past their stamp; a record older than the
+order once the bag's log time (less the clock offset, below) has moved the reorder window past their
+stamp; a record older than the
 last one emitted is skipped as "out-of-order stamp" (a late static transform is re-stamped to the last
 emitted stamp instead, since it holds at any time). The window is `reorder_window_s`, or longer where a
 topic is logged later behind its stamps (a detector's boxes, stamped with their image, published when
 inference ends; a computer whose clock runs behind): its lag over the bag's first messages (`log_lags`),
-up to `max_reorder_window_s`. Bad messages are counted skips; an unreadable or truncated bag is one
-InputError naming the file.
+up to `max_reorder_window_s`. Lags are counted from the least lagging topic's (`clock_offset_ns`: a bag
+logged by the wall clock of messages stamped in simulated time has them all hours or years behind). Bad
+messages are counted skips; an unreadable or truncated bag is one InputError naming the file.
 """
 
 from __future__ import annotations
@@ -149,14 +151,18 @@ class BagSource:
             # a bag recorded otherwise: image_transport's compressed images, topics under a namespace
             self.topics, self.substituted_topics = resolve_topics(topics, present)
             self._contract = contract_types(self.topics)
-            self.log_lags = self._log_lags(reader)
+            lags = self._log_lags(reader)
+        # the clock the bag was logged by, against the stamps': the least lagging topic's early messages
+        self.clock_offset_ns = min((int(np.quantile(v, 1.0 - self.LAG_QUANTILE)) for v in lags.values()),
+                                   default=0)
+        self.log_lags = {t: max(float(np.quantile(v, self.LAG_QUANTILE)) - self.clock_offset_ns, 0.0) / 1e9
+                         for t, v in lags.items()}
         lag = max(self.log_lags.values(), default=0.0)
         window = max(reorder_window_s, min(lag + self.LAG_MARGIN_NS / 1e9, max_reorder_window_s))
         self.window_ns = int(round(window * 1e9))
 
-    def _log_lags(self, reader: AnyReader) -> dict[str, float]:
-        """Per contract topic (not /tf_static), how far [s] its log time runs behind its header stamps: the
-        `LAG_QUANTILE` of its first messages' lags (none below zero)."""
+    def _log_lags(self, reader: AnyReader) -> dict[str, np.ndarray]:
+        """Per contract topic (not /tf_static), its first messages' lags [ns] of log time behind stamp."""
         conns = [c for c in reader.connections
                  if c.topic in self._contract and c.topic != self.topics.tf_static]
         if not conns:
@@ -175,7 +181,7 @@ class BagSource:
         except Exception as exc:
             raise InputError(f"{self.path}: bag is truncated or corrupt ({_oneline(exc)})") from None
         self.skips = SkipCounter()  # the sample's skips are counted when the records are read
-        return {t: max(float(np.quantile(v, self.LAG_QUANTILE)) / 1e9, 0.0) for t, v in sorted(lags.items())
+        return {t: np.array(v, np.int64) for t, v in sorted(lags.items())
                 if counted[t] >= self.LAG_MIN_SAMPLE and v}
 
     @contextmanager
@@ -273,7 +279,7 @@ class BagSource:
                 for rec in self._convert(reader, conn, raw):
                     heapq.heappush(heap, (rec.stamp_ns, seq, rec))
                     seq += 1
-                while heap and heap[0][0] < log_ns - self.window_ns:
+                while heap and heap[0][0] < log_ns - self.clock_offset_ns - self.window_ns:
                     yield from emit(heapq.heappop(heap)[2])
             while heap:
                 yield from emit(heapq.heappop(heap)[2])
