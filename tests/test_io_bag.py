@@ -19,6 +19,7 @@ from graphmap.geometry import quat_from_yaw
 from graphmap.io import ros_convert as rc
 from graphmap.io.bag import BagSource
 from graphmap.io.bag_writer import BagWriteError, BagWriter
+from graphmap.io.ros_types import ros2_typestore
 from graphmap.io.source import open_source, require_topics
 from graphmap.records import CameraInfo, Depth, Detection, Detections, Image, Odometry, Record, Scan, Transform
 
@@ -165,8 +166,8 @@ def test_bad_messages_are_counted(tmp_path: Path, fmt: str, name: str) -> None:
         w.write_message(T.scan, "std_msgs/msg/String", 1 * MS, ts.types["std_msgs/msg/String"](data="hello"))
         w.write_message(T.color_image, "sensor_msgs/msg/Image", 2 * MS,
                         _image_msg(ts, 2 * MS, "bgr8", 2, 3, 12, padded.reshape(-1)))
-        w.write_message(T.color_image, "sensor_msgs/msg/Image", 3 * MS,
-                        _image_msg(ts, 3 * MS, "mono8", 2, 3, 3, np.zeros(6, np.uint8)))
+        w.write_message(T.color_image, "sensor_msgs/msg/Image", 3 * MS,  # depth on the colour topic
+                        _image_msg(ts, 3 * MS, "16UC1", 2, 3, 6, np.zeros(12, np.uint8)))
         w.write_message(T.color_image, "sensor_msgs/msg/Image", 4 * MS,
                         _image_msg(ts, 4 * MS, "rgb8", 2, 3, 9, np.zeros(10, np.uint8)))
         w.write_message("/chatter", "std_msgs/msg/String", 5 * MS, ts.types["std_msgs/msg/String"](data="other"))
@@ -197,7 +198,7 @@ def test_bad_messages_are_counted(tmp_path: Path, fmt: str, name: str) -> None:
         "unsupported message type std_msgs/msg/String (expected sensor_msgs/msg/LaserScan)": 1,
         "out-of-order stamp": 1,
     }
-    assert skips[T.color_image]["unsupported encoding mono8"] == 1
+    assert skips[T.color_image]["unsupported encoding 16UC1"] == 1
     assert any("height*step" in k for k in skips[T.color_image])
     assert skips[T.odom] == {"deserialisation failed": 1}
     assert "/chatter" not in skips
@@ -236,6 +237,40 @@ def test_a_topic_logged_behind_its_stamps_widens_the_reorder_window(
     assert sum(isinstance(r, Detections) for r in got) == 30 - skipped
     assert sum(isinstance(r, Scan) for r in got) == 40
     assert src.skips.as_dict().get(T.detections, {}) == ({"out-of-order stamp": skipped} if skipped else {})
+
+
+def test_colour_encodings_decode_to_rgb() -> None:
+    """bgr8, rgba8, bgra8 exactly; mono8 as grey; a Bayer mosaic of each pattern demosaiced to the image's
+    colours (a pattern read as another swaps red and blue); UYVY and YUYV by their byte order."""
+    ts = ros2_typestore()
+    v, u = np.mgrid[0:24, 0:32]
+    rgb = np.stack([40 + u * 5, 60 + v * 6, 200 - u * 3], axis=-1).astype(np.uint8)  # smooth, channels apart
+
+    def decode(encoding: str, pixels: np.ndarray) -> np.ndarray:
+        h, w = pixels.shape[:2]
+        data = np.ascontiguousarray(pixels).reshape(-1)
+        return rc.image_from_msg(_image_msg(ts, MS, encoding, h, w, data.size // h, data), T.color_image).rgb
+
+    alpha = np.full(rgb.shape[:2] + (1,), 255, np.uint8)
+    np.testing.assert_array_equal(decode("bgr8", rgb[..., ::-1]), rgb)
+    np.testing.assert_array_equal(decode("rgba8", np.concatenate([rgb, alpha], -1)), rgb)
+    np.testing.assert_array_equal(decode("bgra8", np.concatenate([rgb[..., ::-1], alpha], -1)), rgb)
+    grey = rgb[..., 1]
+    np.testing.assert_array_equal(decode("mono8", grey), np.repeat(grey[..., None], 3, -1))
+    channel = {"r": 0, "g": 1, "b": 2}
+    for pattern in ("rggb", "bggr", "gbrg", "grbg"):
+        mosaic = np.zeros(rgb.shape[:2], np.uint8)
+        for k, c in enumerate(pattern):  # the 2x2 cell, row by row
+            mosaic[k // 2::2, k % 2::2] = rgb[k // 2::2, k % 2::2, channel[c]]
+        got = decode(f"bayer_{pattern}8", mosaic).astype(int)
+        assert np.abs(got - rgb)[2:-2, 2:-2].max() <= 6, pattern
+    y, cb, cr = 150, 90, 200  # one colour, written byte by byte: UYVY is U Y V Y, YUYV is Y U Y V
+    uyvy = np.tile(np.array([cb, y, cr, y], np.uint8), (2, 4)).reshape(2, 8, 2)
+    yuyv = np.tile(np.array([y, cb, y, cr], np.uint8), (2, 4)).reshape(2, 8, 2)
+    want = [y + 1.402 * (cr - 128), y - 0.344 * (cb - 128) - 0.714 * (cr - 128), y + 1.772 * (cb - 128)]
+    for encoding, pixels in (("yuv422", uyvy), ("yuv422_yuy2", yuyv)):
+        got = decode(encoding, pixels).reshape(-1, 3).astype(float)
+        assert np.abs(got - np.clip(want, 0, 255)).max() <= 6, encoding
 
 
 def test_uncalibrated_camera_info_is_skipped_and_counted(tmp_path: Path) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import struct
 from typing import Any
 
+import cv2
 import numpy as np
 
 from graphmap.geometry import quat_from_rpy, roll_pitch_from_quat, yaw_from_quat
@@ -137,13 +138,29 @@ def _pixels(msg: Any, dtype: np.dtype, channels: int) -> np.ndarray:
     return arr.reshape(h, w, channels) if channels > 1 else arr.reshape(h, w)
 
 
+# colour encodings other than rgb8 (sensor_msgs/image_encodings) -> (channels, OpenCV conversion to RGB);
+# Bayer and YUV codes as cv_bridge maps them (OpenCV names a Bayer pattern by its second row)
+_TO_RGB: dict[str, tuple[int, int]] = {
+    "bgr8": (3, cv2.COLOR_BGR2RGB), "rgba8": (4, cv2.COLOR_RGBA2RGB), "bgra8": (4, cv2.COLOR_BGRA2RGB),
+    "mono8": (1, cv2.COLOR_GRAY2RGB), "8uc1": (1, cv2.COLOR_GRAY2RGB),
+    "bayer_rggb8": (1, cv2.COLOR_BayerBG2RGB), "bayer_bggr8": (1, cv2.COLOR_BayerRG2RGB),
+    "bayer_gbrg8": (1, cv2.COLOR_BayerGR2RGB), "bayer_grbg8": (1, cv2.COLOR_BayerGB2RGB),
+    "yuv422": (2, cv2.COLOR_YUV2RGB_UYVY), "uyvy": (2, cv2.COLOR_YUV2RGB_UYVY),
+    "yuv422_yuy2": (2, cv2.COLOR_YUV2RGB_YUYV), "yuyv": (2, cv2.COLOR_YUV2RGB_YUYV),
+}
+
+
 def image_from_msg(msg: Any, topic: str) -> Image:
-    """sensor_msgs/Image rgb8 or bgr8 -> Image (RGB uint8)."""
+    """sensor_msgs/Image -> Image (RGB uint8): rgb8, bgr8, rgba8, bgra8, mono8 (grey in all three), the
+    four 8-bit Bayer patterns (demosaiced) and YUV 4:2:2 (yuv422 = UYVY, yuv422_yuy2 = YUYV)."""
     enc = str(msg.encoding).lower()
-    if enc not in ("rgb8", "bgr8"):
+    if enc == "rgb8":
+        rgb = _pixels(msg, np.dtype(np.uint8), 3).copy()
+    elif enc in _TO_RGB:
+        channels, code = _TO_RGB[enc]
+        rgb = cv2.cvtColor(_pixels(msg, np.dtype(np.uint8), channels), code)
+    else:
         raise ConvertError(f"unsupported encoding {msg.encoding}")
-    rgb = _pixels(msg, np.dtype(np.uint8), 3)
-    rgb = np.ascontiguousarray(rgb[..., ::-1]) if enc == "bgr8" else rgb.copy()
     return Image(topic=topic, stamp_ns=stamp_ns(msg.header), frame_id=frame_name(msg.header.frame_id),
                  rgb=rgb)
 
@@ -154,8 +171,6 @@ COMPRESSED_DEPTH_HEADER = struct.Struct("<iff")  # compressed_depth_image_transp
 
 def _decode(data: Any, what: str) -> np.ndarray:
     """An encoded image (jpeg, png, ...) through OpenCV, as stored (channels in the file's order)."""
-    import cv2
-
     buf = np.frombuffer(bytes(data), np.uint8) if not isinstance(data, np.ndarray) else data.astype(np.uint8)
     img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
     if img is None:
