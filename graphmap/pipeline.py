@@ -196,6 +196,7 @@ class ScanStage:
         self.config, self.slam, self.odometry, self.tf, self.skip = config, slam, odometry, tf, skip
         self.waiting: deque[Scan] = deque()
         self.upside_down = 0  # scans of a LiDAR mounted upside down (mirrored onto the upright frame)
+        self.unbounded = 0  # scans whose range_max is not above range_min (taken as no bound)
 
     def add(self, scan: Scan) -> None:
         self.waiting.append(scan)
@@ -216,6 +217,9 @@ class ScanStage:
             if laser_in_base[2, 2] < 0:  # mounted upside down: its scan is an upright frame's, mirrored
                 laser_in_base, scan = laser_in_base @ HALF_TURN_ABOUT_X, scan.mirrored()
                 self.upside_down += 1
+            if not scan.range_max > scan.range_min:  # unset (0): no bound but the SLAM's max_laser_range_m
+                scan = replace(scan, range_max=float("inf"))
+                self.unbounded += 1
             laser = planar_pose(laser_in_base)
             odom, cov = self.odometry.at(scan.stamp_ns)
             self.slam.process_scan(scan, odom, cov, laser)
@@ -569,6 +573,7 @@ class Pipeline:
         report = self._report(source, summary, monitor, odom_traj, out.trajectory, slam, dict(timings), wall)
         report["odometry"]["child_frames"] = base_odometry.summary()
         report["slam"]["upside_down_scans"] = scans.upside_down
+        report["slam"]["scans_without_range_max"] = scans.unbounded
         report["odometry"]["source"] = tf_odometry.summary() if tf_odometry else {"topic": topics.odom}
         report["semantic"] = {**asdict(mapper.stats), "class_labels": mapper.vocabulary.summary(),
                               "camera": camera.camera_summary(), "objects": len(mapper.objects()),

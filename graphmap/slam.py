@@ -222,9 +222,13 @@ class Slam:
         self._local_map = self._build_local_map()
         self.stats.time("local_map", time.perf_counter() - t0)
 
-    def _build_local_map(self) -> LocalMap:
+    def _build_local_map(self) -> LocalMap | None:
+        """The recent keyframes' points in the map frame; None while they have none (no LiDAR return in
+        range: an open hall, or a scan without range_max)."""
         recent = range(max(0, len(self.keyframes) - self.config.scan_matching.local_map_keyframes),
                        len(self.keyframes))
+        if not any(len(self.keyframes[i].points) for i in recent):
+            return None
         poses = self.graph.poses()
         return build_submap([self._cloud(i) for i in recent], poses[list(recent)],
                             self.config.scan_matching.resolution_m)
@@ -255,15 +259,17 @@ class Slam:
                 break
         return chosen
 
-    def _submap(self, center: int, current: int, poses: np.ndarray) -> LocalMap:
-        """Keyframes around `center` in `center`'s frame; cached (a submap is frozen once built)."""
+    def _submap(self, center: int, current: int, poses: np.ndarray) -> LocalMap | None:
+        """Keyframes around `center` in `center`'s frame (None: they have no points); cached (a submap is
+        frozen once built)."""
         if center not in self._submaps:
             cfg = self.config.loop_closure
             last = current - cfg.min_separation_keyframes
             members = range(max(0, center - cfg.submap_keyframes), min(last, center + cfg.submap_keyframes) + 1)
             rel = se2_between(poses[center], poses[list(members)])
-            self._submaps[center] = build_submap([self._cloud(k) for k in members], rel,
-                                                 self.config.scan_matching.resolution_m)
+            self._submaps[center] = (build_submap([self._cloud(k) for k in members], rel,
+                                                  self.config.scan_matching.resolution_m)
+                                     if any(len(self.keyframes[k].points) for k in members) else None)
         return self._submaps[center]
 
     def _close_loops(self, current: int) -> int:
@@ -292,6 +298,9 @@ class Slam:
         self.stats.loop_candidates += 1
         points = self.keyframes[current].points
         submap = self._submap(j, current, poses)
+        if submap is None or len(points) == 0:
+            self.stats.count(self.stats.loops_rejected, "no points")
+            return False
         center = se2_between(poses[j], poses[current])
         match = global_match(points, submap, center, window_m, cfg.angular_window_rad, cfg.min_score,
                              min_std=self._params.min_std)

@@ -75,24 +75,27 @@ def test_no_odometry_topic_nor_transform_is_one_line_naming_both(tmp_path: Path,
 
 
 def _upside_down(rec):
-    """The LiDAR turned half a turn about its x axis (its scan mirrored), listing its beams clockwise."""
+    """The LiDAR turned half a turn about its x axis (its scan mirrored), listing its beams clockwise, its
+    driver leaving range_max unset (0)."""
     if isinstance(rec, Transform) and rec.child == "laser":
         x, y, z, w = rec.rotation  # q * (1, 0, 0, 0): half a turn about the child's x axis
         return [dataclasses.replace(rec, rotation=np.array([w, z, -y, -x]))]
     if isinstance(rec, Scan):
         # mirrored, beam a -> -a, and listed clockwise: the same ranges from -angle_min on
-        return [dataclasses.replace(rec, angle_min=-rec.angle_min, angle_increment=-rec.angle_increment)]
+        return [dataclasses.replace(rec, angle_min=-rec.angle_min, angle_increment=-rec.angle_increment,
+                                    range_max=0.0)]
     return [rec]
 
 
-def test_an_upside_down_lidar_listing_beams_clockwise_maps_the_same_objects(sim_dir: Path, sim_run: Path,
-                                                                              tmp_path: Path):
+def test_an_upside_down_lidar_listing_beams_clockwise_without_range_max_maps_the_same_objects(
+        sim_dir: Path, sim_run: Path, tmp_path: Path):
     bag = rewrite_bag(sim_dir / "sample.mcap", tmp_path / "flipped", _upside_down)
     assert main(["run", str(bag), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     raw = json.loads((sim_run / "report.json").read_text())
     assert report["slam"]["upside_down_scans"] == report["topics"][T.scan]["read"] > 100
-    assert raw["slam"]["upside_down_scans"] == 0
+    assert report["slam"]["scans_without_range_max"] == report["topics"][T.scan]["read"]
+    assert raw["slam"]["upside_down_scans"] == raw["slam"]["scans_without_range_max"] == 0
     assert report["slam"]["keyframes"] == raw["slam"]["keyframes"]
     got, want = _objects(tmp_path / "run"), _objects(sim_run)
     assert [o[0] for o in got] == [o[0] for o in want]

@@ -181,3 +181,28 @@ def test_optimize_cli_on_a_g2o_file(tmp_path: Path, capsys):
     optimized = read_g2o(out)
     assert len(optimized.vertices) == 1045 and len(optimized.edges) == 1172
     assert main(["optimize", str(tmp_path / "missing.g2o")]) == 2
+
+
+def test_scans_without_returns_leave_odometry_keyframes(config):
+    """A LiDAR that sees nothing in range (an open hall) for a whole loop, then walls: no local map, no
+    loop submap to match, odometry keyframes, and tracking once returns come."""
+    from graphmap.records import Scan
+
+    slam = Slam(config.slam)
+    empty = np.full(360, np.inf, np.float32)
+    angles = np.deg2rad(np.arange(360.0) - 180.0)
+    walls = (4.0 / np.maximum(np.abs(np.cos(angles)), np.abs(np.sin(angles)))).astype(np.float32)  # a room
+    laser = np.zeros(3)
+    n_loop = 240  # a 4 m circle at 10 Hz, twice round
+    for k in range(n_loop + 40):
+        t = 0.1 * k
+        a = min(t, 0.1 * n_loop) * 2 * np.pi / 12.0
+        odom = np.array([2.0 * np.sin(a), 2.0 - 2.0 * np.cos(a), a]) if k < n_loop else np.zeros(3)
+        ranges = empty if k < n_loop else walls
+        scan = Scan("/scan", int(t * 1e9) + 1, "laser", -np.pi, np.deg2rad(1.0), 0.1, 30.0, ranges)
+        slam.process_scan(scan, odom, None, laser)
+    stats = slam.stats
+    assert stats.loop_searches > 0 and stats.loops_accepted == 0
+    assert stats.loops_rejected.get("no points", 0) == stats.loop_candidates > 0
+    assert stats.matches_rejected["no local map"] >= n_loop - 1
+    assert stats.matches_valid >= 30 and len(slam.keyframes) > 20
