@@ -86,6 +86,9 @@ def _input_notes(rep: dict) -> list[str]:
     for child, offset in rep["odometry"].get("child_frames", {}).items():
         notes.append(f"odometry: child frame {child} moved onto base_link" if offset is not None else
                      f"odometry: child frame {child} taken for base_link (no transform between them)")
+    if rep["odometry"].get("base_frame") in rep["odometry"].get("child_frames", {}):
+        notes.append(f"frames: no transform names base_link; the sensors' transforms are looked up in the "
+                     f"odometry's child frame {rep['odometry']['base_frame']}")
     camera = rep.get("semantic", {}).get("camera", {})
     if camera.get("unsupported_model"):
         model = camera["distortion_model"]

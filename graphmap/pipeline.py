@@ -69,8 +69,10 @@ class OdometryIntegrator:
     poses: list[tuple[float, float, float]] = field(default_factory=list)
     covariances: list[np.ndarray | None] = field(default_factory=list)
     attitudes: list[tuple[float, float]] = field(default_factory=list)  # (roll, pitch) of base_link
+    child_frame: str = ""  # the latest message's child frame (base_link, or a frame taken for it)
 
     def add(self, odom: Odometry) -> None:
+        self.child_frame = odom.child_frame_id
         self.stamps.append(odom.stamp_ns)
         self.poses.append((odom.x, odom.y, odom.yaw))
         self.covariances.append(odom.covariance)
@@ -131,7 +133,9 @@ class BaseOdometry:
                 self._offsets[child] = None
         child_base = self._offsets[child]
         if child_base is None:  # its position and heading are taken for base_link's; its attitude, of a
-            return replace(odom, roll=0.0, pitch=0.0)  # sensor mounted who knows how, is not the body's
+            if names_the_base(self.tf, self.base_link, child):  # sensor mounted who knows how, is not the
+                return odom  # body's -- unless the child is the base itself, under another name
+            return replace(odom, roll=0.0, pitch=0.0)
         r_child = quat_to_matrix(quat_from_rpy(odom.roll, odom.pitch, odom.yaw))
         roll, pitch, yaw = rpy_from_matrix(r_child @ child_base[:3, :3])
         x, y = np.array([odom.x, odom.y]) + (r_child @ child_base[:3, 3])[:2]
@@ -175,6 +179,22 @@ class TfOdometry:
         return {"topic": None, "transform": f"{self.odom_frame} -> {self.child}", "messages": self.count}
 
 
+def names_the_base(tf: TfBuffer, base_link: str, child: str) -> bool:
+    """Whether the odometry's child frame is the base under another name (a Spot's `body`): no transform
+    names base_link, and one names the child."""
+    if not child or child == base_link:
+        return False
+    known = tf.frames()
+    return base_link not in known and child in known
+
+
+def base_frame(tf: TfBuffer, base_link: str, odometry: OdometryIntegrator) -> str:
+    """The frame the sensors' transforms are looked up in: base_link, or the odometry's child frame where
+    that is the base under another name."""
+    child = odometry.child_frame
+    return child if names_the_base(tf, base_link, child) else base_link
+
+
 def planar_pose(matrix: np.ndarray) -> np.ndarray:
     """(x, y, yaw) of a 4x4 transform (z, roll and pitch dropped)."""
     return np.array([matrix[0, 3], matrix[1, 3], np.arctan2(matrix[1, 0], matrix[0, 0])])
@@ -208,10 +228,11 @@ class ScanStage:
             if not self.odometry.stamps or scan.stamp_ns < self.odometry.stamps[0]:
                 self.skip(scan.topic, "scan before the first odometry message")
                 continue
+            base = base_frame(self.tf, self.config.frames.base_link, self.odometry)
             try:
-                laser_in_base = self.tf.lookup(self.config.frames.base_link, scan.frame_id, scan.stamp_ns)
+                laser_in_base = self.tf.lookup(base, scan.frame_id, scan.stamp_ns)
             except TfLookupError:
-                self.skip(scan.topic, f"no transform {self.config.frames.base_link} <- {scan.frame_id}")
+                self.skip(scan.topic, f"no transform {base} <- {scan.frame_id}")
                 continue
             scan = scan.ascending()
             if laser_in_base[2, 2] < 0:  # mounted upside down: its scan is an upright frame's, mirrored
@@ -316,10 +337,11 @@ class CameraStage:
         if located is None:
             return self.skip(topic, "frame before the first keyframe")
         frame = dets.frame_id or self.info.frame_id
+        base = base_frame(self.tf, self.config.frames.base_link, self.odometry)
         try:
-            t_base_optical = self.tf.lookup(self.config.frames.base_link, frame, dets.stamp_ns)
+            t_base_optical = self.tf.lookup(base, frame, dets.stamp_ns)
         except TfLookupError:
-            return self.skip(topic, f"no transform {self.config.frames.base_link} <- {frame}")
+            return self.skip(topic, f"no transform {base} <- {frame}")
         base_pose, keyframe, keyframe_pose = located
         t_base_optical = self._with_body_attitude(t_base_optical, dets.stamp_ns)
         info, rectifier = self.info, self.rectifier()
@@ -572,6 +594,7 @@ class Pipeline:
 
         report = self._report(source, summary, monitor, odom_traj, out.trajectory, slam, dict(timings), wall)
         report["odometry"]["child_frames"] = base_odometry.summary()
+        report["odometry"]["base_frame"] = base_frame(tf, cfg.frames.base_link, odometry)
         report["slam"]["upside_down_scans"] = scans.upside_down
         report["slam"]["scans_without_range_max"] = scans.unbounded
         report["odometry"]["source"] = tf_odometry.summary() if tf_odometry else {"topic": topics.odom}

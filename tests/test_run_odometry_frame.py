@@ -96,6 +96,26 @@ def test_a_pitched_sensor_s_odometry_gives_the_base_s_heading_and_attitude():
     assert (unknown.x, unknown.y, unknown.yaw, unknown.roll, unknown.pitch) == (1.0, 2.0, 0.5, 0.0, 0.0)
 
 
+def test_a_base_named_otherwise_keeps_its_attitude_and_takes_the_sensors_transforms():
+    """A Spot's odometry of `body`, its sensors' transforms from `body`, and no transform naming base_link:
+    `body` is the base (its roll and pitch are the body's), the frame the sensors are looked up in. Once a
+    transform names base_link, base_link is."""
+    from graphmap.pipeline import BaseOdometry, OdometryIntegrator, base_frame
+    from graphmap.tf_buffer import TfBuffer
+
+    tf = TfBuffer()
+    tf.add_static("body", "laser", [0.2, 0.0, 0.1], [0.0, 0.0, 0.0])
+    odometry = OdometryIntegrator()
+    assert base_frame(tf, "base_link", odometry) == "base_link"  # no odometry yet
+    got = BaseOdometry(tf, "base_link").convert(Odometry("/odom", 1, "odom", "body", 1.0, 2.0, 0.5, None,
+                                                         0.04, -0.03))
+    assert (got.child_frame_id, got.roll, got.pitch) == ("body", 0.04, -0.03)
+    odometry.add(got)
+    assert base_frame(tf, "base_link", odometry) == "body"
+    tf.add_static("base_link", "body", [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    assert base_frame(tf, "base_link", odometry) == "base_link"
+
+
 def test_the_body_attitude_is_interpolated_at_the_image_stamp():
     from graphmap.pipeline import OdometryIntegrator
 

@@ -1,5 +1,6 @@
 """Bags recorded to the contract by other robots: ROS 1 tf's frame names (`/base_link`), odometry published
-only as the transform odom -> base_link, a LiDAR mounted upside down, beams listed clockwise."""
+only as the transform odom -> base_link, boxes logged late, a base named `body`, a LiDAR mounted upside
+down, beams listed clockwise, no range_max."""
 
 from __future__ import annotations
 
@@ -34,6 +35,18 @@ def _slashed(rec):
     return [dataclasses.replace(rec, frame_id="/" + rec.frame_id)]
 
 
+def _spot(rec):
+    """A record as a Spot names its base: `body`."""
+    def body(name: str) -> str:
+        return "body" if name == "base_link" else name
+
+    if isinstance(rec, Transform):
+        return [dataclasses.replace(rec, parent=body(rec.parent), child=body(rec.child))]
+    if isinstance(rec, Odometry):
+        return [dataclasses.replace(rec, child_frame_id=body(rec.child_frame_id))]
+    return [rec]
+
+
 def test_ros1_frame_names_odometry_on_tf_and_late_boxes_map_the_same_objects(sim_dir: Path, sim_run: Path,
                                                                               tmp_path: Path):
     """A ROS 1 bag whose frames are tf's `/base_link`, `/laser`, ..., that has no /odom, and whose boxes a
@@ -60,6 +73,17 @@ def test_ros1_frame_names_odometry_on_tf_and_late_boxes_map_the_same_objects(sim
     assert report["reorder"]["window_s"] == pytest.approx(1.0) and raw["reorder"]["window_s"] == 0.5
     assert report["slam"]["keyframes"] == raw["slam"]["keyframes"]
     assert _objects(tmp_path / "run") == _objects(sim_run) and len(_objects(sim_run)) >= 5
+
+
+def test_a_base_named_body_maps_the_same_objects(sim_dir: Path, sim_run: Path, tmp_path: Path, capsys):
+    bag = rewrite_bag(sim_dir / "sample.mcap", tmp_path / "spot", _spot)
+    capsys.readouterr()
+    assert main(["run", str(bag), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
+    assert "looked up in the odometry's child frame body" in capsys.readouterr().out
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    assert report["odometry"]["base_frame"] == "body" and report["odometry"]["child_frames"] == {"body": None}
+    assert report["records_skipped"] == 1
+    assert _objects(tmp_path / "run") == _objects(sim_run)
 
 
 def test_no_odometry_topic_nor_transform_is_one_line_naming_both(tmp_path: Path, capsys):
