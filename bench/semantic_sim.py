@@ -3,7 +3,7 @@
     .venv/bin/python bench/semantic_sim.py [--seeds 1 2 3] [--duration 240] [--world default]
                                            [--lidar 360] [--boxes amodal] [--out /tmp/semantic_sim] [--jobs 2]
                                            [--reuse] [--true-sizes] [--camera-pitch DEG] [--body-sway DEG]
-                                           [--set KEY=VALUE ... --tag NAME]
+                                           [--lidar-sweep] [--set KEY=VALUE ... --tag NAME]
 
 Per seed: `graphmap sim` (reused with --reuse when OUT/sim-WORLD-LIDAR[-modal]-SEED-DURATION exists), then
 `graphmap run` in each mode (paper; frozen = graphmap mode with the paper's frozen objects; graphmap) and
@@ -31,6 +31,7 @@ import statistics
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -48,16 +49,28 @@ MODE_SETTINGS = {"paper": ["semantic.mode=paper"],
                  "graphmap": ["semantic.mode=graphmap"]}
 
 
-def _variant(lidar: str, boxes: str, pitch_deg: float = 0.0, sway_deg: float = 0.0) -> str:
-    """The name part of a sensor variant: the LiDAR, '-modal' for modal detection boxes, '-pitchN' for a
-    camera turned down N deg, '-swayN' for a body swaying up to N deg."""
-    name = lidar if boxes == "amodal" else f"{lidar}-{boxes}"
-    name = name if not pitch_deg else f"{name}-pitch{pitch_deg:g}"
-    return name if not sway_deg else f"{name}-sway{sway_deg:g}"
+@dataclass(frozen=True)
+class Sensors:
+    """The simulated sensors' variant (graphmap sim's options)."""
+
+    lidar: str = "360"
+    boxes: str = "amodal"
+    pitch_deg: float = 0.0  # --camera-pitch
+    sway_deg: float = 0.0  # --body-sway
+    sweep: bool = False  # --lidar-sweep
+
+    @property
+    def name(self) -> str:
+        """The LiDAR, '-modal' for modal detection boxes, '-pitchN' for a camera turned down N deg, '-swayN'
+        for a body swaying up to N deg, '-sweep' for a sweeping LiDAR."""
+        name = self.lidar if self.boxes == "amodal" else f"{self.lidar}-{self.boxes}"
+        name = name if not self.pitch_deg else f"{name}-pitch{self.pitch_deg:g}"
+        name = name if not self.sway_deg else f"{name}-sway{self.sway_deg:g}"
+        return name if not self.sweep else f"{name}-sweep"
 
 
-def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool, lidar: str,
-              boxes: str = "amodal", pitch_deg: float = 0.0, sway_deg: float = 0.0) -> Path:
+def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool, sensors: Sensors) -> Path:
+    import dataclasses
     import math
 
     from graphmap.config import load_config
@@ -65,17 +78,19 @@ def _simulate(out: Path, seed: int, duration: float, world: str, reuse: bool, li
     from graphmap.sim.sensors import LIDARS, BodySway, tilt_camera
     from graphmap.sim.simulate import SimParams, simulate
 
-    sim_dir = out / f"sim-{world}-{_variant(lidar, boxes, pitch_deg, sway_deg)}-{seed}-{duration:g}"
+    sim_dir = out / f"sim-{world}-{sensors.name}-{seed}-{duration:g}"
     if reuse and (sim_dir / "sample.mcap").exists() and (sim_dir / "ground_truth.json").exists():
         return sim_dir
     if sim_dir.exists():
         import shutil
 
         shutil.rmtree(sim_dir)
-    config = tilt_camera(load_config(), math.radians(pitch_deg)) if pitch_deg else None
+    pitch = math.radians(sensors.pitch_deg)
+    config = tilt_camera(load_config(), pitch) if pitch else None
+    lidar = dataclasses.replace(LIDARS[sensors.lidar], sweep=sensors.sweep)
     simulate(sim_dir, seed=seed, duration_s=duration, world=world, config=config,
-             params=SimParams(lidar=LIDARS[lidar], detector=DetectorModel(boxes=boxes),
-                              sway=BodySway(amplitude_rad=math.radians(sway_deg))))
+             params=SimParams(lidar=lidar, detector=DetectorModel(boxes=sensors.boxes),
+                              sway=BodySway(amplitude_rad=math.radians(sensors.sway_deg))))
     return sim_dir
 
 
@@ -148,16 +163,14 @@ def _median(values: list[float]) -> float | None:
     return float(statistics.median(values)) if values else None
 
 
-def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool,
-             lidar: str = "360", modes: tuple[str, ...] = DEFAULT_MODES,
-             boxes: str = "amodal", true_sizes: bool = False, pitch_deg: float = 0.0, sway_deg: float = 0.0,
+def one_seed(out: Path, seed: int, duration: float, world: str, reuse: bool, sensors: Sensors = Sensors(),
+             modes: tuple[str, ...] = DEFAULT_MODES, true_sizes: bool = False,
              overrides: tuple[str, ...] = (), tag: str = "") -> list[dict[str, Any]]:
-    sim_dir = _simulate(out, seed, duration, world, reuse, lidar, boxes, pitch_deg, sway_deg)
+    sim_dir = _simulate(out, seed, duration, world, reuse, sensors)
     rows = []
     for mode in modes:
         suffix = (TRUE_SIZES_SUFFIX if true_sizes else "") + (f"-{tag}" if tag else "")
-        variant = _variant(lidar, boxes, pitch_deg, sway_deg)
-        run_dir = out / f"run-{world}-{variant}-{seed}-{duration:g}-{mode}{suffix}"
+        run_dir = out / f"run-{world}-{sensors.name}-{seed}-{duration:g}-{mode}{suffix}"
         info = _run(sim_dir, run_dir, mode, true_sizes, overrides)
         res = _evaluate(sim_dir, run_dir)
         early = before_closure(run_dir, res)
@@ -221,6 +234,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--body-sway", type=float, default=0.0, metavar="DEG",
                     help="simulated body rolling and pitching up to this many degrees "
                          "(graphmap sim --body-sway)")
+    ap.add_argument("--lidar-sweep", action="store_true",
+                    help="simulated LiDAR measuring its beams through each revolution "
+                         "(graphmap sim --lidar-sweep)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="a config override for every mode (needs --tag)")
     ap.add_argument("--tag", default="", help="the runs' and results' name suffix for --set")
@@ -230,18 +246,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.overrides and not args.tag:
         ap.error("--set needs --tag (the runs would overwrite the untagged ones)")
     args.out.mkdir(parents=True, exist_ok=True)
+    sensors = Sensors(args.lidar, args.boxes, args.camera_pitch, args.body_sway, args.lidar_sweep)
     rows: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
-        futures = [pool.submit(one_seed, args.out, s, args.duration, args.world, args.reuse, args.lidar,
-                               tuple(args.modes), args.boxes, args.true_sizes, args.camera_pitch,
-                               args.body_sway, tuple(args.overrides), args.tag)
+        futures = [pool.submit(one_seed, args.out, s, args.duration, args.world, args.reuse, sensors,
+                               tuple(args.modes), args.true_sizes, tuple(args.overrides), args.tag)
                    for s in args.seeds]
         for f in futures:
             rows += f.result()
     rows.sort(key=lambda r: (r["world"], r["seed"], MODES.index(r["mode"])))
     suffix = (TRUE_SIZES_SUFFIX if args.true_sizes else "") + (f"-{args.tag}" if args.tag else "")
-    variant = _variant(args.lidar, args.boxes, args.camera_pitch, args.body_sway)
-    results = args.out / f"results-{args.world}-{variant}{suffix}.json"
+    results = args.out / f"results-{args.world}-{sensors.name}{suffix}.json"
     results.write_text(json.dumps(rows, indent=2))
     print(table(rows))
     print("\npublished footprints of elongated objects: direction error median / max [deg], length error "

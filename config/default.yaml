@@ -222,6 +222,7 @@ slam:                         # SLAM Toolbox-like defaults
     free_thresh: 0.196
     missing_ray_m: 5.0        # no-return beams clear this far (0: not at all)
   batch_optimize: true        # a final Levenberg-Marquardt pass over the whole graph
+  deskew: true                # a sweeping LiDAR's beams (time_increment) moved to the scan's stamp (odometry)
 
 run:
   progress: true              # progress bar when stderr is a terminal

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import sys
@@ -153,7 +154,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if args.camera_pitch:
         config = tilt_camera(config, math.radians(args.camera_pitch))
     start = time.perf_counter()
-    params = SimParams(lidar=LIDARS[args.lidar], detector=DetectorModel(boxes=args.boxes),
+    lidar = dataclasses.replace(LIDARS[args.lidar], sweep=args.lidar_sweep)
+    params = SimParams(lidar=lidar, detector=DetectorModel(boxes=args.boxes),
                        sway=BodySway(amplitude_rad=math.radians(args.body_sway)),
                        depth_camera=DEPTH_CAMERA if args.depth == "unaligned" else None)
     result = simulate(args.out, seed=args.seed, duration_s=args.duration, config=config, world=args.world,
@@ -294,6 +296,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=float, default=120.0, help="seconds of simulated time")
     sim.add_argument("--lidar", default="360", choices=["360", "ust-10lx"],
                      help="LiDAR model: 360 (360 deg, 20 m) or ust-10lx (270 deg, 10 m)")
+    sim.add_argument("--lidar-sweep", action="store_true",
+                     help="the LiDAR measures its beams in turn through one revolution per scan (its "
+                          "time_increment), as a spinning one does, instead of all at the stamp")
     sim.add_argument("--world", default="default",
                      help="default, twin_rooms; procedural, a new floor per seed: office, corridor_loop")
     # the choices are sim.detector.BOX_KINDS, not imported here: the simulator loads lazily

@@ -432,6 +432,7 @@ class Slam(_Section):
     loop_closure: LoopClosure
     occupancy: Occupancy
     batch_optimize: bool
+    deskew: bool
 
 
 class Run(_Section):

@@ -21,7 +21,8 @@ import yaml
 from graphmap import __version__
 from graphmap.config import Config
 from graphmap.errors import InputError
-from graphmap.geometry import (quat_from_rpy, quat_to_matrix, rpy_from_matrix, se2_compose,
+from graphmap.deskew import beam_offsets_ns, deskew_ranges
+from graphmap.geometry import (quat_from_rpy, quat_to_matrix, rpy_from_matrix, se2_between, se2_compose,
                                se2_compose_jacobian, se2_inverse, tilt_matrix)
 from graphmap.graph import PoseGraph
 from graphmap.io.atomic import atomic_write_json, atomic_write_text
@@ -80,6 +81,13 @@ class OdometryIntegrator:
 
     def covers(self, stamp_ns: int) -> bool:
         return bool(self.stamps) and self.stamps[-1] >= stamp_ns
+
+    def poses_at(self, stamps_ns: np.ndarray) -> np.ndarray:
+        """Odometry poses (n, 3) interpolated at stamps (clamped at the ends), from the messages around
+        them only."""
+        lo = max(bisect.bisect_right(self.stamps, int(np.min(stamps_ns))) - 1, 0)
+        hi = bisect.bisect_left(self.stamps, int(np.max(stamps_ns))) + 1
+        return interpolate_poses(np.array(self.stamps[lo:hi]), np.array(self.poses[lo:hi]), stamps_ns)
 
     def at(self, stamp_ns: int) -> tuple[np.ndarray, np.ndarray | None]:
         """Odometry pose interpolated at a stamp (clamped at the ends) and the nearest message's covariance."""
@@ -195,6 +203,11 @@ def base_frame(tf: TfBuffer, base_link: str, odometry: OdometryIntegrator) -> st
     return child if names_the_base(tf, base_link, child) else base_link
 
 
+def sweep_end_ns(scan: Scan) -> int:
+    """The stamp of a scan's last beam (its stamp is the first's)."""
+    return scan.stamp_ns + int(round(abs(scan.time_increment) * max(len(scan.ranges) - 1, 0) * 1e9))
+
+
 def planar_pose(matrix: np.ndarray) -> np.ndarray:
     """(x, y, yaw) of a 4x4 transform (z, roll and pitch dropped)."""
     return np.array([matrix[0, 3], matrix[1, 3], np.arctan2(matrix[1, 0], matrix[0, 0])])
@@ -217,13 +230,14 @@ class ScanStage:
         self.waiting: deque[Scan] = deque()
         self.upside_down = 0  # scans of a LiDAR mounted upside down (mirrored onto the upright frame)
         self.unbounded = 0  # scans whose range_max is not above range_min (taken as no bound)
+        self.deskewed = 0  # scans of a sweeping LiDAR moved to their stamp (`slam.deskew`)
 
     def add(self, scan: Scan) -> None:
         self.waiting.append(scan)
         self.flush()
 
     def flush(self, final: bool = False) -> None:
-        while self.waiting and (final or self.odometry.covers(self.waiting[0].stamp_ns)):
+        while self.waiting and (final or self.odometry.covers(sweep_end_ns(self.waiting[0]))):
             scan = self.waiting.popleft()
             if not self.odometry.stamps or scan.stamp_ns < self.odometry.stamps[0]:
                 self.skip(scan.topic, "scan before the first odometry message")
@@ -234,16 +248,32 @@ class ScanStage:
             except TfLookupError:
                 self.skip(scan.topic, f"no transform {base} <- {scan.frame_id}")
                 continue
-            scan = scan.ascending()
+            offsets = beam_offsets_ns(len(scan.ranges), abs(scan.time_increment))  # in the beams' order
+            if scan.angle_increment < 0:  # listed clockwise: reversed
+                scan, offsets = scan.ascending(), offsets[::-1]
             if laser_in_base[2, 2] < 0:  # mounted upside down: its scan is an upright frame's, mirrored
                 laser_in_base, scan = laser_in_base @ HALF_TURN_ABOUT_X, scan.mirrored()
+                offsets = offsets[::-1]
                 self.upside_down += 1
             if not scan.range_max > scan.range_min:  # unset (0): no bound but the SLAM's max_laser_range_m
                 scan = replace(scan, range_max=float("inf"))
                 self.unbounded += 1
             laser = planar_pose(laser_in_base)
             odom, cov = self.odometry.at(scan.stamp_ns)
+            if scan.time_increment and self.config.slam.deskew:
+                scan = self._deskewed(scan, offsets, laser, odom)
             self.slam.process_scan(scan, odom, cov, laser)
+
+    def _deskewed(self, scan: Scan, offsets: np.ndarray, laser: np.ndarray, odom: np.ndarray) -> Scan:
+        """The scan as the laser saw it at its stamp (`deskew`): each beam moved by the odometry's motion
+        between the stamp and its own time (`offsets` after the stamp)."""
+        beam_poses = se2_between(odom, self.odometry.poses_at(scan.stamp_ns + offsets))
+        ranges = np.asarray(scan.ranges, float)
+        with np.errstate(invalid="ignore"):
+            valid = np.isfinite(ranges) & (ranges > scan.range_min) & (ranges < scan.range_max)
+        self.deskewed += 1
+        return replace(scan, time_increment=0.0,
+                       ranges=deskew_ranges(ranges, scan.angles, laser, beam_poses, valid, scan.full_circle))
 
 
 class CameraStage:
@@ -597,6 +627,7 @@ class Pipeline:
         report["odometry"]["base_frame"] = base_frame(tf, cfg.frames.base_link, odometry)
         report["slam"]["upside_down_scans"] = scans.upside_down
         report["slam"]["scans_without_range_max"] = scans.unbounded
+        report["slam"]["deskewed_scans"] = scans.deskewed
         report["odometry"]["source"] = tf_odometry.summary() if tf_odometry else {"topic": topics.odom}
         report["semantic"] = {**asdict(mapper.stats), "class_labels": mapper.vocabulary.summary(),
                               "camera": camera.camera_summary(), "objects": len(mapper.objects()),

@@ -30,11 +30,17 @@ class Scan:
     range_min: float
     range_max: float
     ranges: np.ndarray  # float32, shape (n,)
+    time_increment: float = 0.0  # [s] between beams (the stamp is the first beam's); 0: all at the stamp
 
     @property
     def angles(self) -> np.ndarray:
         """Beam angles [rad] in the scan frame."""
         return self.angle_min + self.angle_increment * np.arange(len(self.ranges))
+
+    @property
+    def full_circle(self) -> bool:
+        """Whether the beams cover the whole circle (the last neighbours the first)."""
+        return abs(len(self.ranges) * self.angle_increment - 2 * np.pi) < 1e-6
 
     @property
     def angle_max(self) -> float:

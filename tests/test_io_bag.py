@@ -42,7 +42,8 @@ def sample_records() -> list[Record]:
         ranges = rng.uniform(0.1, 20.0, 90).astype(np.float32)
         ranges[[3, 4, 5]] = [np.nan, np.inf, -np.inf]
         f32 = lambda v: float(np.float32(v))  # noqa: E731 - LaserScan angles/limits are float32
-        recs.append(Scan(T.scan, t, "laser", f32(-math.pi / 2), f32(math.pi / 89), f32(0.1), 30.0, ranges))
+        recs.append(Scan(T.scan, t, "laser", f32(-math.pi / 2), f32(math.pi / 89), f32(0.1), 30.0, ranges,
+                         f32(1.0 / 3600 * (i % 2))))  # a swept scan's time_increment, and none
         cov = None if i == 0 else np.array([[0.1, 0.01, 0.0], [0.01, 0.2, 0.002], [0.0, 0.002, 0.05]]) * i
         recs.append(Odometry(T.odom, t + 1, "odom", "base_link", 0.1 * i, -0.2 * i, 0.3 * i - 1.0, cov,
                              roll=0.02 * i, pitch=-0.03 * i))  # a walking body's attitude

@@ -127,3 +127,17 @@ def test_the_body_attitude_is_interpolated_at_the_image_stamp():
     assert odometry.attitude_at(300) == pytest.approx((0.01, 0.01))
     assert odometry.attitude_at(50) == pytest.approx((0.01, -0.02))  # clamped at the ends
     assert odometry.attitude_at(900) == pytest.approx((-0.01, 0.0))
+
+
+def test_poses_at_a_sweep_s_beams_in_either_order():
+    """The odometry at a scan's beam times, ascending or (a clockwise scan reversed) descending: the same
+    poses as one by one."""
+    from graphmap.pipeline import OdometryIntegrator
+
+    odometry = OdometryIntegrator()
+    for k in range(50):
+        odometry.add(Odometry("/odom", 1000 + 20 * k, "odom", "base_link", 0.01 * k, 0.002 * k * k, 0.03 * k))
+    beams = np.arange(1203, 1290, 7)
+    one_by_one = np.array([odometry.at(int(t))[0] for t in beams])
+    np.testing.assert_allclose(odometry.poses_at(beams), one_by_one, atol=1e-12)
+    np.testing.assert_allclose(odometry.poses_at(beams[::-1]), one_by_one[::-1], atol=1e-12)

@@ -17,7 +17,8 @@ from graphmap.io.tum import read_tum
 from graphmap.slam import Slam
 from graphmap.trajectory import interpolate_poses
 
-from conftest import SHARED
+from conftest import SHARED, rewrite_bag
+from test_run_recorded_otherwise import _upside_down
 
 SLAM_DATA = SHARED / "data" / "slam"
 
@@ -206,3 +207,32 @@ def test_scans_without_returns_leave_odometry_keyframes(config):
     assert stats.loops_rejected.get("no points", 0) == stats.loop_candidates > 0
     assert stats.matches_rejected["no local map"] >= n_loop - 1
     assert stats.matches_valid >= 30 and len(slam.keyframes) > 20
+
+
+def test_a_sweeping_lidar_is_deskewed(tmp_path: Path, config):
+    """A LiDAR measuring its beams through each 0.1 s revolution (`graphmap sim --lidar-sweep`): with the
+    beams moved to the stamp by the odometry the keyframes are about as good as the instantaneous scans'
+    twin's; without, several times worse."""
+    sims = {}
+    for name, extra in (("sweep", ["--lidar-sweep"]), ("still", [])):
+        sims[name] = tmp_path / name
+        assert main(["sim", "--out", str(sims[name]), "--duration", "25", "--seed", "6", *extra]) == 0
+    # the swept bag as an upside-down LiDAR listing its beams clockwise records it: the beams' times reverse
+    # with their order, twice
+    flipped = rewrite_bag(sims["sweep"] / "sample.mcap", tmp_path / "flipped", _upside_down)
+    rmse = {}
+    for name, bag, sets in (("deskewed", "sweep", []), ("raw", "sweep", ["--set", "slam.deskew=false"]),
+                            ("still", "still", []), ("flipped", "flipped", [])):
+        run = tmp_path / f"run_{name}"
+        source = flipped if bag == "flipped" else sims[bag] / "sample.mcap"
+        assert main(["run", str(source), "--out", str(run), "--no-progress", *sets]) == 0
+        gt = load_series(sims["still" if bag == "still" else "sweep"] / "ground_truth.tum", config.topics)
+        err = ate(associate_and_align(load_series(run / "keyframes.tum", config.topics), gt, 1_000_000,
+                                      "se2"))["trans"]
+        rmse[name] = float(np.sqrt(np.mean(err**2)))
+        report = json.loads((run / "report.json").read_text())
+        deskewed = 0 if name in ("raw", "still") else report["slam"]["scans"]
+        assert report["slam"]["deskewed_scans"] == deskewed
+    assert rmse["deskewed"] < 2.0 * rmse["still"] + 0.002  # 4.2 and 2.8 mm when written
+    assert rmse["raw"] > 2.0 * rmse["deskewed"]  # 14.1 mm
+    assert rmse["flipped"] == pytest.approx(rmse["deskewed"], abs=2e-4)

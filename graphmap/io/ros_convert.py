@@ -73,6 +73,7 @@ def scan_from_msg(msg: Any, topic: str) -> Scan:
         range_min=float(msg.range_min),
         range_max=float(msg.range_max),
         ranges=np.array(msg.ranges, dtype=np.float32),
+        time_increment=float(msg.time_increment) if np.isfinite(msg.time_increment) else 0.0,
     )
 
 
@@ -362,13 +363,12 @@ def _kw(ts: Any, msgtype: str, **fields: Any) -> Any:
 
 
 def scan_to_msg(ts: Any, r: Scan) -> Any:
-    n = len(r.ranges)
     return _t(ts, "sensor_msgs/msg/LaserScan")(
         header=header(ts, r.stamp_ns, r.frame_id),
         angle_min=float(r.angle_min),
-        angle_max=float(r.angle_min + r.angle_increment * max(n - 1, 0)),
+        angle_max=float(r.angle_max),
         angle_increment=float(r.angle_increment),
-        time_increment=0.0,
+        time_increment=float(r.time_increment),
         scan_time=0.0,
         range_min=float(r.range_min),
         range_max=float(r.range_max),

@@ -59,7 +59,7 @@ def returns_at(points_map: np.ndarray, laser_pose: np.ndarray, scan: Scan,
     if n == 0 or scan.angle_increment == 0:
         dirs = rel / np.maximum(rho, 1e-9)[:, None]
         return (rho, out, dirs, np.full(len(pts), -1)) if with_index else (rho, out, dirs)
-    full = _full_circle(scan)
+    full = scan.full_circle
     rel_angle = bearing - scan.angle_min
     if full:
         rel_angle = rel_angle % (2 * np.pi)
@@ -149,11 +149,6 @@ def lidar_scale(points_base: np.ndarray, origin_base: np.ndarray, base_pose: np.
     return factor, raw, beam[agree]
 
 
-def _full_circle(scan: Scan) -> bool:
-    """Whether the scan's beams cover the whole circle (indices wrap around)."""
-    return abs(len(scan.ranges) * scan.angle_increment - 2 * np.pi) < 1e-6
-
-
 def _valid_returns(scan: Scan) -> tuple[np.ndarray, np.ndarray]:
     """The ranges (float) and which of them are returns within [range_min, range_max]."""
     r = np.asarray(scan.ranges, float)
@@ -217,7 +212,7 @@ def cut_sides(scan: Scan, idx: np.ndarray, keep: np.ndarray, cut: int) -> tuple[
     """Either side of the kept beam `cut` of the silhouette `idx` (sorted; `keep`: the kept mask over it),
     nearest first: (the kept beams from `cut` on, the cut-off ones past it: the surface it was cut from).
     Both empty where no neighbour of `cut` was cut off."""
-    n, full = len(idx), _full_circle(scan)
+    n, full = len(idx), scan.full_circle
     p = int(np.searchsorted(idx, cut))
 
     def walk(step: int, kept: bool) -> list[int]:
@@ -272,7 +267,7 @@ def beam_cluster(scan: Scan, seeds: np.ndarray, jump_m: float = 0.15, max_beams:
     seeds = seeds[~other[seeds]]
     if len(seeds) == 0 or n == 0:
         return np.zeros(0, np.int64)
-    full = _full_circle(scan)
+    full = scan.full_circle
     member = np.zeros(n, bool)
     member[seeds] = valid[seeds]
     xy = beam_points(scan, np.arange(n))
@@ -326,7 +321,7 @@ def seen_past_end(scan: Scan, surface: np.ndarray, other: np.ndarray, jump_m: fl
     its ends (past dropouts, `DROPOUTS_BRIDGED`) lies a return of `other` nearer than its own by more than
     the jump gate (`jump_m` + 1 % of the range)."""
     r, valid = _valid_returns(scan)
-    n, full = len(r), _full_circle(scan)
+    n, full = len(r), scan.full_circle
     member = np.zeros(n, bool)
     member[surface] = True
     theirs = np.zeros(n, bool)
@@ -362,7 +357,7 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams
     on behind it (a table's end under a chair)."""
     r, valid = _valid_returns(scan)
     other = np.zeros(len(r), bool) if blocked is None else np.asarray(blocked, bool)
-    n, full = len(r), _full_circle(scan)
+    n, full = len(r), scan.full_circle
     member = np.zeros(n, bool)
     member[np.asarray(idx, np.int64)] = True
     xy = beam_points(scan, np.arange(n))
@@ -510,7 +505,7 @@ def _polyline_turns(scan: Scan, idx: np.ndarray, tol_m: float, min_side_m: float
     laser)."""
     n = len(scan.ranges)
     order = np.arange(len(idx))
-    if _full_circle(scan) and len(idx) > 1:  # start after the largest gap (the cluster may wrap past 0)
+    if scan.full_circle and len(idx) > 1:  # start after the largest gap (the cluster may wrap past 0)
         gaps = np.diff(np.append(idx, idx[0] + n))
         order = np.roll(order, -(int(np.argmax(gaps)) + 1))
     pts = beam_points(scan, idx[order])

@@ -104,6 +104,7 @@ class LidarModel:
     range_max: float = 20.0
     sigma_m: float = 0.015
     dropout: float = 0.02  # fraction of beams returned as NaN
+    sweep: bool = False  # beams measured in turn through one revolution (time_increment); False: at the stamp
 
     @property
     def angle_min(self) -> float:
@@ -117,6 +118,11 @@ class LidarModel:
     def angles(self) -> np.ndarray:
         return self.angle_min + self.angle_increment * np.arange(self.n_beams)
 
+    @property
+    def time_increment(self) -> float:
+        """[s] between beams: one revolution per scan period (0 without `sweep`)."""
+        return 1.0 / (self.rate_hz * 2 * np.pi / self.angle_increment) if self.sweep else 0.0
+
 
 LIDARS: dict[str, LidarModel] = {
     "360": LidarModel(),  # RPLidar S2 / A3-class: 360 degrees, long range
@@ -127,10 +133,12 @@ LIDARS: dict[str, LidarModel] = {
 
 def laser_ranges_clean(world: World, laser_pose: np.ndarray, laser_z: float, t_s: float,
                        lidar: LidarModel) -> np.ndarray:
-    """Noise-free ranges from a laser pose (x, y, yaw) in the map; inf beyond range_max."""
+    """Noise-free ranges from a laser pose (x, y, yaw) in the map, or one pose per beam (n_beams, 3: a
+    sweeping LiDAR's); inf beyond range_max."""
     segs, _, circles, _ = world.primitives(t_s, min_height=laser_z)
-    dirs = unit_directions(laser_pose[2] + lidar.angles())
-    dist, _ = cast(laser_pose[:2], dirs, np.concatenate([world.walls, segs]), circles, lidar.range_max)
+    laser_pose = np.asarray(laser_pose, float)
+    dirs = unit_directions(laser_pose[..., 2] + lidar.angles())
+    dist, _ = cast(laser_pose[..., :2], dirs, np.concatenate([world.walls, segs]), circles, lidar.range_max)
     return dist
 
 

@@ -192,16 +192,18 @@ class Simulation:
         return odom, TfMessage(self.topics.tf, stamp, (tf,), False)
 
     def scan(self, i: int) -> Scan:
-        """The i-th laser scan (instantaneous at its stamp)."""
+        """The i-th laser scan: instantaneous at its stamp, or swept (beam k at stamp + k time_increment,
+        the world's objects where they were at the stamp)."""
         stamp = int(self.scan_stamps[i])
         lidar = self.params.lidar
-        laser = sensor_pose(self.true_pose(stamp), self.mounting.laser_in_base)
+        beams = stamp + np.rint(np.arange(lidar.n_beams) * lidar.time_increment * NS).astype(np.int64)
+        laser = sensor_pose(self.true_pose(beams if lidar.sweep else stamp), self.mounting.laser_in_base)
         t_s = float(self.seconds(stamp))
         clean = laser_ranges_clean(self.world, laser, self.mounting.laser_z, t_s, lidar)
         ranges = add_range_noise(clean, lidar, np.random.default_rng([self.seed, 2, i]))
         return Scan(self.topics.scan, stamp, self.frames.laser, float(lidar.angle_min),
-                    float(lidar.angle_increment),
-                    lidar.range_min, lidar.range_max, ranges)
+                    float(lidar.angle_increment), lidar.range_min, lidar.range_max, ranges,
+                    float(lidar.time_increment))
 
     def map_to_optical(self, stamp_ns: int) -> np.ndarray:
         """4x4 pose of the camera optical frame in the map at a stamp."""
