@@ -118,6 +118,24 @@ def _input_notes(rep: dict) -> list[str]:
         ids = ", ".join(sorted(labels["unnamed_ids"], key=int)[:8])
         notes.append(f"classes: numeric ids {ids} kept as they are: set semantic.class_names (e.g. coco80) "
                      "for the size priors and cutoffs to apply")
+    notes += _skip_notes(rep)
+    return notes
+
+
+SKIP_NOTE_FRACTION = 0.1  # a topic whose skips are at least this fraction of its messages is named
+
+
+def _skip_notes(rep: dict) -> list[str]:
+    """A topic that lost a good part of its messages, with the commonest reason (a frame no transform
+    names, an encoding not read, ...): report.json has every reason."""
+    notes = []
+    for topic, entry in sorted(rep.get("topics", {}).items()):
+        skipped = entry.get("skipped") or {}
+        total = max(entry.get("in_source", 0), entry.get("read", 0))
+        count = sum(skipped.values())
+        if count and count >= SKIP_NOTE_FRACTION * total:
+            reason, n = max(skipped.items(), key=lambda kv: kv[1])
+            notes.append(f"skipped: {count} of {total} on {topic}, {n} for {reason!r}")
     return notes
 
 

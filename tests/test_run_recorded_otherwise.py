@@ -142,3 +142,20 @@ def test_ascending_and_mirrored_scans_keep_their_points():
     mirrored = ascending.mirrored()
     assert mirrored.angle_increment == pytest.approx(0.2) and mirrored.angle_min == pytest.approx(-0.3)
     np.testing.assert_allclose((upright[:2, :2] @ scan_points(mirrored).T).T[::-1], seen, atol=1e-12)
+
+
+def test_a_topic_that_lost_its_messages_is_named_with_the_reason(sim_dir: Path, tmp_path: Path, capsys):
+    """Boxes in a frame no transform names: every frame is skipped, and `graphmap run` says so (the run
+    itself succeeds, with its map)."""
+    def renamed(rec):
+        return [dataclasses.replace(rec, frame_id="d435_optical")] if isinstance(rec, Detections) else [rec]
+
+    bag = rewrite_bag(sim_dir / "sample.mcap", tmp_path / "b", renamed)
+    capsys.readouterr()
+    assert main(["run", str(bag), "--out", str(tmp_path / "run"), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    n = report["topics"][T.detections]["in_source"]
+    reason = "'no transform base_link <- d435_optical'"
+    assert f"skipped: {n} of {n} on {T.detections}, {n - 1} for {reason}" in out
+    assert sum(line.startswith("skipped:") for line in out.splitlines()) == 1  # no other topic lost a tenth
