@@ -198,6 +198,14 @@ def test_contract_topics_a_bag_lacks_are_read_from_their_transport_or_namespace(
     assert (topics.camera_info, topics.detections) == (T.camera_info, T.detections)  # none or several fit
     assert resolve_topics(T, {T.scan: "sensor_msgs/msg/LaserScan", "/a/scan": "sensor_msgs/msg/LaserScan"}) \
         == (T, {})  # the configured topic is there: nothing is looked for
+    # the scan, the odometry and the detections by their type alone: a T265's and darknet_ros's own names
+    odd = {"/front_laser": "sensor_msgs/msg/LaserScan", "/camera/odom/sample": "nav_msgs/msg/Odometry",
+           "/darknet_ros/bounding_boxes": "darknet_ros_msgs/msg/BoundingBoxes",
+           "/camera/color/info": "sensor_msgs/msg/CameraInfo"}
+    assert resolve_topics(T, odd)[1] == {T.scan: "/front_laser", T.odom: "/camera/odom/sample",
+                                         T.detections: "/darknet_ros/bounding_boxes"}  # camera_info: no
+    two = {"/camera/odom/sample": "nav_msgs/msg/Odometry", "/odometry/filtered": "nav_msgs/msg/Odometry"}
+    assert resolve_topics(T, two) == (T, {})
 
 
 def test_a_bag_under_a_namespace_is_read(tmp_path: Path):

@@ -83,12 +83,18 @@ def accepts(expected: str, msgtype: str) -> bool:
     return msgtype == expected or msgtype in ALSO_ACCEPTED.get(expected, ())
 
 
+# contract topics whose message type no other stream of a robot's bag has: where the name finds none, the
+# bag's one topic of that type is taken (a T265's /camera/odom/sample, darknet_ros's bounding_boxes)
+SOLE_OF_TYPE = frozenset({"scan", "odom", "detections"})
+
+
 def resolve_topics(topics: Topics, present: dict[str, str]) -> tuple[Topics, dict[str, str]]:
     """The contract topics, each the bag lacks (`present`: its topic -> type) read from where a bag recorded
     otherwise has it: its image_transport sibling (`TRANSPORT_SUFFIXES`, a CompressedImage), else the same
     name, or that sibling, under a namespace (`/camera/camera/color/image_raw` for `/camera/color/image_raw`,
-    as realsense-ros 4 names it; `/spot/scan` for `/scan`) -- only where exactly one topic of an accepted type
-    fits. Returns the topics and {contract topic: topic used} for each one replaced."""
+    as realsense-ros 4 names it; `/spot/scan` for `/scan`), else for the scan, odometry and detections any
+    name (`SOLE_OF_TYPE`) -- only where exactly one topic of an accepted type fits. Returns the topics and
+    {contract topic: topic used} for each one replaced."""
     used: dict[str, str] = {}
     for field, (expected, kind) in FIELD_TYPES.items():
         topic = getattr(topics, field)
@@ -97,7 +103,8 @@ def resolve_topics(topics: Topics, present: dict[str, str]) -> tuple[Topics, dic
         sibling = topic.rstrip("/") + TRANSPORT_SUFFIXES[kind] if kind in TRANSPORT_SUFFIXES else None
         names = [topic] + ([sibling] if sibling else [])
         tiers = ([sibling] if sibling in present and present[sibling] == rc.COMPRESSED_IMAGE else [],
-                 [p for p in present if any(p.endswith(n) and p != n for n in names)])
+                 [p for p in present if any(p.endswith(n) and p != n for n in names)],
+                 list(present) if field in SOLE_OF_TYPE else [])
         for tier in tiers:
             fits = sorted(p for p in tier if accepts(expected, present[p]) and p not in used.values())
             if len(fits) == 1:
