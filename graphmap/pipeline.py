@@ -236,6 +236,10 @@ class ScanStage:
         self.waiting.append(scan)
         self.flush()
 
+    def waiting_at(self, stamp_ns: int) -> bool:
+        """Whether a scan stamped at or before `stamp_ns` still waits (a sweep's odometry to its end)."""
+        return bool(self.waiting) and self.waiting[0].stamp_ns <= stamp_ns
+
     def flush(self, final: bool = False) -> None:
         while self.waiting and (final or self.odometry.covers(sweep_end_ns(self.waiting[0]))):
             scan = self.waiting.popleft()
@@ -287,6 +291,7 @@ class CameraStage:
                  mapper: SemanticMapper, skip: Callable[[str, str], None], detector=None) -> None:
         self.config, self.slam, self.odometry, self.tf, self.mapper = config, slam, odometry, tf, mapper
         self.skip, self.detector = skip, detector
+        self.scans: ScanStage | None = None  # a frame waits for the scans before it (its LiDAR returns)
         self.info: CameraInfo | None = None
         self.depths: deque[Depth] = deque()
         self.waiting: deque[Detections] = deque()
@@ -348,7 +353,8 @@ class CameraStage:
             dets = self.waiting[0]
             depth = self._depth_for(dets.stamp_ns)
             depth_passed = bool(self.depths) and self.depths[-1].stamp_ns > dets.stamp_ns + self.DEPTH_TOLERANCE_NS
-            ready = self.odometry.covers(dets.stamp_ns) and (depth is not None or depth_passed)
+            ready = (self.odometry.covers(dets.stamp_ns) and (depth is not None or depth_passed)
+                     and not (self.scans is not None and self.scans.waiting_at(dets.stamp_ns)))
             if not (ready or final):
                 return
             self.waiting.popleft()
@@ -571,6 +577,7 @@ class Pipeline:
 
             detector = Detector(Path(cfg.detector.model), cfg.detector)
         camera = CameraStage(cfg, slam, odometry, tf, mapper, skip, detector)
+        camera.scans = scans
         camera.register_unaligned = topics.depth_image not in present and topics.depth_unaligned in present
         timings: dict[str, float] = defaultdict(float)
 
