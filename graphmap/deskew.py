@@ -12,11 +12,18 @@ from __future__ import annotations
 import numpy as np
 
 from graphmap.geometry import se2_compose, se2_inverse, wrap_angle
+from graphmap.records import Scan
 
 
 def beam_offsets_ns(n: int, time_increment_s: float) -> np.ndarray:
     """Each beam's time after the scan's stamp [ns]."""
     return np.rint(np.arange(n) * time_increment_s * 1e9).astype(np.int64)
+
+
+def sweep_end_ns(scan: Scan) -> int:
+    """The stamp of a scan's last beam (its stamp is the first's)."""
+    n = len(scan.ranges)
+    return scan.stamp_ns + (int(beam_offsets_ns(n, abs(scan.time_increment))[-1]) if n else 0)
 
 
 def deskew_ranges(ranges: np.ndarray, angles: np.ndarray, laser_in_base: np.ndarray, beam_poses: np.ndarray,

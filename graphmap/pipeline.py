@@ -21,7 +21,7 @@ import yaml
 from graphmap import __version__
 from graphmap.config import Config
 from graphmap.errors import InputError
-from graphmap.deskew import beam_offsets_ns, deskew_ranges
+from graphmap.deskew import beam_offsets_ns, deskew_ranges, sweep_end_ns
 from graphmap.geometry import (quat_from_rpy, quat_to_matrix, rpy_from_matrix, se2_between, se2_compose,
                                se2_compose_jacobian, se2_inverse, tilt_matrix)
 from graphmap.graph import PoseGraph
@@ -203,11 +203,6 @@ def base_frame(tf: TfBuffer, base_link: str, odometry: OdometryIntegrator) -> st
     return child if names_the_base(tf, base_link, child) else base_link
 
 
-def sweep_end_ns(scan: Scan) -> int:
-    """The stamp of a scan's last beam (its stamp is the first's)."""
-    return scan.stamp_ns + int(round(abs(scan.time_increment) * max(len(scan.ranges) - 1, 0) * 1e9))
-
-
 def planar_pose(matrix: np.ndarray) -> np.ndarray:
     """(x, y, yaw) of a 4x4 transform (z, roll and pitch dropped)."""
     return np.array([matrix[0, 3], matrix[1, 3], np.arctan2(matrix[1, 0], matrix[0, 0])])
@@ -252,21 +247,26 @@ class ScanStage:
             except TfLookupError:
                 self.skip(scan.topic, f"no transform {base} <- {scan.frame_id}")
                 continue
-            offsets = beam_offsets_ns(len(scan.ranges), abs(scan.time_increment))  # in the beams' order
-            if scan.angle_increment < 0:  # listed clockwise: reversed
-                scan, offsets = scan.ascending(), offsets[::-1]
-            if laser_in_base[2, 2] < 0:  # mounted upside down: its scan is an upright frame's, mirrored
-                laser_in_base, scan = laser_in_base @ HALF_TURN_ABOUT_X, scan.mirrored()
-                offsets = offsets[::-1]
-                self.upside_down += 1
-            if not scan.range_max > scan.range_min:  # unset (0): no bound but the SLAM's max_laser_range_m
-                scan = replace(scan, range_max=float("inf"))
-                self.unbounded += 1
+            scan, laser_in_base, offsets = self._upright(scan, laser_in_base)
             laser = planar_pose(laser_in_base)
             odom, cov = self.odometry.at(scan.stamp_ns)
             if scan.time_increment and self.config.slam.deskew:
                 scan = self._deskewed(scan, offsets, laser, odom)
             self.slam.process_scan(scan, odom, cov, laser)
+
+    def _upright(self, scan: Scan, laser_in_base: np.ndarray) -> tuple[Scan, np.ndarray, np.ndarray]:
+        """The scan counter-clockwise in an upright laser frame, bounded, and its beams' times after the
+        stamp (in their new order)."""
+        offsets = beam_offsets_ns(len(scan.ranges), abs(scan.time_increment))
+        if scan.angle_increment < 0:  # listed clockwise: reversed
+            scan, offsets = scan.ascending(), offsets[::-1]
+        if laser_in_base[2, 2] < 0:  # mounted upside down: its scan is an upright frame's, mirrored
+            laser_in_base, scan, offsets = laser_in_base @ HALF_TURN_ABOUT_X, scan.mirrored(), offsets[::-1]
+            self.upside_down += 1
+        if not scan.range_max > scan.range_min:  # unset (0): no bound but the SLAM's max_laser_range_m
+            scan = replace(scan, range_max=float("inf"))
+            self.unbounded += 1
+        return scan, laser_in_base, offsets
 
     def _deskewed(self, scan: Scan, offsets: np.ndarray, laser: np.ndarray, odom: np.ndarray) -> Scan:
         """The scan as the laser saw it at its stamp (`deskew`): each beam moved by the odometry's motion

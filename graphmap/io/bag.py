@@ -1,15 +1,15 @@
 """`BagSource`: records from a ROS 1 `.bag`, a ROS 2 bag directory, or a bare `.mcap` / `.db3` file.
 
 Only the contract topics (configured names) are converted. Records leave a reorder heap in header-stamp
-order once the bag's log time (less the clock offset, below) has moved the reorder window past their
-stamp; a record older than the
-last one emitted is skipped as "out-of-order stamp" (a late static transform is re-stamped to the last
-emitted stamp instead, since it holds at any time). The window is `reorder_window_s`, or longer where a
-topic is logged later behind its stamps (a detector's boxes, stamped with their image, published when
-inference ends; a computer whose clock runs behind): its lag over the bag's first messages (`log_lags`),
-up to `max_reorder_window_s`. Lags are counted from the least lagging topic's (`clock_offset_ns`: a bag
-logged by the wall clock of messages stamped in simulated time has them all hours or years behind). Bad
-messages are counted skips; an unreadable or truncated bag is one InputError naming the file.
+order once the bag's log time (less the clock offset, below) has moved the reorder window past their stamp;
+a record older than the last one emitted is skipped as "out-of-order stamp" (a late static transform is
+re-stamped to the last emitted stamp instead, since it holds at any time). The window is `reorder_window_s`,
+or longer where a topic is logged later behind its stamps (a detector's boxes, stamped with their image,
+published when inference ends; a computer whose clock runs behind): its lag over the bag's first messages
+(`log_lags`), up to `max_reorder_window_s`. Lags are counted from the least lagging topic's
+(`clock_offset_ns`: a bag logged by the wall clock of messages stamped in simulated time has them all hours
+or years behind). Bad messages are counted skips; an unreadable or truncated bag is one InputError naming
+the file.
 """
 
 from __future__ import annotations

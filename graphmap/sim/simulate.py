@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from graphmap.config import Config, load_config
+from graphmap.deskew import beam_offsets_ns
 from graphmap.errors import GraphmapError
 from graphmap.geometry import quat_from_rpy, tilt_matrix
 from graphmap.io.atomic import atomic_write_json, atomic_write_text
@@ -196,7 +197,7 @@ class Simulation:
         the world's objects where they were at the stamp)."""
         stamp = int(self.scan_stamps[i])
         lidar = self.params.lidar
-        beams = stamp + np.rint(np.arange(lidar.n_beams) * lidar.time_increment * NS).astype(np.int64)
+        beams = stamp + beam_offsets_ns(lidar.n_beams, lidar.time_increment)
         laser = sensor_pose(self.true_pose(beams if lidar.sweep else stamp), self.mounting.laser_in_base)
         t_s = float(self.seconds(stamp))
         clean = laser_ranges_clean(self.world, laser, self.mounting.laser_z, t_s, lidar)
