@@ -1,8 +1,8 @@
 """Wilson's RVL ("Fast Lossless Depth Image Compression", 2017), compressed_depth_image_transport's `rvl`
 codec: 32-bit little-endian words whose nibbles are read most significant first; a value is 3 bits per nibble,
 low bits first, for as long as the nibble's top bit is set; the image is runs of (zeros, nonzeros, then each
-nonzero as the zigzag of its difference from the previous nonzero). Decoding is vectorised but for one Python
-step per run of nonzero pixels."""
+nonzero as the zigzag of its difference from the previous nonzero). Decoding is vectorised: the runs' chain
+through the values is followed by pointer doubling."""
 
 from __future__ import annotations
 
@@ -25,26 +25,45 @@ def decode_rvl(payload: np.ndarray, num_pixels: int) -> np.ndarray:
     starts = np.concatenate([[0], ends[:-1] + 1])
     place = np.arange(ends[-1] + 1) - np.repeat(starts, ends - starts + 1)
     values = np.add.reduceat((nibbles[: ends[-1] + 1] & 7) << (3 * place), starts)
+    starts_at, zeros, nonzeros = _runs(values, num_pixels)
     out = np.zeros(num_pixels, np.uint16)
-    runs_at, runs_len, deltas_at = [], [], []
-    i = pixel = 0
-    while pixel < num_pixels:  # one step per run of nonzero pixels
-        if i + 1 >= len(values):
-            raise RvlError("the data ends before the image")
-        zeros, nonzeros = int(values[i]), int(values[i + 1])
-        if pixel + zeros + nonzeros > num_pixels or i + 2 + nonzeros > len(values):
-            raise RvlError("runs beyond the image or the data")
-        runs_at.append(pixel + zeros)
-        runs_len.append(nonzeros)
-        deltas_at.append(i + 2)
-        pixel += zeros + nonzeros
-        i += 2 + nonzeros
-    lengths = np.asarray(runs_len, np.int64)
+    lengths = nonzeros
+    first_pixel = np.cumsum(zeros + nonzeros) - nonzeros  # each run's first nonzero pixel
     offsets = np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
-    positive = values[np.repeat(np.asarray(deltas_at, np.int64), lengths) + offsets]
+    positive = values[np.repeat(starts_at + 2, lengths) + offsets]
     delta = (positive >> 1) ^ -(positive & 1)
-    out[np.repeat(np.asarray(runs_at, np.int64), lengths) + offsets] = np.cumsum(delta) & 0xFFFF
+    out[np.repeat(first_pixel, lengths) + offsets] = np.cumsum(delta) & 0xFFFF
     return out
+
+
+def _runs(values: np.ndarray, num_pixels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where each run's (zeros, nonzeros) pair stands among the values, and the pair, for the runs that
+    cover the image. A run starts where the previous one's values end (i -> i + 2 + nonzeros): that chain
+    from value 0 is followed by pointer doubling, every position's jump at once, so the steps are
+    log2(runs), not one per run."""
+    n = len(values)
+    if n < 2:
+        raise RvlError("the data ends before the image")
+    jump = np.full(n + 1, n, np.int64)  # n: past the data
+    jump[: n - 1] = np.minimum(np.arange(n - 1) + 2 + values[1:], n)
+    chain, step = np.zeros(1, np.int64), jump
+    while True:  # chain: the starts within 2^k jumps of 0; step: 2^k jumps
+        further = step[chain]
+        further = further[further < n]
+        grown = np.union1d(chain, further)
+        if grown.size == chain.size:
+            break
+        chain, step = grown, step[step]
+    chain = chain[chain < n - 1]
+    zeros, nonzeros = values[chain], values[chain + 1]
+    covered = np.cumsum(zeros + nonzeros)
+    last = int(np.searchsorted(covered, num_pixels))  # the run that reaches the image's end
+    beyond = np.flatnonzero((covered > num_pixels) | (chain + 2 + nonzeros > n))
+    if beyond.size and beyond[0] <= last:  # as a run by run reading meets them: the first fault
+        raise RvlError("runs beyond the image or the data")
+    if last >= len(chain):
+        raise RvlError("the data ends before the image")
+    return chain[: last + 1], zeros[: last + 1], nonzeros[: last + 1]
 
 
 def encode_rvl(values: np.ndarray) -> bytes:
