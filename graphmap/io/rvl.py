@@ -16,24 +16,39 @@ class RvlError(ValueError):
 def decode_rvl(payload: np.ndarray, num_pixels: int) -> np.ndarray:
     """An RVL stream (bytes as uint8) -> its `num_pixels` uint16 values; RvlError on a stream that does not
     hold them."""
-    data = np.asarray(payload, np.uint8)
-    words = np.frombuffer(data[: data.size // 4 * 4].tobytes(), "<u4")
-    nibbles = ((words[:, None] >> np.arange(28, -1, -4, dtype=np.uint32)) & 0xF).ravel().astype(np.int64)
-    ends = np.flatnonzero((nibbles & 8) == 0)  # each value's last nibble
+    values = _values(np.asarray(payload, np.uint8))
+    starts_at, zeros, nonzeros = _runs(values, num_pixels)
+    # the nonzero pixels' values: every value but the runs' (zeros, nonzeros) pairs, up to the last run's end
+    is_delta = np.zeros(len(values), bool)
+    is_delta[: starts_at[-1] + 2 + nonzeros[-1]] = True
+    is_delta[starts_at] = is_delta[starts_at + 1] = False
+    positive = values[is_delta]
+    delta = (positive >> 1) ^ -(positive & 1)
+    # ... and where they go: each run's nonzero pixels, after its zeros
+    first_pixel = np.cumsum(zeros + nonzeros) - nonzeros
+    edges = (np.bincount(first_pixel, minlength=num_pixels + 1)
+             - np.bincount(first_pixel + nonzeros, minlength=num_pixels + 1))
+    out = np.zeros(num_pixels, np.uint16)
+    out[np.cumsum(edges[:num_pixels]) > 0] = np.cumsum(delta) & 0xFFFF
+    return out
+
+
+def _values(data: np.ndarray) -> np.ndarray:
+    """The stream's variable-length values (int64): the nibbles of each 32-bit little-endian word most
+    significant first, 3 bits each, low bits first, a value's last nibble the one without its top bit."""
+    by_word = data[: data.size // 4 * 4].reshape(-1, 4)[:, ::-1]  # a word's bytes, most significant first
+    nibbles = np.empty(by_word.size * 2, np.uint8)
+    nibbles[0::2], nibbles[1::2] = (by_word >> 4).ravel(), by_word.ravel() & 15
+    ends = np.flatnonzero(nibbles < 8)  # each value's last nibble
     if ends.size == 0:
         raise RvlError("no values")
     starts = np.concatenate([[0], ends[:-1] + 1])
-    place = np.arange(ends[-1] + 1) - np.repeat(starts, ends - starts + 1)
-    values = np.add.reduceat((nibbles[: ends[-1] + 1] & 7) << (3 * place), starts)
-    starts_at, zeros, nonzeros = _runs(values, num_pixels)
-    out = np.zeros(num_pixels, np.uint16)
-    lengths = nonzeros
-    first_pixel = np.cumsum(zeros + nonzeros) - nonzeros  # each run's first nonzero pixel
-    offsets = np.arange(int(lengths.sum())) - np.repeat(np.cumsum(lengths) - lengths, lengths)
-    positive = values[np.repeat(starts_at + 2, lengths) + offsets]
-    delta = (positive >> 1) ^ -(positive & 1)
-    out[np.repeat(first_pixel, lengths) + offsets] = np.cumsum(delta) & 0xFFFF
-    return out
+    length, digits = ends - starts + 1, nibbles & 7
+    values = digits[starts].astype(np.int64)
+    for place in range(1, int(length.max())):  # the values' second nibbles, their third, ...
+        longer = np.flatnonzero(length > place)
+        values[longer] |= digits[starts[longer] + place].astype(np.int64) << (3 * place)
+    return values
 
 
 def _runs(values: np.ndarray, num_pixels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
