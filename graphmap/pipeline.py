@@ -21,7 +21,7 @@ import yaml
 from graphmap import __version__
 from graphmap.config import Config
 from graphmap.errors import InputError
-from graphmap.deskew import beam_offsets_ns, deskew_ranges, sweep_end_ns
+from graphmap.deskew import beam_offsets_ns, deskew_beams, sweep_end_ns
 from graphmap.geometry import (quat_from_rpy, quat_to_matrix, rpy_from_matrix, se2_between, se2_compose,
                                se2_compose_jacobian, se2_inverse, tilt_matrix)
 from graphmap.graph import PoseGraph
@@ -276,8 +276,8 @@ class ScanStage:
         with np.errstate(invalid="ignore"):
             valid = np.isfinite(ranges) & (ranges > scan.range_min) & (ranges < scan.range_max)
         self.deskewed += 1
-        return replace(scan, time_increment=0.0,
-                       ranges=deskew_ranges(ranges, scan.angles, laser, beam_poses, valid, scan.full_circle))
+        moved, angles = deskew_beams(ranges, scan.angles, laser, beam_poses, valid)
+        return replace(scan, time_increment=0.0, ranges=moved, beam_angles=angles)
 
 
 class CameraStage:

@@ -31,10 +31,15 @@ class Scan:
     range_max: float
     ranges: np.ndarray  # float32, shape (n,)
     time_increment: float = 0.0  # [s] between beams (the stamp is the first beam's); 0: all at the stamp
+    # each beam's own angle where they are not angle_min + k angle_increment (a de-skewed scan's: the
+    # returns as seen from the laser at the stamp); None: uniform
+    beam_angles: np.ndarray | None = None
 
     @property
     def angles(self) -> np.ndarray:
         """Beam angles [rad] in the scan frame."""
+        if self.beam_angles is not None:
+            return self.beam_angles
         return self.angle_min + self.angle_increment * np.arange(len(self.ranges))
 
     @property
@@ -52,12 +57,14 @@ class Scan:
         if self.angle_increment >= 0:
             return self
         return replace(self, angle_min=self.angle_max, angle_increment=-self.angle_increment,
-                       ranges=self.ranges[::-1].copy())
+                       ranges=self.ranges[::-1].copy(),
+                       beam_angles=None if self.beam_angles is None else self.beam_angles[::-1].copy())
 
     def mirrored(self) -> Scan:
         """The scan as the frame turned half a turn about its x axis sees it (beam at angle a -> -a): an
         upside-down LiDAR's scan, as the upright frame sees it."""
-        return replace(self, angle_min=-self.angle_max, ranges=self.ranges[::-1].copy())
+        return replace(self, angle_min=-self.angle_max, ranges=self.ranges[::-1].copy(),
+                       beam_angles=None if self.beam_angles is None else -self.beam_angles[::-1])
 
 
 @dataclass(frozen=True, slots=True)

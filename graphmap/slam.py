@@ -384,6 +384,10 @@ class Slam:
             "scan_params": np.array([[k.scan.angle_min, k.scan.angle_increment, k.scan.range_min, k.scan.range_max]
                                      for k in kfs]).reshape(-1, 4),
             "scan_meta": np.array([[k.scan.topic, k.scan.frame_id] for k in kfs], dtype=str).reshape(-1, 2),
+            # de-skewed keyframe scans' own beam angles (NaN for a uniform scan's beams)
+            "scan_beam_angles": np.concatenate([np.zeros(0)] + [
+                np.full(len(k.scan.ranges), np.nan) if k.scan.beam_angles is None else k.scan.beam_angles
+                for k in kfs]),
             "c_ij": np.array([[c.i, c.j] for c in cons], np.int64).reshape(-1, 2),
             "c_measurement": np.array([c.measurement for c in cons]).reshape(-1, 3),
             "c_covariance": np.array([c.covariance for c in cons]).reshape(-1, 3, 3),
@@ -413,8 +417,10 @@ class Slam:
                 a, b = data["scan_offsets"][k], data["scan_offsets"][k + 1]
                 amin, inc, rmin, rmax = data["scan_params"][k]
                 topic, frame = data["scan_meta"][k]
+                angles = data["scan_beam_angles"][a:b] if "scan_beam_angles" in data else None
+                angles = None if angles is None or np.isnan(angles).any() else angles  # a uniform scan
                 scan = Scan(str(topic), int(stamp), str(frame), float(amin), float(inc), float(rmin), float(rmax),
-                            data["scan_ranges"][a:b])
+                            data["scan_ranges"][a:b], beam_angles=angles)
                 cov = data["kf_odom_cov"][k]
                 slam.keyframes.append(Keyframe(int(stamp), data["kf_odom"][k], None if np.isnan(cov).any() else cov,
                                                slam._points(scan, data["kf_laser"][k]), scan, data["kf_laser"][k],

@@ -236,3 +236,11 @@ def test_a_sweeping_lidar_is_deskewed(tmp_path: Path, config):
     assert rmse["deskewed"] < 2.0 * rmse["still"] + 0.002  # 4.2 and 2.8 mm when written
     assert rmse["raw"] > 2.0 * rmse["deskewed"]  # 14.1 mm
     assert rmse["flipped"] == pytest.approx(rmse["deskewed"], abs=2e-4)
+    # the keyframes' de-skewed beams keep their own bearings through the saved state (`graphmap optimize`)
+    restored = Slam.load(tmp_path / "run_deskewed" / "slam_state.npz", config.slam)
+    scan = restored.keyframes[-1].scan
+    assert scan.beam_angles is not None and scan.time_increment == 0.0
+    uniform = scan.angle_min + scan.angle_increment * np.arange(len(scan.ranges))
+    assert 0 < np.abs(scan.angles - uniform).max() < 0.1
+    still = Slam.load(tmp_path / "run_still" / "slam_state.npz", config.slam)
+    assert still.keyframes[-1].scan.beam_angles is None

@@ -60,12 +60,16 @@ def returns_at(points_map: np.ndarray, laser_pose: np.ndarray, scan: Scan,
         dirs = rel / np.maximum(rho, 1e-9)[:, None]
         return (rho, out, dirs, np.full(len(pts), -1)) if with_index else (rho, out, dirs)
     full = scan.full_circle
-    rel_angle = bearing - scan.angle_min
-    if full:
-        rel_angle = rel_angle % (2 * np.pi)
+    if scan.beam_angles is not None:  # each beam's own angle (a de-skewed scan): the nearest
+        off = np.abs((scan.beam_angles[None, :] - bearing[:, None] + np.pi) % (2 * np.pi) - np.pi)
+        centre = np.argmin(off, axis=1).astype(np.int64)
     else:
-        rel_angle = (rel_angle + np.pi) % (2 * np.pi) - np.pi
-    centre = np.rint(rel_angle / scan.angle_increment).astype(np.int64)
+        rel_angle = bearing - scan.angle_min
+        if full:
+            rel_angle = rel_angle % (2 * np.pi)
+        else:
+            rel_angle = (rel_angle + np.pi) % (2 * np.pi) - np.pi
+        centre = np.rint(rel_angle / scan.angle_increment).astype(np.int64)
     idx = centre[:, None] + np.arange(-beams, beams + 1)[None, :]
     if full:
         idx %= n
@@ -389,7 +393,7 @@ def silhouette_ends(scan: Scan, idx: np.ndarray, jump_m: float = 0.15, max_beams
                 past = _past_dropout(_neighbour(last, step, n, full), valid, step, n, full)
                 if past is not None and member[past]:
                     continue  # the silhouette goes on past the occluder (`beam_cluster`): no end here
-                shadow = scan.angle_min + scan.angle_increment * (last + 0.5 * step)
+                shadow = _angle_between(scan, last, step, full)
                 ends.append(SilhouetteEnd(i, "occluded", shadow))
     return ends
 
@@ -468,9 +472,22 @@ def _bridge(xy: np.ndarray, r: np.ndarray, valid: np.ndarray, other: np.ndarray,
     return run if len(run) >= BRIDGE_BEAMS else []
 
 
+def _angle_between(scan: Scan, i: int, step: int, full: bool) -> float:
+    """The bearing half a step from beam i in walking direction `step`: halfway to its neighbour."""
+    if scan.beam_angles is None:
+        return scan.angle_min + scan.angle_increment * (i + 0.5 * step)
+    j = _neighbour(i, step, len(scan.ranges), full)
+    a = float(scan.beam_angles[i])
+    if j is None:  # past the scan's edge
+        return a + 0.5 * step * scan.angle_increment
+    return a + 0.5 * float((scan.beam_angles[j] - a + np.pi) % (2 * np.pi) - np.pi)
+
+
 def beam_points(scan: Scan, idx: np.ndarray) -> np.ndarray:
     """(n, 2) points of beams `idx` in the laser frame (NaN or inf where a beam has no return)."""
-    ang = scan.angle_min + scan.angle_increment * np.asarray(idx, float)
+    idx = np.asarray(idx)
+    ang = (scan.angle_min + scan.angle_increment * idx.astype(float) if scan.beam_angles is None
+           else scan.beam_angles[idx])
     r = np.asarray(scan.ranges, float)[idx]
     with np.errstate(invalid="ignore"):
         return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
