@@ -64,3 +64,16 @@ def test_no_returns_keep_their_values_and_turn_with_the_laser():
     assert np.isnan(got[10]) and got[11] == np.inf and got[200] == pytest.approx(20.0)
     np.testing.assert_allclose(bearings - angles, poses[:, 2], atol=1e-12)
     np.testing.assert_allclose(got[valid], 2.0, atol=1e-6)
+
+
+def test_the_nearest_of_a_deskewed_scan_s_beams_around_the_circle():
+    """A bearing's beam among bearings that are not a grid (a full circle's last beams past its first)."""
+    from graphmap.semantic.lidar import _nearest_beam
+
+    rng = np.random.default_rng(0)
+    for n, fov in ((360, 2 * np.pi), (1081, np.deg2rad(270.0))):
+        full = abs(fov - 2 * np.pi) < 1e-9
+        angles = -fov / 2 + fov / (n if full else n - 1) * np.arange(n) + np.linspace(0.0, 0.06, n)
+        bearings = np.concatenate([rng.uniform(-np.pi, np.pi, 500), [np.pi - 1e-3, -np.pi + 1e-3]])
+        gaps = np.abs((angles[None, :] - bearings[:, None] + np.pi) % (2 * np.pi) - np.pi)
+        np.testing.assert_array_equal(_nearest_beam(angles, bearings), np.argmin(gaps, axis=1))

@@ -61,8 +61,7 @@ def returns_at(points_map: np.ndarray, laser_pose: np.ndarray, scan: Scan,
         return (rho, out, dirs, np.full(len(pts), -1)) if with_index else (rho, out, dirs)
     full = scan.full_circle
     if scan.beam_angles is not None:  # each beam's own angle (a de-skewed scan): the nearest
-        off = np.abs((scan.beam_angles[None, :] - bearing[:, None] + np.pi) % (2 * np.pi) - np.pi)
-        centre = np.argmin(off, axis=1).astype(np.int64)
+        centre = _nearest_beam(scan.beam_angles, bearing)
     else:
         rel_angle = bearing - scan.angle_min
         if full:
@@ -87,6 +86,20 @@ def returns_at(points_map: np.ndarray, laser_pose: np.ndarray, scan: Scan,
     if with_index:
         return rho, out, dirs, np.where(got, idx[np.arange(len(pts)), best], -1)
     return rho, out, dirs
+
+
+def _nearest_beam(angles: np.ndarray, bearings: np.ndarray) -> np.ndarray:
+    """Index of the beam whose angle is nearest each bearing, around the circle."""
+    turn = 2 * np.pi
+    on_circle = np.mod(angles, turn)
+    order = np.argsort(on_circle, kind="stable")
+    ring = on_circle[order]
+    b = np.mod(bearings, turn)
+    after = np.searchsorted(ring, b) % len(ring)
+    before = (after - 1) % len(ring)
+    gap_after = np.abs((ring[after] - b + np.pi) % turn - np.pi)
+    gap_before = np.abs((ring[before] - b + np.pi) % turn - np.pi)
+    return order[np.where(gap_before <= gap_after, before, after)].astype(np.int64)
 
 
 def fuse_ranges(rho_depth: np.ndarray, rho_lidar: np.ndarray, sigma_depth: np.ndarray, sigma_lidar: float,
@@ -485,9 +498,7 @@ def _angle_between(scan: Scan, i: int, step: int, full: bool) -> float:
 
 def beam_points(scan: Scan, idx: np.ndarray) -> np.ndarray:
     """(n, 2) points of beams `idx` in the laser frame (NaN or inf where a beam has no return)."""
-    idx = np.asarray(idx)
-    ang = (scan.angle_min + scan.angle_increment * idx.astype(float) if scan.beam_angles is None
-           else scan.beam_angles[idx])
+    ang = scan.angles[np.asarray(idx)]
     r = np.asarray(scan.ranges, float)[idx]
     with np.errstate(invalid="ignore"):
         return np.stack([r * np.cos(ang), r * np.sin(ang)], axis=1)
