@@ -123,7 +123,8 @@ class BaseOdometry:
     its motions are the base's (a turn swings a sensor mounted ahead of the base on an arc). Decided per
     child frame at its first message: without a transform then (a bag's `base_footprint`, or a frame no TF
     names), the child is taken for base_link (but its roll and pitch are not: a sensor frame's include its
-    unknown mounting); `summary` says which. The message's pose covariance moves with it (first order, in
+    unknown mounting, unless the child is the base under another name, `names_the_base`); `summary` says
+    which. The message's pose covariance moves with it (first order, in
     the plane: a yaw uncertainty swings the base about the sensor)."""
 
     def __init__(self, tf: TfBuffer, base_link: str) -> None:
