@@ -209,7 +209,7 @@ def test_scans_without_returns_leave_odometry_keyframes(config):
     assert stats.matches_valid >= 30 and len(slam.keyframes) > 20
 
 
-def test_a_sweeping_lidar_is_deskewed(tmp_path: Path, config):
+def test_a_sweeping_lidar_is_deskewed(tmp_path: Path, config, capsys):
     """A LiDAR measuring its beams through each 0.1 s revolution (`graphmap sim --lidar-sweep`): with the
     beams moved to the stamp by the odometry the keyframes are about as good as the instantaneous scans'
     twin's; without, several times worse."""
@@ -217,6 +217,8 @@ def test_a_sweeping_lidar_is_deskewed(tmp_path: Path, config):
     for name, extra in (("sweep", ["--lidar-sweep"]), ("still", [])):
         sims[name] = tmp_path / name
         assert main(["sim", "--out", str(sims[name]), "--duration", "25", "--seed", "6", *extra]) == 0
+    assert main(["info", str(sims["sweep"] / "sample.mcap")]) == 0
+    assert "360 beams, 1.000 deg, -180.0..179.0 deg, swept in 99.7 ms" in capsys.readouterr().out
     # the swept bag as an upside-down LiDAR listing its beams clockwise records it: the beams' times reverse
     # with their order, twice
     flipped = rewrite_bag(sims["sweep"] / "sample.mcap", tmp_path / "flipped", _upside_down)

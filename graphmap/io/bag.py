@@ -121,7 +121,8 @@ def resolve_topics(topics: Topics, present: dict[str, str]) -> tuple[Topics, dic
 def _detail(kind: str, msg: Any) -> str:
     """Short description of one message of a contract topic."""
     if kind == "scan":
-        return scan_detail(len(msg.ranges), float(msg.angle_min), float(msg.angle_increment))
+        return scan_detail(len(msg.ranges), float(msg.angle_min), float(msg.angle_increment),
+                           float(msg.time_increment))
     if kind in ("image", "depth") and hasattr(msg, "format"):
         return f"compressed, {msg.format}"
     if kind in ("image", "depth"):

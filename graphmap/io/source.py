@@ -74,11 +74,13 @@ class Source(Protocol):
         ...
 
 
-def scan_detail(n: int, angle_min: float, angle_increment: float) -> str:
-    """e.g. "180 beams, 1.000 deg, -90.0..89.0 deg" (first..last beam)."""
+def scan_detail(n: int, angle_min: float, angle_increment: float, time_increment: float = 0.0) -> str:
+    """e.g. "180 beams, 1.000 deg, -90.0..89.0 deg" (first..last beam), and ", swept in 99.7 ms" for a
+    LiDAR that measures its beams in turn (de-skewed: `slam.deskew`)."""
     deg = 180.0 / math.pi
     last = angle_min + angle_increment * max(n - 1, 0)
-    return f"{n} beams, {angle_increment * deg:.3f} deg, {angle_min * deg:.1f}..{last * deg:.1f} deg"
+    sweep = f", swept in {abs(time_increment) * max(n - 1, 0) * 1e3:.1f} ms" if time_increment else ""
+    return f"{n} beams, {angle_increment * deg:.3f} deg, {angle_min * deg:.1f}..{last * deg:.1f} deg{sweep}"
 
 
 def _kind(path: Path) -> str | None:
