@@ -159,15 +159,39 @@ class BagSource:
             # a bag recorded otherwise: image_transport's compressed images, topics under a namespace
             self.topics, self.substituted_topics = resolve_topics(topics, present)
             self._contract = contract_types(self.topics)
-            lags = self._log_lags(reader)
-        # the clock the bag was logged by, against the stamps': the least lagging topic's early messages
-        self.clock_offset_ns = min((int(np.quantile(v, 1.0 - self.LAG_QUANTILE)) for v in lags.values()),
-                                   default=0)
-        self.log_lags = {t: max(float(np.quantile(v, self.LAG_QUANTILE)) - self.clock_offset_ns, 0.0) / 1e9
-                         for t, v in lags.items()}
-        lag = max(self.log_lags.values(), default=0.0)
-        window = max(reorder_window_s, min(lag + self.LAG_MARGIN_NS / 1e9, max_reorder_window_s))
-        self.window_ns = int(round(window * 1e9))
+        self._window_limits_s = (reorder_window_s, max_reorder_window_s)
+        self._reorder: tuple[int, int, dict[str, float]] | None = None  # measured when first read
+
+    @property
+    def window_ns(self) -> int:
+        """The reorder window (see module docstring)."""
+        return self._reorder_measured()[0]
+
+    @property
+    def clock_offset_ns(self) -> int:
+        """How far the bag's log clock runs ahead of the stamps: the least lagging topic's lag."""
+        return self._reorder_measured()[1]
+
+    @property
+    def log_lags(self) -> dict[str, float]:
+        """Each contract topic's lag [s] of log time behind its stamps, past the clock offset."""
+        return self._reorder_measured()[2]
+
+    def _reorder_measured(self) -> tuple[int, int, dict[str, float]]:
+        """(window, clock offset, lags) from the bag's first messages, measured once (`records`, not
+        `summary`, needs them)."""
+        if self._reorder is None:
+            with self._open() as reader:
+                lags = self._log_lags(reader)
+            # the clock the bag was logged by, against the stamps': the least lagging topic's early messages
+            offset = min((int(np.quantile(v, 1.0 - self.LAG_QUANTILE)) for v in lags.values()), default=0)
+            log_lags = {t: max(float(np.quantile(v, self.LAG_QUANTILE)) - offset, 0.0) / 1e9
+                        for t, v in lags.items()}
+            least, most = self._window_limits_s
+            lag = max(log_lags.values(), default=0.0)
+            window = max(least, min(lag + self.LAG_MARGIN_NS / 1e9, most))
+            self._reorder = (int(round(window * 1e9)), offset, log_lags)
+        return self._reorder
 
     def _log_lags(self, reader: AnyReader) -> dict[str, np.ndarray]:
         """Per contract topic (not /tf_static), its first messages' lags [ns] of log time behind stamp."""
@@ -255,6 +279,7 @@ class BagSource:
 
         Each pass recounts `skips` from zero.
         """
+        window_ns, offset_ns, _ = self._reorder_measured()  # before the pass's skip count starts
         self.skips = SkipCounter()
         heap: list[tuple[int, int, Record]] = []
         seq = 0
@@ -287,7 +312,7 @@ class BagSource:
                 for rec in self._convert(reader, conn, raw):
                     heapq.heappush(heap, (rec.stamp_ns, seq, rec))
                     seq += 1
-                while heap and heap[0][0] < log_ns - self.clock_offset_ns - self.window_ns:
+                while heap and heap[0][0] < log_ns - offset_ns - window_ns:
                     yield from emit(heapq.heappop(heap)[2])
             while heap:
                 yield from emit(heapq.heappop(heap)[2])
